@@ -1,0 +1,271 @@
+"""CPU backend: the per-particle physics functions compiled with numba.njit and looped with prange.
+
+Every launcher here is a thin loop; the physics lives in ``volcano_sph.physics`` and
+``volcano_sph.neighbors`` and is shared with the CUDA backend. Loops are gathers (each particle
+writes only its own entries), so results do not depend on the number of threads: runs are
+bit-reproducible on the CPU.
+"""
+import numba
+import numpy as np
+from numba import njit, prange
+
+from .. import kernels as _k
+from .. import neighbors as _nb
+from ..physics import density_akinci2012 as _dens
+from ..physics import pressure_pcisph2009 as _pc
+from ..physics import viscosity_morris1997 as _vm
+
+
+def leaf(f):
+    """Compile a plain physics function for the CPU."""
+    return njit(cache=True)(f)
+
+
+KERNELS = {name: (leaf(w), leaf(f)) for name, (w, f) in _k.KERNELS.items()}
+neighbours_of = leaf(_nb.neighbours_of)
+cell_of = leaf(_nb.cell_of)
+density_i = leaf(_dens.density_i)
+kernel_sum_i = leaf(_dens.kernel_sum_i)
+predict_i = leaf(_pc.predict_i)
+pressure_update_i = leaf(_pc.pressure_update_i)
+compression_i = leaf(_pc.compression_i)
+pressure_accel_i = leaf(_pc.pressure_accel_i)
+integrate_i = leaf(_pc.integrate_i)
+viscosity_const_i = leaf(_vm.viscosity_const_i)
+
+
+# ----------------------------------------------------------------------------- neighbour search
+@njit(parallel=True, cache=True)
+def cell_ids(x, ox, oy, oz, inv_cs, nx, ny, nz, cell):
+    for i in prange(x.shape[0]):
+        cell[i] = cell_of(x[i, 0], x[i, 1], x[i, 2], ox, oy, oz, inv_cs, nx, ny, nz)
+
+
+@njit(cache=True)
+def counting_sort(cell, n_cells, perm, cell_start):
+    """Stable counting sort by cell: perm[k] = index of the k-th particle; cell_start has n_cells+1."""
+    cell_start[:] = 0
+    for i in range(cell.shape[0]):
+        cell_start[cell[i] + 1] += 1
+    for c in range(n_cells):
+        cell_start[c + 1] += cell_start[c]
+    fill = cell_start[:-1].copy()
+    for i in range(cell.shape[0]):
+        c = cell[i]
+        perm[fill[c]] = i
+        fill[c] += 1
+
+
+@njit(parallel=True, cache=True)
+def gather2(src, perm, dst):
+    for i in prange(perm.shape[0]):
+        for d in range(src.shape[1]):
+            dst[i, d] = src[perm[i], d]
+
+
+@njit(parallel=True, cache=True)
+def gather1(src, perm, dst):
+    for i in prange(perm.shape[0]):
+        dst[i] = src[perm[i]]
+
+
+@njit(parallel=True, cache=True)
+def count_neighbours(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, counts, dummy):
+    for i in prange(xq.shape[0]):
+        skip = i if same else -1
+        counts[i + 1] = neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
+                                      ox, oy, oz, inv_cs, nx, ny, nz, h2, dummy, -1)
+
+
+@njit(cache=True)
+def exclusive_scan_inplace(a):
+    """a[0] = 0 on entry; a[1:] counts -> a becomes the CSR offsets."""
+    for i in range(1, a.shape[0]):
+        a[i] += a[i - 1]
+
+
+@njit(parallel=True, cache=True)
+def fill_neighbours(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, start, idx):
+    for i in prange(xq.shape[0]):
+        skip = i if same else -1
+        neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
+                      ox, oy, oz, inv_cs, nx, ny, nz, h2, idx, start[i])
+
+
+# ----------------------------------------------------------------------------------- physics
+@njit(parallel=True, cache=True)
+def density(x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, W, rho):
+    for i in prange(x.shape[0]):
+        rho[i] = density_i(i, x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, W)
+
+
+@njit(parallel=True, cache=True)
+def kernel_sums(xb, nb_start, nb_idx, h, W, out):
+    for i in prange(xb.shape[0]):
+        out[i] = kernel_sum_i(i, xb, nb_start, nb_idx, h, W)
+
+
+@njit(parallel=True, cache=True)
+def fill_vec(a, g0, g1, g2):
+    for i in prange(a.shape[0]):
+        a[i, 0] = g0
+        a[i, 1] = g1
+        a[i, 2] = g2
+
+
+@njit(parallel=True, cache=True)
+def fill_scalar(a, c):
+    for i in prange(a.shape[0]):
+        a[i] = c
+
+
+@njit(parallel=True, cache=True)
+def viscosity_const(x, v, m, rho, mu, mu_b, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, a_np):
+    for i in prange(x.shape[0]):
+        viscosity_const_i(i, x, v, m, rho, mu, mu_b, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx,
+                          h, F, a_np)
+
+
+@njit(parallel=True, cache=True)
+def predict(x, v, a_np, a_p, dt, x_pred, v_pred):
+    for i in prange(x.shape[0]):
+        predict_i(i, x, v, a_np, a_p, dt, x_pred, v_pred)
+
+
+@njit(parallel=True, cache=True)
+def pressure_update(rho_pred, rho0, delta, p, err):
+    for i in prange(p.shape[0]):
+        pressure_update_i(i, rho_pred, rho0, delta, p, err)
+
+
+@njit(parallel=True, cache=True)
+def compression(rho, rho0, err):
+    for i in prange(rho.shape[0]):
+        compression_i(i, rho, rho0, err)
+
+
+@njit(parallel=True, cache=True)
+def pressure_accel(x, m, p, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, a_p):
+    for i in prange(x.shape[0]):
+        pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, a_p)
+
+
+@njit(parallel=True, cache=True)
+def integrate(x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, clamped):
+    for i in prange(x.shape[0]):
+        integrate_i(i, x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, clamped)
+
+
+@njit(cache=True)
+def mean_max(a):
+    s = 0.0
+    mx = 0.0
+    for i in range(a.shape[0]):
+        s += a[i]
+        if a[i] > mx:
+            mx = a[i]
+    return (s / a.shape[0] if a.shape[0] > 0 else 0.0), mx
+
+
+@njit(cache=True)
+def max_norm(a):
+    mx = 0.0
+    for i in range(a.shape[0]):
+        s = a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2]
+        if not s <= mx:  # NaN propagates
+            mx = s
+    return np.sqrt(mx)
+
+
+@njit(cache=True)
+def count_nonzero(a):
+    c = 0
+    for i in range(a.shape[0]):
+        if a[i] != 0:
+            c += 1
+    return c
+
+
+class CPUBackend:
+    """Array management and launches on the host. Arrays are numpy arrays."""
+
+    name = "cpu"
+
+    def __init__(self, kernel="cubic_spline"):
+        self.W, self.F = KERNELS[kernel]
+        self.device = f"CPU ({numba.get_num_threads()} numba threads)"
+
+    # -- arrays
+    def empty(self, shape, dtype):
+        return np.empty(shape, dtype)
+
+    def zeros(self, shape, dtype):
+        return np.zeros(shape, dtype)
+
+    def asarray(self, a):
+        return np.ascontiguousarray(a)
+
+    def to_host(self, a):
+        return np.array(a)
+
+    def sync(self):
+        pass
+
+    # -- neighbour search
+    def sort_by_cell(self, x, grid, cell, perm, cell_start):
+        cell_ids(x, *grid.args(), cell)
+        counting_sort(cell, grid.n_cells, perm, cell_start)
+
+    def gather(self, src, perm, dst):
+        (gather2 if src.ndim == 2 else gather1)(src, perm, dst)
+
+    def neighbour_counts(self, xq, same, xs, cell_start, grid, h, counts):
+        count_neighbours(xq, same, xs, cell_start, *grid.args(), h * h, counts, counts)
+        counts[0] = 0
+        exclusive_scan_inplace(counts)
+        return int(counts[-1])
+
+    def neighbour_fill(self, xq, same, xs, cell_start, grid, h, start, idx):
+        fill_neighbours(xq, same, xs, cell_start, *grid.args(), h * h, start, idx)
+
+    # -- physics
+    def density(self, x, m, nb, bnd, h, rho):
+        density(x, m, nb[0], nb[1], bnd["x"], bnd["psi"], nb[2], nb[3], h, self.W, rho)
+
+    def kernel_sums(self, xb, nb_start, nb_idx, h, out):
+        kernel_sums(xb, nb_start, nb_idx, h, self.W, out)
+
+    def fill_vec(self, a, g):
+        fill_vec(a, float(g[0]), float(g[1]), float(g[2]))
+
+    def fill_scalar(self, a, c):
+        fill_scalar(a, float(c))
+
+    def viscosity_const(self, x, v, m, rho, mu, mu_b, rho0, nb, bnd, h, a_np):
+        viscosity_const(x, v, m, rho, mu, mu_b, rho0, nb[0], nb[1], bnd["x"], bnd["psi"], nb[2], nb[3],
+                        h, self.F, a_np)
+
+    def predict(self, x, v, a_np, a_p, dt, x_pred, v_pred):
+        predict(x, v, a_np, a_p, dt, x_pred, v_pred)
+
+    def pressure_update(self, rho_pred, rho0, delta, p, err):
+        pressure_update(rho_pred, rho0, delta, p, err)
+
+    def compression(self, rho, rho0, err):
+        compression(rho, rho0, err)
+
+    def pressure_accel(self, x, m, p, rho0, nb, bnd, h, a_p):
+        pressure_accel(x, m, p, rho0, nb[0], nb[1], bnd["x"], bnd["psi"], nb[2], nb[3], h, self.F, a_p)
+
+    def integrate(self, x, v, x_pred, v_pred, lo, hi, clamped):
+        integrate(x, v, x_pred, v_pred, lo[0], lo[1], lo[2], hi[0], hi[1], hi[2], clamped)
+
+    def mean_max(self, a):
+        m, x = mean_max(a)
+        return float(m), float(x)
+
+    def max_norm(self, a):
+        return float(max_norm(a))
+
+    def count_nonzero(self, a):
+        return int(count_nonzero(a))

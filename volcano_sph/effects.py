@@ -1,0 +1,28 @@
+"""Registry of effects: scene name (section, model) -> effect class.
+
+An effect is a small object: ``key`` (its [effects.<key>] section), ``model`` (the method, named
+after its paper), ``stage`` (its place in Algorithm 2 of Zhang et al. 2017), ``fields`` (extra
+per-particle fields it needs: name -> (components, dtype, unit, long name)), ``apply(solver)`` and
+``dt_limit(solver)`` [s]. An effect the scene does not name is never built, allocated or timed.
+"""
+from .physics.viscosity_morris1997 import Morris1997Viscosity
+
+REGISTRY = {
+    ("viscosity", "morris1997"): Morris1997Viscosity,
+}
+
+#: Algorithm 2 order of the stages that effects plug into (after neighbour search and density).
+STAGE_ORDER = ("heat", "state_transition", "viscosity", "smoke", "pressure", "collision")
+
+
+def build_effects(scene):
+    """Instantiate the effects named in the scene, in Algorithm 2 order."""
+    out = []
+    for key in ("viscosity",):
+        params = getattr(scene.effects, key)
+        if params is None:
+            continue
+        cls = REGISTRY[(key, params.model)]
+        out.append(cls(scene, params))
+    out.sort(key=lambda e: STAGE_ORDER.index(e.stage))
+    return out

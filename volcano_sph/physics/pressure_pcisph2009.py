@@ -1,0 +1,128 @@
+"""Predictive-corrective incompressible SPH (Solenthaler & Pajarola 2009, ACM TOG 28(3)).
+
+Per step: non-pressure accelerations a_np are fixed; then, repeatedly,
+  1. predict v* = v + dt (a_np + a_p),  x* = x + dt v*                      (predict_i)
+  2. predicted density rho*_i at x* (eq 7 of Zhang et al. 2017)            (density_i)
+  3. compression error e_i = max(rho*_i - rho0, 0) / rho0                  (pressure_update_i)
+  4. p_i <- max(p_i + delta (rho*_i - rho0), 0)   (negative pressure clamped)
+  5. a_p from p (symmetric form, Akinci boundary term)                     (pressure_accel_i)
+until the compression error is <= eta after at least ``min_iterations`` corrections.
+The accepted state is the prediction whose error passed the test, so the reported error is the
+error of the committed positions (not of a state one correction earlier).
+
+delta = -1 / (beta (-sum grad W . sum grad W - sum grad W . grad W)),  beta = 2 (dt m / rho0)^2,
+evaluated for a prototype particle on a full lattice (``pcisph_delta``) and rescaled as 1/dt^2
+whenever dt changes.
+
+Units: p [Pa], rho [kg/m^3], a [m/s^2], delta [m^2/s^2 per kg/m^3 = Pa m^3/kg].
+"""
+import math
+
+import numpy as np
+
+
+def pcisph_delta(spacing, h, mass, rho0, dt, W_np_f):
+    """PCISPH scaling factor delta [Pa m^3/kg] for time step dt [s] (Solenthaler 2009, eq 8).
+
+    ``W_np_f`` is the plain-Python gradient factor F(r, h); the prototype is a cubic lattice of
+    spacing ``spacing`` [m] around a particle at the origin.
+    """
+    n = int(math.ceil(h / spacing)) + 1
+    g = np.arange(-n, n + 1) * spacing
+    X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
+    pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+    r = np.linalg.norm(pts, axis=1)
+    keep = (r < h) & (r > 0)
+    pts, r = pts[keep], r[keep]
+    grad = np.array([W_np_f(rr, h) for rr in r])[:, None] * pts  # grad_i W(x_i - x_j), x_i = 0
+    sum_grad = grad.sum(axis=0)
+    beta = 2.0 * (dt * mass / rho0) ** 2
+    denom = -np.dot(sum_grad, sum_grad) - np.einsum("ij,ij->", grad, grad)
+    return -1.0 / (beta * denom)
+
+
+def predict_i(i, x, v, a_np, a_p, dt, x_pred, v_pred):
+    """Semi-implicit Euler prediction of velocity [m/s] and position [m]."""
+    for d in range(3):
+        vp = v[i, d] + dt * (a_np[i, d] + a_p[i, d])
+        v_pred[i, d] = vp
+        x_pred[i, d] = x[i, d] + dt * vp
+
+
+def pressure_update_i(i, rho_pred, rho0, delta, p, err):
+    """p_i += delta * (rho*_i - rho0), clamped at 0 [Pa]; writes the compression error e_i [-]."""
+    drho = rho_pred[i] - rho0
+    pi = p[i] + delta * drho
+    p[i] = pi if pi > 0.0 else 0.0
+    err[i] = drho / rho0 if drho > 0.0 else 0.0
+
+
+def compression_i(i, rho, rho0, err):
+    """Compression error e_i = max(rho_i - rho0, 0) / rho0 [-] (signed averages hide it)."""
+    drho = rho[i] - rho0
+    err[i] = drho / rho0 if drho > 0.0 else 0.0
+
+
+def pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, a_p):
+    """Pressure acceleration [m/s^2] at positions ``x``.
+
+    Fluid pairs: -sum_j m_j (p_i + p_j) / rho0^2 grad W_ij (symmetric, momentum conserving; rho0 in
+    the denominator is the linearisation PCISPH's delta is derived with). Boundary: Akinci 2012
+    eq 10, -sum_b psi_b p_i / rho0^2 grad W_ib.
+    """
+    xi0 = x[i, 0]
+    xi1 = x[i, 1]
+    xi2 = x[i, 2]
+    inv_r02 = 1.0 / (rho0 * rho0)
+    pi = p[i]
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for k in range(nb_start[i], nb_start[i + 1]):
+        j = nb_idx[k]
+        d0 = xi0 - x[j, 0]
+        d1 = xi1 - x[j, 1]
+        d2 = xi2 - x[j, 2]
+        f = -m[j] * (pi + p[j]) * inv_r02 * F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
+        a0 += f * d0
+        a1 += f * d1
+        a2 += f * d2
+    if pi > 0.0:
+        for k in range(bnb_start[i], bnb_start[i + 1]):
+            b = bnb_idx[k]
+            d0 = xi0 - xb[b, 0]
+            d1 = xi1 - xb[b, 1]
+            d2 = xi2 - xb[b, 2]
+            f = -psi_b[b] * pi * inv_r02 * F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
+            a0 += f * d0
+            a1 += f * d1
+            a2 += f * d2
+    a_p[i, 0] = a0
+    a_p[i, 1] = a1
+    a_p[i, 2] = a2
+
+
+def integrate_i(i, x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, clamped):
+    """Commit the accepted prediction; clamp into the domain box [m], zeroing the outward velocity.
+
+    ``clamped[i]`` is set to 1 when particle i had to be clamped (reported, never silent).
+    """
+    c = 0
+    for d in range(3):
+        xd = x_pred[i, d]
+        vd = v_pred[i, d]
+        lo = lo0 if d == 0 else (lo1 if d == 1 else lo2)
+        hi = hi0 if d == 0 else (hi1 if d == 1 else hi2)
+        if xd < lo:
+            xd = lo
+            if vd < 0.0:
+                vd = 0.0
+            c = 1
+        elif xd > hi:
+            xd = hi
+            if vd > 0.0:
+                vd = 0.0
+            c = 1
+        x[i, d] = xd
+        v[i, d] = vd
+    clamped[i] = c

@@ -1,0 +1,302 @@
+"""Scene files: TOML loaded into typed dataclasses with one clear error per bad value.
+
+Every field carries its unit, meaning and allowed range in ``metadata``; the loader checks type,
+finiteness and range, rejects unknown keys (listing the valid ones) and cross-checks the geometry.
+Errors are raised as :class:`SceneError` whose message names the key path, e.g.
+``solver.max_density_error: must be > 0 (got -0.01)``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+class SceneError(ValueError):
+    """A scene value is wrong; the message names the key path and the allowed values."""
+
+
+def _f(default, unit, doc, lo=None, hi=None, lo_open=False, hi_open=False, choices=None):
+    return field(default=default, metadata=dict(unit=unit, doc=doc, lo=lo, hi=hi, lo_open=lo_open,
+                                                hi_open=hi_open, choices=choices))
+
+
+def _vec(default, unit, doc):
+    return field(default_factory=lambda: list(default), metadata=dict(unit=unit, doc=doc, vec=3))
+
+
+@dataclass
+class Domain:
+    lower: list = _vec([0.0, 0.0, 0.0], "m", "lower corner of the simulation domain")
+    upper: list = _vec([1.0, 1.0, 1.0], "m", "upper corner of the simulation domain")
+    gravity: list = _vec([0.0, 0.0, -9.81], "m/s^2", "gravitational acceleration")
+
+
+@dataclass
+class Solver:
+    pressure: str = _f("pcisph", "-", "pressure solver", choices=("pcisph",))
+    kernel: str = _f("cubic_spline", "-", "smoothing kernel", choices=("cubic_spline", "wendland_c2"))
+    particle_spacing: float = _f(0.02, "m", "initial particle spacing r0", lo=0.0, lo_open=True)
+    support_factor: float = _f(2.0, "-", "support radius h = support_factor * r0", lo=1.5, hi=4.0)
+    max_density_error: float = _f(0.01, "-", "eta: allowed compression error, fraction of rest density",
+                                  lo=0.0, hi=0.5, lo_open=True)
+    error_norm: str = _f("mean", "-", "which compression error must fall below eta",
+                         choices=("mean", "max"))
+    min_iterations: int = _f(3, "-", "minimum pressure corrections per step", lo=1, hi=1000)
+    max_iterations: int = _f(100, "-", "maximum pressure corrections per step", lo=1, hi=10000)
+    warm_start: bool = _f(True, "-", "start each step from the previous step's pressure")
+    cfl: float = _f(0.4, "-", "CFL factor: dt <= cfl * r0 / v_max", lo=0.0, hi=1.0, lo_open=True)
+    dt_max: float = _f(2e-3, "s", "largest time step", lo=0.0, lo_open=True)
+    dt_min: float = _f(1e-7, "s", "smallest time step; the run stops with an error below it",
+                       lo=0.0, lo_open=True)
+    dt_fixed: float = _f(0.0, "s", "if > 0: force this time step (stress tests), ignoring the CFL rule",
+                         lo=0.0)
+    end_time: float = _f(1.0, "s", "simulated end time", lo=0.0, lo_open=True)
+    output_interval: float = _f(0.02, "s", "simulated time between output frames", lo=0.0, lo_open=True)
+    seed: int = _f(0, "-", "random seed (jitter, emitters)", lo=0)
+    jitter: float = _f(0.0, "-", "random initial displacement, fraction of r0", lo=0.0, hi=0.4)
+    backend: str = _f("cpu", "-", "compute backend", choices=("cpu", "cuda", "auto"))
+
+
+@dataclass
+class Material:
+    rest_density: float = _f(1000.0, "kg/m^3", "rest density rho0", lo=0.0, lo_open=True, hi=1e5)
+    viscosity: float = _f(1e-3, "Pa s", "dynamic viscosity mu (constant model)", lo=0.0, hi=1e9)
+    boundary_viscosity: float = _f(0.0, "Pa s", "dynamic viscosity of the fluid-wall friction (0: free slip)",
+                                   lo=0.0, hi=1e9)
+
+
+@dataclass
+class FluidBlock:
+    lower: list = _vec([0.0, 0.0, 0.0], "m", "lower corner of the block")
+    upper: list = _vec([0.1, 0.1, 0.1], "m", "upper corner of the block")
+    velocity: list = _vec([0.0, 0.0, 0.0], "m/s", "initial velocity")
+
+
+@dataclass
+class Boundary:
+    type: str = _f("box", "-", "geometry", choices=("box", "plane"))
+    lower: list = _vec([0.0, 0.0, 0.0], "m", "box: inner lower corner")
+    upper: list = _vec([1.0, 1.0, 1.0], "m", "box: inner upper corner")
+    open_top: bool = _f(True, "-", "box: no lid")
+    point: list = _vec([0.0, 0.0, 0.0], "m", "plane: a point on the surface")
+    normal: list = _vec([0.0, 0.0, 1.0], "-", "plane: outward normal (towards the fluid)")
+    size: list = field(default_factory=lambda: [1.0, 1.0],
+                       metadata=dict(unit="m", doc="plane: extent along its two tangents", vec=2))
+    layers: int = _f(2, "-", "number of particle layers", lo=2, hi=8)
+
+
+@dataclass
+class ViscosityEffect:
+    model: str = _f("morris1997", "-", "viscosity model", choices=("morris1997",))
+
+
+@dataclass
+class Effects:
+    viscosity: typing.Optional[ViscosityEffect] = None
+
+
+@dataclass
+class Output:
+    fields: list = field(default_factory=lambda: ["x", "v", "rho", "p"],
+                         metadata=dict(unit="-", doc="particle fields written per frame",
+                                       items=("x", "v", "rho", "p")))
+
+
+@dataclass
+class Scene:
+    name: str = _f("scene", "-", "scene name")
+    domain: Domain = field(default_factory=Domain)
+    solver: Solver = field(default_factory=Solver)
+    material: Material = field(default_factory=Material)
+    fluid: list = field(default_factory=list, metadata=dict(item=FluidBlock))
+    boundary: list = field(default_factory=list, metadata=dict(item=Boundary))
+    effects: Effects = field(default_factory=Effects)
+    output: Output = field(default_factory=Output)
+    source_text: str = field(default="", metadata=dict(internal=True))
+
+    @property
+    def h(self) -> float:
+        """Support radius [m]."""
+        return self.solver.support_factor * self.solver.particle_spacing
+
+
+# --------------------------------------------------------------------------------------- loading
+def _is_dc(tp) -> bool:
+    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
+
+
+def _check_number(path, value, want, meta):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SceneError(f"{path}: must be a {want.__name__} (got {type(value).__name__} {value!r})")
+    if want is int and not isinstance(value, int):
+        raise SceneError(f"{path}: must be an integer (got {value!r})")
+    if not math.isfinite(value):
+        raise SceneError(f"{path}: must be finite (got {value!r})")
+    lo, hi = meta.get("lo"), meta.get("hi")
+    rng = f"[{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
+    if lo is not None and (value < lo or (meta.get("lo_open") and value == lo)):
+        op = ">" if meta.get("lo_open") else ">="
+        raise SceneError(f"{path}: must be {op} {lo} (allowed {rng}, got {value!r})")
+    if hi is not None and (value > hi or (meta.get("hi_open") and value == hi)):
+        raise SceneError(f"{path}: must be <= {hi} (allowed {rng}, got {value!r})")
+    return float(value) if want is float else int(value)
+
+
+def _build(cls, data, path):
+    if not isinstance(data, dict):
+        raise SceneError(f"{path or 'scene'}: must be a table (got {type(data).__name__})")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("internal")}
+    kwargs = {}
+    for key, value in data.items():
+        p = f"{path}.{key}" if path else key
+        if key not in fields:
+            raise SceneError(f"{p}: unknown key; valid keys here: {', '.join(sorted(fields))}")
+        f = fields[key]
+        tp = hints[key]
+        if typing.get_origin(tp) is typing.Union:  # Optional[X]
+            tp = [a for a in typing.get_args(tp) if a is not type(None)][0]
+        meta = f.metadata
+        if _is_dc(tp):
+            kwargs[key] = _build(tp, value, p)
+        elif "item" in meta:
+            if isinstance(value, dict):
+                value = [value]
+            if not isinstance(value, list):
+                raise SceneError(f"{p}: must be an array of tables")
+            kwargs[key] = [_build(meta["item"], v, f"{p}[{k}]") for k, v in enumerate(value)]
+        elif "vec" in meta:
+            n = meta["vec"]
+            if not isinstance(value, list) or len(value) != n:
+                raise SceneError(f"{p}: must be a list of {n} numbers in {meta['unit']} (got {value!r})")
+            kwargs[key] = [_check_number(f"{p}[{k}]", v, float, {}) for k, v in enumerate(value)]
+        elif "items" in meta:
+            if not isinstance(value, list) or any(v not in meta["items"] for v in value):
+                raise SceneError(f"{p}: must be a list drawn from {list(meta['items'])} (got {value!r})")
+            kwargs[key] = list(value)
+        elif tp is bool:
+            if not isinstance(value, bool):
+                raise SceneError(f"{p}: must be true or false (got {value!r})")
+            kwargs[key] = value
+        elif tp is str:
+            if not isinstance(value, str):
+                raise SceneError(f"{p}: must be a string (got {value!r})")
+            if meta.get("choices") and value not in meta["choices"]:
+                raise SceneError(f"{p}: unknown value {value!r}; allowed: {', '.join(meta['choices'])}")
+            kwargs[key] = value
+        elif tp in (int, float):
+            kwargs[key] = _check_number(p, value, tp, meta)
+        else:  # pragma: no cover - a field type the loader does not know
+            raise SceneError(f"{p}: unsupported field type {tp}")
+    return cls(**kwargs)
+
+
+def _inside(lo, hi, dlo, dhi):
+    return all(dlo[k] - 1e-12 <= lo[k] and hi[k] <= dhi[k] + 1e-12 for k in range(3))
+
+
+def validate(scene: Scene) -> Scene:
+    """Cross-field checks; raises SceneError naming the key path."""
+    d, s = scene.domain, scene.solver
+    for k in range(3):
+        if not d.upper[k] > d.lower[k]:
+            raise SceneError(f"domain.upper[{k}]: must be > domain.lower[{k}] ({d.lower[k]}) (got {d.upper[k]})")
+    if s.min_iterations > s.max_iterations:
+        raise SceneError(f"solver.min_iterations: must be <= solver.max_iterations ({s.max_iterations})"
+                         f" (got {s.min_iterations})")
+    if s.dt_min > s.dt_max:
+        raise SceneError(f"solver.dt_min: must be <= solver.dt_max ({s.dt_max}) (got {s.dt_min})")
+    if s.particle_spacing * 4 > min(d.upper[k] - d.lower[k] for k in range(3)):
+        raise SceneError("solver.particle_spacing: must be <= a quarter of the smallest domain extent"
+                         f" (got {s.particle_spacing})")
+    if not scene.fluid:
+        raise SceneError("fluid: at least one [[fluid]] block is required")
+    for i, b in enumerate(scene.fluid):
+        for k in range(3):
+            if not b.upper[k] > b.lower[k]:
+                raise SceneError(f"fluid[{i}].upper[{k}]: must be > fluid[{i}].lower[{k}] (got {b.upper[k]})")
+        if not _inside(b.lower, b.upper, d.lower, d.upper):
+            raise SceneError(f"fluid[{i}]: block {b.lower}..{b.upper} m lies outside the domain "
+                             f"{d.lower}..{d.upper} m")
+    for i, b in enumerate(scene.boundary):
+        if b.type == "box":
+            for k in range(3):
+                if not b.upper[k] > b.lower[k]:
+                    raise SceneError(f"boundary[{i}].upper[{k}]: must be > boundary[{i}].lower[{k}]")
+            pad = b.layers * s.particle_spacing
+            lo = [b.lower[k] - pad for k in range(3)]
+            hi = [b.upper[k] + pad for k in range(3)]
+            if b.open_top:
+                hi[2] = b.upper[2]
+            if not _inside(lo, hi, d.lower, d.upper):
+                raise SceneError(f"boundary[{i}]: the box walls ({b.layers} layers of {s.particle_spacing} m)"
+                                 f" reach outside the domain {d.lower}..{d.upper} m")
+        else:
+            n = math.sqrt(sum(c * c for c in b.normal))
+            if n < 1e-12:
+                raise SceneError(f"boundary[{i}].normal: must be a non-zero vector (got {b.normal})")
+            if any(c <= 0 for c in b.size):
+                raise SceneError(f"boundary[{i}].size: must be > 0 (got {b.size})")
+    return scene
+
+
+def loads(text: str, overrides: dict | None = None) -> Scene:
+    """Parse scene TOML text (optionally with dotted-key overrides) into a validated Scene."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"scene: not valid TOML ({e})") from None
+    for key, value in (overrides or {}).items():
+        node = data
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    scene = _build(Scene, data, "")
+    scene.source_text = text
+    return validate(scene)
+
+
+def load(path, overrides: dict | None = None) -> Scene:
+    """Load a scene file (TOML)."""
+    p = Path(path)
+    if not p.is_file():
+        raise SceneError(f"scene: file not found: {p}")
+    scene = loads(p.read_text(), overrides)
+    if scene.name == "scene":
+        scene.name = p.stem
+    return scene
+
+
+def describe(cls=Scene, prefix="") -> list[str]:
+    """Rows 'key | unit | default | allowed | meaning' for the scene documentation."""
+    rows = []
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if f.metadata.get("internal"):
+            continue
+        tp = hints[f.name]
+        if typing.get_origin(tp) is typing.Union:
+            tp = [a for a in typing.get_args(tp) if a is not type(None)][0]
+        key = f"{prefix}{f.name}"
+        if _is_dc(tp):
+            rows += describe(tp, key + ".")
+        elif "item" in f.metadata:
+            rows += describe(f.metadata["item"], f"[[{key}]].")
+        else:
+            m = f.metadata
+            if m.get("choices"):
+                allowed = " / ".join(m["choices"])
+            elif m.get("lo") is not None or m.get("hi") is not None:
+                lo = m.get("lo"); hi = m.get("hi")
+                allowed = f"{'(' if m.get('lo_open') else '['}{lo if lo is not None else '-inf'}, " \
+                          f"{hi if hi is not None else 'inf'}]"
+            else:
+                allowed = ""
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            rows.append(f"| `{key}` | {m.get('unit', '')} | `{default}` | {allowed} | {m.get('doc', '')} |")
+    return rows

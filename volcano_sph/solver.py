@@ -1,0 +1,289 @@
+"""The solver: built from the scene, one ``step()`` in the order of Algorithm 2 of Zhang et al. 2017.
+
+Stages (each under a named timer whose totals land in the diagnostics):
+  neighbour_search -> density -> [effects: heat, state transition, viscosity, smoke] ->
+  pressure (PCISPH loop) -> integrate.
+Only stages of effects the scene names are built and timed.
+"""
+from __future__ import annotations
+
+import math
+import time
+from contextlib import contextmanager
+
+import numpy as np
+
+from . import kernels as _kernels
+from . import sampling
+from .backends import get_backend
+from .effects import build_effects
+from .neighbors import Grid
+from .physics.pressure_pcisph2009 import pcisph_delta
+from .state import FLUID_CORE, FLUID_SCRATCH, ParticleState
+
+MAX_GRID_CELLS = 200_000_000
+
+
+class SimulationError(RuntimeError):
+    """The run cannot continue (NaN, time step collapse); the message says where and why."""
+
+
+def lattice_mass(rho0, r0, h, W):
+    """Particle mass [kg] that makes the full-lattice SPH density equal rho0 exactly."""
+    n = int(math.ceil(h / r0)) + 1
+    g = np.arange(-n, n + 1) * r0
+    X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
+    r = np.sqrt(X ** 2 + Y ** 2 + Z ** 2).ravel()
+    return rho0 / sum(W(rr, h) for rr in r if rr < h)
+
+
+def initial_state(scene) -> ParticleState:
+    """Sample fluid blocks and boundary geometry of a scene into a fresh ParticleState."""
+    s = scene.solver
+    r0, h = s.particle_spacing, scene.h
+    rho0 = scene.material.rest_density
+    W_py = _kernels.KERNELS[s.kernel][0]
+    xs, vs = [], []
+    for b in scene.fluid:
+        pts = sampling.lattice_block(b.lower, b.upper, r0)
+        xs.append(pts)
+        vs.append(np.repeat(np.asarray(b.velocity, float)[None, :], len(pts), axis=0))
+    x = np.concatenate(xs)
+    v = np.concatenate(vs)
+    rng = np.random.default_rng(s.seed)
+    if s.jitter > 0:
+        x = x + rng.uniform(-s.jitter * r0, s.jitter * r0, size=x.shape)
+    xb, nb = [np.zeros((0, 3))], [np.zeros((0, 3))]
+    for b in scene.boundary:
+        if b.type == "box":
+            p, n = sampling.box_walls(b.lower, b.upper, r0, b.layers, b.open_top)
+        else:
+            p, n = sampling.plane(b.point, b.normal, b.size, r0, b.layers)
+        xb.append(p)
+        nb.append(n)
+    xb = np.concatenate(xb)
+    lo, hi = np.asarray(scene.domain.lower), np.asarray(scene.domain.upper)
+    keep = np.all((xb >= lo) & (xb <= hi), axis=1)
+    m = lattice_mass(rho0, r0, h, W_py)
+    fluid = {
+        "x": np.ascontiguousarray(x),
+        "v": np.ascontiguousarray(v),
+        "p": np.zeros(len(x)),
+        "m": np.full(len(x), m),
+        "pid": np.arange(len(x), dtype=np.int64),
+    }
+    boundary = {"x": np.ascontiguousarray(xb[keep]), "n": np.ascontiguousarray(np.concatenate(nb)[keep])}
+    st = ParticleState(fluid, boundary, seed=s.seed)
+    st.rng = rng
+    return st
+
+
+class Solver:
+    """PCISPH solver assembled from a scene.
+
+    Parameters: ``scene`` (volcano_sph.scene.Scene), ``backend`` ("cpu" | "cuda" | "auto" or a
+    backend object; default: the scene's), ``state`` (a ParticleState to resume from).
+    """
+
+    def __init__(self, scene, backend=None, state: ParticleState | None = None):
+        self.scene = scene
+        s = scene.solver
+        if backend is None or isinstance(backend, str):
+            backend = get_backend(backend or s.backend, s.kernel)
+        self.backend = b = backend
+        self.r0 = s.particle_spacing
+        self.h = scene.h
+        self.rho0 = scene.material.rest_density
+        self.g = np.asarray(scene.domain.gravity, float)
+        self.lo = [float(c) for c in scene.domain.lower]
+        self.hi = [float(c) for c in scene.domain.upper]
+        self.grid = Grid(scene.domain.lower, scene.domain.upper, self.h)
+        if self.grid.n_cells > MAX_GRID_CELLS:
+            from .scene import SceneError
+            raise SceneError(f"domain: {self.grid.n_cells} grid cells of {self.h} m exceed {MAX_GRID_CELLS};"
+                             " shrink the domain or enlarge solver.particle_spacing")
+        self.effects = build_effects(scene)
+        self.stage_names = ["neighbour_search", "density"] + [e.stage for e in self.effects] + \
+            ["pressure", "integrate"]
+        self.timers = {k: 0.0 for k in self.stage_names}
+        self.state0 = state if state is not None else initial_state(scene)
+        st = self.state0
+        self.t, self.step_count, self.dt = st.t, st.step, st.dt
+        self.rng = st.rng
+        self.mass = float(st.fluid["m"][0])
+        self.delta_unit = pcisph_delta(self.r0, self.h, self.mass, self.rho0, 1.0,
+                                       _kernels.KERNELS[s.kernel][1])  # delta * dt^2 [Pa m^3 s^2/kg]
+        # -- fields: core + effect fields, persistent (reordered) and scratch
+        self.field_spec = dict(FLUID_CORE)
+        for e in self.effects:
+            self.field_spec.update(e.fields)
+        n = st.n_fluid
+        self.f = {k: b.asarray(st.fluid[k]) for k in self.field_spec}
+        self.buf = {k: b.empty(st.fluid[k].shape, st.fluid[k].dtype) for k in self.field_spec}
+        self.s = {k: b.zeros((n, c) if c > 1 else (n,), dt) for k, (c, dt, _, _) in FLUID_SCRATCH.items()}
+        self.cell_start = b.zeros(self.grid.n_cells + 1, np.int64)
+        self.nb_start = b.zeros(n + 1, np.int64)
+        self.bnb_start = b.zeros(n + 1, np.int64)
+        self.nb_idx = b.zeros(max(1, 40 * n), np.int64)
+        self.bnb_idx = b.zeros(max(1, 10 * n), np.int64)
+        self._setup_boundary(st.boundary)
+        self.diag = {k: [] for k in self.diag_names()}
+        self.n_clamped_total = 0
+
+    # ---------------------------------------------------------------------------- boundary
+    def _setup_boundary(self, bnd):
+        """Sort boundary particles into the static grid once and compute Akinci volumes."""
+        b = self.backend
+        xb = np.ascontiguousarray(bnd["x"], dtype=np.float64)
+        nbd = len(xb)
+        cells = self.grid.cells(xb) if nbd else np.zeros(0, np.int64)
+        order = np.argsort(cells, kind="stable")
+        xb = np.ascontiguousarray(xb[order])
+        nrm = np.ascontiguousarray(np.asarray(bnd["n"], dtype=np.float64)[order])
+        self.bcell_start = b.asarray(self.grid.cell_start(cells[order]))
+        self.n_boundary = nbd
+        if nbd == 0:  # keep valid (never read) arrays so the launchers have something to bind
+            self.bnd_host = {"x": xb, "n": nrm, "V": np.zeros(0), "psi": np.zeros(0)}
+            self.bnd = {"x": b.zeros((1, 3), np.float64), "psi": b.zeros(1, np.float64)}
+            return
+        dx = b.asarray(xb)
+        start = b.zeros(nbd + 1, np.int64)
+        total = b.neighbour_counts(dx, True, dx, self.bcell_start, self.grid, self.h, start)
+        idx = b.zeros(max(total, 1), np.int64)
+        b.neighbour_fill(dx, True, dx, self.bcell_start, self.grid, self.h, start, idx)
+        ksum = b.zeros(nbd, np.float64)
+        b.kernel_sums(dx, start, idx, self.h, ksum)
+        V = 1.0 / b.to_host(ksum)  # Akinci 2012 eq 4: V_b = 1 / sum_k W_bk [m^3]
+        self.bnd_host = {"x": xb, "n": nrm, "V": V, "psi": self.rho0 * V}
+        self.bnd = {"x": dx, "psi": b.asarray(self.rho0 * V)}
+
+    # --------------------------------------------------------------------------- bookkeeping
+    def diag_names(self):
+        return (["t", "dt", "iterations", "cap_hit", "pred_err_mean", "pred_err_max", "rho_err_mean",
+                 "rho_err_max", "v_max", "n_clamped", "n_fluid"] + [f"time_{k}" for k in self.stage_names]
+                + ["time_step"])
+
+    @property
+    def n_fluid(self):
+        return self.f["x"].shape[0]
+
+    @contextmanager
+    def timer(self, name, rec):
+        self.backend.sync()
+        t0 = time.perf_counter()
+        yield
+        self.backend.sync()
+        dt = time.perf_counter() - t0
+        self.timers[name] += dt
+        rec[f"time_{name}"] = dt
+
+    def state(self) -> ParticleState:
+        """A host copy of the whole state (for output and checkpoints)."""
+        fl = {k: self.backend.to_host(v) for k, v in self.f.items()}
+        st = ParticleState(fl, dict(self.bnd_host), self.t, self.step_count, self.dt)
+        st.rng = self.rng
+        return st
+
+    def fluid_host(self, names):
+        """Host copies of fluid fields (persistent or scratch), in particle-id order."""
+        pid = self.backend.to_host(self.f["pid"])
+        order = np.argsort(pid)
+        out = {}
+        for k in names:
+            src = self.f[k] if k in self.f else self.s[k]
+            out[k] = self.backend.to_host(src)[order]
+        return out
+
+    # --------------------------------------------------------------------------------- step
+    def _neighbour_search(self):
+        b, f, s = self.backend, self.f, self.s
+        b.sort_by_cell(f["x"], self.grid, s["cell"], s["perm"], self.cell_start)
+        for k in self.field_spec:  # reorder every persistent field for locality
+            b.gather(f[k], s["perm"], self.buf[k])
+            f[k], self.buf[k] = self.buf[k], f[k]
+        x = f["x"]
+        total = b.neighbour_counts(x, True, x, self.cell_start, self.grid, self.h, self.nb_start)
+        if total > self.nb_idx.shape[0]:
+            self.nb_idx = b.zeros(int(total * 1.25) + 1, np.int64)
+        b.neighbour_fill(x, True, x, self.cell_start, self.grid, self.h, self.nb_start, self.nb_idx)
+        if self.n_boundary:
+            btotal = b.neighbour_counts(x, False, self.bnd["x"], self.bcell_start, self.grid, self.h,
+                                        self.bnb_start)
+            if btotal > self.bnb_idx.shape[0]:
+                self.bnb_idx = b.zeros(int(btotal * 1.25) + 1, np.int64)
+            b.neighbour_fill(x, False, self.bnd["x"], self.bcell_start, self.grid, self.h, self.bnb_start,
+                             self.bnb_idx)
+        self.nb = (self.nb_start, self.nb_idx, self.bnb_start, self.bnb_idx)
+
+    def _choose_dt(self, v_max, cap_hit_last):
+        s = self.scene.solver
+        if s.dt_fixed > 0:
+            return s.dt_fixed
+        dt = min(s.dt_max, s.cfl * self.r0 / max(v_max, 1e-12))
+        gmag = float(np.linalg.norm(self.g))
+        if gmag > 0:
+            dt = min(dt, 0.25 * math.sqrt(self.h / gmag))  # force criterion (Monaghan 1992)
+        for e in self.effects:
+            dt = min(dt, e.dt_limit(self))
+        if self.dt > 0:
+            dt = min(dt, 1.25 * self.dt)  # grow gently after a cut
+            if cap_hit_last:
+                dt = min(dt, 0.5 * self.dt)  # iteration cap hit: shrink (PCISPH diverges at large dt)
+        if dt < s.dt_min:
+            raise SimulationError(f"time step collapsed to {dt:.3e} s < solver.dt_min = {s.dt_min:.3e} s at "
+                                  f"t = {self.t:.6g} s (step {self.step_count})")
+        return dt
+
+    def step(self):
+        """Advance one time step; returns the diagnostics record of the step (dict)."""
+        b, f, s = self.backend, self.f, self.s
+        sv = self.scene.solver
+        rec = {}
+        t_start = time.perf_counter()
+        with self.timer("neighbour_search", rec):
+            self._neighbour_search()
+        with self.timer("density", rec):
+            b.density(f["x"], f["m"], self.nb, self.bnd, self.h, s["rho"])
+            b.compression(s["rho"], self.rho0, s["err"])
+            rec["rho_err_mean"], rec["rho_err_max"] = b.mean_max(s["err"])
+        b.fill_vec(s["a_np"], self.g)
+        for e in self.effects:
+            with self.timer(e.stage, rec):
+                e.apply(self)
+        v_max = b.max_norm(f["v"])
+        if not math.isfinite(v_max):
+            raise SimulationError(f"non-finite velocity at t = {self.t:.6g} s (step {self.step_count})")
+        cap_last = bool(self.diag["cap_hit"][-1]) if self.diag["cap_hit"] else False
+        dt = self._choose_dt(v_max, cap_last)
+        delta = self.delta_unit / (dt * dt)  # delta depends on dt: rescaled every step
+        with self.timer("pressure", rec):
+            if sv.warm_start:
+                b.pressure_accel(f["x"], f["m"], f["p"], self.rho0, self.nb, self.bnd, self.h, s["a_p"])
+            else:
+                b.fill_vec(s["a_p"], (0.0, 0.0, 0.0))
+                b.fill_scalar(f["p"], 0.0)
+            it = 0
+            while True:
+                b.predict(f["x"], f["v"], s["a_np"], s["a_p"], dt, s["x_pred"], s["v_pred"])
+                b.density(s["x_pred"], f["m"], self.nb, self.bnd, self.h, s["rho_pred"])
+                b.compression(s["rho_pred"], self.rho0, s["err"])
+                e_mean, e_max = b.mean_max(s["err"])
+                e = e_mean if sv.error_norm == "mean" else e_max
+                if (it >= sv.min_iterations and e <= sv.max_density_error) or it >= sv.max_iterations:
+                    break
+                b.pressure_update(s["rho_pred"], self.rho0, delta, f["p"], s["err"])
+                b.pressure_accel(f["x"], f["m"], f["p"], self.rho0, self.nb, self.bnd, self.h, s["a_p"])
+                it += 1
+        with self.timer("integrate", rec):
+            b.integrate(f["x"], f["v"], s["x_pred"], s["v_pred"], self.lo, self.hi, s["clamped"])
+            n_cl = b.count_nonzero(s["clamped"])
+        self.n_clamped_total += n_cl
+        self.t += dt
+        self.dt = dt
+        self.step_count += 1
+        rec.update(t=self.t, dt=dt, iterations=it, cap_hit=int(e > sv.max_density_error),
+                   pred_err_mean=e_mean, pred_err_max=e_max, v_max=v_max, n_clamped=n_cl,
+                   n_fluid=self.n_fluid, time_step=time.perf_counter() - t_start)
+        for k in self.diag:
+            self.diag[k].append(rec.get(k, 0.0))
+        return rec
