@@ -110,6 +110,7 @@ class Solver:
         st = self.state0
         self.t, self.step_count, self.dt = st.t, st.step, st.dt
         self.rng = st.rng
+        self.cap_hit_last = bool(st.meta.get("cap_hit_last", False))
         self.mass = float(st.fluid["m"][0])
         self.delta_unit = pcisph_delta(self.r0, self.h, self.mass, self.rho0, 1.0,
                                        _kernels.KERNELS[s.kernel][1])  # delta * dt^2 [Pa m^3 s^2/kg]
@@ -180,7 +181,8 @@ class Solver:
     def state(self) -> ParticleState:
         """A host copy of the whole state (for output and checkpoints)."""
         fl = {k: self.backend.to_host(v) for k, v in self.f.items()}
-        st = ParticleState(fl, dict(self.bnd_host), self.t, self.step_count, self.dt)
+        st = ParticleState(fl, dict(self.bnd_host), self.t, self.step_count, self.dt,
+                           meta={"cap_hit_last": self.cap_hit_last})
         st.rng = self.rng
         return st
 
@@ -253,8 +255,7 @@ class Solver:
         v_max = b.max_norm(f["v"])
         if not math.isfinite(v_max):
             raise SimulationError(f"non-finite velocity at t = {self.t:.6g} s (step {self.step_count})")
-        cap_last = bool(self.diag["cap_hit"][-1]) if self.diag["cap_hit"] else False
-        dt = self._choose_dt(v_max, cap_last)
+        dt = self._choose_dt(v_max, self.cap_hit_last)
         delta = self.delta_unit / (dt * dt)  # delta depends on dt: rescaled every step
         with self.timer("pressure", rec):
             if sv.warm_start:
@@ -278,6 +279,7 @@ class Solver:
             b.integrate(f["x"], f["v"], s["x_pred"], s["v_pred"], self.lo, self.hi, s["clamped"])
             n_cl = b.count_nonzero(s["clamped"])
         self.n_clamped_total += n_cl
+        self.cap_hit_last = e > sv.max_density_error
         self.t += dt
         self.dt = dt
         self.step_count += 1
@@ -287,3 +289,46 @@ class Solver:
         for k in self.diag:
             self.diag[k].append(rec.get(k, 0.0))
         return rec
+
+
+def run(scene, out_dir, backend=None, progress=True, resume=None, checkpoint=True, max_steps=None):
+    """Run a scene to its end time, writing DIR/particles.nc, DIR/diagnostics.nc and (if
+    ``checkpoint``) DIR/checkpoint.npz at every frame. ``resume``: a checkpoint .npz to continue from.
+    Returns the Solver."""
+    from pathlib import Path
+
+    from .io import RunWriter
+
+    state = ParticleState.load(resume) if resume else None
+    solver = Solver(scene, backend, state)
+    out = Path(out_dir)
+    writer = RunWriter(out, solver)
+    sv = scene.solver
+    writer.frame()
+    next_out = solver.t + sv.output_interval
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=sv.end_time, initial=solver.t, unit="sim s", dynamic_ncols=True, mininterval=1.0,
+                   bar_format="{l_bar}{bar}| {n:.4f}/{total:.3f} s [{elapsed}<{remaining}{postfix}]")
+    t_wall0 = time.perf_counter()
+    steps0 = solver.step_count
+    try:
+        while solver.t < sv.end_time - 1e-12:
+            rec = solver.step()
+            if bar is not None:
+                bar.update(min(rec["dt"], max(sv.end_time - bar.n, 0.0)))
+                rate = (solver.step_count - steps0) / max(time.perf_counter() - t_wall0, 1e-9)
+                bar.set_postfix_str(f"{rate:.1f} steps/s, dt={rec['dt']:.2e} s, it={rec['iterations']}")
+            if solver.t >= next_out - 1e-12:
+                writer.frame()
+                if checkpoint:
+                    solver.state().save(out / "checkpoint.npz")
+                next_out += sv.output_interval
+            if max_steps is not None and solver.step_count - steps0 >= max_steps:
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+        writer.close()
+    return solver

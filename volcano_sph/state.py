@@ -41,14 +41,14 @@ class ParticleState:
     ``rng`` (numpy Generator).
     """
 
-    def __init__(self, fluid: dict, boundary: dict, t=0.0, step=0, dt=0.0, seed=0, units=None):
+    def __init__(self, fluid: dict, boundary: dict, t=0.0, step=0, dt=0.0, seed=0, meta=None):
         self.fluid = fluid
         self.boundary = boundary
         self.t = float(t)
         self.step = int(step)
         self.dt = float(dt)
         self.rng = np.random.default_rng(seed)
-        self.units = dict(units or {})
+        self.meta = dict(meta or {})  # small JSON-able solver scalars (e.g. last step hit the cap)
 
     @property
     def n_fluid(self) -> int:
@@ -64,7 +64,8 @@ class ParticleState:
         arrays.update({f"boundary__{k}": v for k, v in self.boundary.items()})
         rng = self.rng.bit_generator.state
         np.savez(path, t=self.t, step=self.step, dt=self.dt,
-                 rng_state=np.array(json.dumps(rng)), **arrays)
+                 rng_state=np.array(json.dumps(rng)),
+                 meta=np.array(json.dumps(self.meta)), **arrays)
 
     @classmethod
     def load(cls, path) -> "ParticleState":
@@ -73,4 +74,5 @@ class ParticleState:
             boundary = {k[10:]: z[k].copy() for k in z.files if k.startswith("boundary__")}
             s = cls(fluid, boundary, float(z["t"]), int(z["step"]), float(z["dt"]))
             s.rng.bit_generator.state = json.loads(str(z["rng_state"]))
+            s.meta = json.loads(str(z["meta"]))
         return s

@@ -1,0 +1,97 @@
+"""Command line: ``volcano-sph run | validate | bench``.
+
+Bad scene input ends with one line ``error: <key path>: <what is allowed>`` and exit status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _overrides(pairs):
+    import tomllib
+    out = {}
+    for item in pairs or []:
+        if "=" not in item:
+            raise SystemExit(f"error: --set expects KEY=VALUE (got {item!r})")
+        k, v = item.split("=", 1)
+        try:
+            out[k] = tomllib.loads(f"v = {v}")["v"]
+        except Exception:
+            out[k] = v
+    return out
+
+
+def cmd_run(args):
+    from .scene import load
+    from .solver import run
+    overrides = _overrides(args.set)
+    if args.backend:
+        overrides["solver.backend"] = args.backend
+    if args.end_time is not None:
+        overrides["solver.end_time"] = args.end_time
+    scene = load(args.scene, overrides)
+    solver = run(scene, args.out, progress=not args.no_progress, resume=args.resume,
+                 max_steps=args.max_steps)
+    tot = sum(solver.timers.values())
+    print(f"{scene.name}: {solver.step_count} steps to t = {solver.t:.4f} s, {solver.n_fluid} fluid + "
+          f"{solver.n_boundary} boundary particles on {solver.backend.device}; "
+          f"{tot:.2f} s in stages; wrote {args.out}/particles.nc, diagnostics.nc")
+    return 0
+
+
+def cmd_validate(args):
+    from validation.runner import main as vmain
+    return vmain(args.cases, quick=args.quick, out=args.out, backend=args.backend)
+
+
+def cmd_bench(args):
+    from benchmarks.bench_step import main as bmain
+    return bmain(["--counts", *map(str, args.counts)] + (["--backend", args.backend] if args.backend else []))
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="volcano-sph", description="SPH volcano eruptions (Zhang et al. 2017)")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run a scene")
+    r.add_argument("scene")
+    r.add_argument("--out", default="runs/out")
+    r.add_argument("--backend", choices=("cpu", "cuda", "auto"))
+    r.add_argument("--end-time", type=float, help="override solver.end_time [s]")
+    r.add_argument("--max-steps", type=int)
+    r.add_argument("--resume", help="checkpoint.npz to continue from")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key")
+    r.add_argument("--no-progress", action="store_true")
+    r.set_defaults(func=cmd_run)
+    v = sub.add_parser("validate", help="run validation cases, write reports/")
+    v.add_argument("cases", nargs="*")
+    v.add_argument("--quick", action="store_true")
+    v.add_argument("--out", default="reports")
+    v.add_argument("--backend", default="cpu", choices=("cpu", "cuda", "auto"))
+    v.set_defaults(func=cmd_validate)
+    b = sub.add_parser("bench", help="time per particle per step")
+    b.add_argument("--counts", type=int, nargs="+", default=[10_000, 30_000])
+    b.add_argument("--backend", choices=("cpu", "cuda"))
+    b.set_defaults(func=cmd_bench)
+    args = p.parse_args(argv)
+    from .backends import BackendError
+    from .scene import SceneError
+    from .solver import SimulationError
+    try:
+        return args.func(args)
+    except SceneError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except BackendError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except SimulationError as e:
+        print(f"error: simulation failed: {e}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print("interrupted: completed frames are in the output files", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
