@@ -1,0 +1,31 @@
+"""Small scenes for tests (seconds on 2 cores, and small enough for the CUDA simulator)."""
+from volcano_sph import scene as sc
+
+TINY_DAM = """
+name = "tiny_dam"
+[domain]
+lower = [-0.15, -0.15, -0.15]
+upper = [0.65, 0.35, 0.6]
+[solver]
+particle_spacing = 0.05
+max_density_error = 0.01
+dt_max = 0.004
+end_time = 0.1
+output_interval = 0.02
+[material]
+viscosity = 0.001
+[effects.viscosity]
+model = "morris1997"
+[[fluid]]
+lower = [0.0, 0.0, 0.0]
+upper = [0.2, 0.2, 0.3]
+[[boundary]]
+type = "box"
+lower = [0.0, 0.0, 0.0]
+upper = [0.5, 0.2, 0.45]
+layers = 2
+"""
+
+
+def tiny_dam(**overrides):
+    return sc.loads(TINY_DAM, overrides)

@@ -1,0 +1,419 @@
+"""CUDA backend: the same per-particle physics functions compiled as CUDA device functions, one
+thread per particle. Neighbour search (cell ids, counting sort by atomics, scans, neighbour lists)
+runs on the device; inside a step only the scalars of the stopping test and the time-step rule
+(a few bytes) come back to the host.
+
+Differences from the CPU backend, by design: the order of particles inside a cell after the
+atomic counting sort is not fixed, so sums are reassociated and CPU/CUDA agree to round-off
+(tests use allclose with stated tolerances), not bit for bit.
+"""
+import math
+
+import numpy as np
+from numba import cuda, int64, float64
+
+from .. import kernels as _k
+from .. import neighbors as _nb
+from ..physics import density_akinci2012 as _dens
+from ..physics import pressure_pcisph2009 as _pc
+from ..physics import viscosity_morris1997 as _vm
+
+THREADS = 128
+SCAN_THREADS = 256
+
+
+def dev(f):
+    """Compile a plain physics function as a CUDA device function."""
+    return cuda.jit(device=True)(f)
+
+
+DEV_KERNELS = {name: (dev(w), dev(f)) for name, (w, f) in _k.KERNELS.items()}
+neighbours_of = dev(_nb.neighbours_of)
+cell_of = dev(_nb.cell_of)
+density_i = dev(_dens.density_i)
+kernel_sum_i = dev(_dens.kernel_sum_i)
+predict_i = dev(_pc.predict_i)
+pressure_update_i = dev(_pc.pressure_update_i)
+compression_i = dev(_pc.compression_i)
+pressure_accel_i = dev(_pc.pressure_accel_i)
+integrate_i = dev(_pc.integrate_i)
+viscosity_const_i = dev(_vm.viscosity_const_i)
+
+
+# ------------------------------------------------------------------ kernel-independent kernels
+@cuda.jit
+def cell_ids_k(x, ox, oy, oz, inv_cs, nx, ny, nz, cell):
+    i = cuda.grid(1)
+    if i < x.shape[0]:
+        cell[i] = cell_of(x[i, 0], x[i, 1], x[i, 2], ox, oy, oz, inv_cs, nx, ny, nz)
+
+
+@cuda.jit
+def fill_int_k(a, c):
+    i = cuda.grid(1)
+    if i < a.shape[0]:
+        a[i] = c
+
+
+@cuda.jit
+def count_cells_k(cell, counts):
+    i = cuda.grid(1)
+    if i < cell.shape[0]:
+        cuda.atomic.add(counts, cell[i] + 1, 1)
+
+
+@cuda.jit
+def scan_k(a):
+    """Inclusive prefix sum of an int64 array in one block: each thread scans a contiguous chunk,
+    then the chunk totals are scanned in shared memory (Hillis-Steele)."""
+    tid = cuda.threadIdx.x
+    nt = cuda.blockDim.x
+    n = a.shape[0]
+    chunk = (n + nt - 1) // nt
+    lo = tid * chunk
+    hi = min(lo + chunk, n)
+    s = 0
+    for k in range(lo, hi):
+        s += a[k]
+        a[k] = s
+    sh = cuda.shared.array(SCAN_THREADS, int64)
+    sh[tid] = s
+    cuda.syncthreads()
+    off = 1
+    while off < nt:
+        v = sh[tid - off] if tid >= off else 0
+        cuda.syncthreads()
+        sh[tid] += v
+        cuda.syncthreads()
+        off *= 2
+    base = sh[tid - 1] if tid > 0 else 0
+    for k in range(lo, hi):
+        a[k] += base
+
+
+@cuda.jit
+def copy_int_k(src, dst):
+    i = cuda.grid(1)
+    if i < dst.shape[0]:
+        dst[i] = src[i]
+
+
+@cuda.jit
+def scatter_k(cell, fill, perm):
+    i = cuda.grid(1)
+    if i < cell.shape[0]:
+        pos = cuda.atomic.add(fill, cell[i], 1)
+        perm[pos] = i
+
+
+@cuda.jit
+def gather2_k(src, perm, dst):
+    i = cuda.grid(1)
+    if i < perm.shape[0]:
+        for d in range(src.shape[1]):
+            dst[i, d] = src[perm[i], d]
+
+
+@cuda.jit
+def gather1f_k(src, perm, dst):
+    i = cuda.grid(1)
+    if i < perm.shape[0]:
+        dst[i] = src[perm[i]]
+
+
+@cuda.jit
+def gather1i_k(src, perm, dst):
+    i = cuda.grid(1)
+    if i < perm.shape[0]:
+        dst[i] = src[perm[i]]
+
+
+@cuda.jit
+def count_neighbours_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, counts):
+    i = cuda.grid(1)
+    if i < xq.shape[0]:
+        skip = i if same else -1
+        counts[i + 1] = neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
+                                      ox, oy, oz, inv_cs, nx, ny, nz, h2, counts, -1)
+    if i == 0:
+        counts[0] = 0
+
+
+@cuda.jit
+def fill_neighbours_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, start, idx):
+    i = cuda.grid(1)
+    if i < xq.shape[0]:
+        skip = i if same else -1
+        neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
+                      ox, oy, oz, inv_cs, nx, ny, nz, h2, idx, start[i])
+
+
+@cuda.jit
+def fill_vec_k(a, g0, g1, g2):
+    i = cuda.grid(1)
+    if i < a.shape[0]:
+        a[i, 0] = g0
+        a[i, 1] = g1
+        a[i, 2] = g2
+
+
+@cuda.jit
+def fill_scalar_k(a, c):
+    i = cuda.grid(1)
+    if i < a.shape[0]:
+        a[i] = c
+
+
+@cuda.jit
+def predict_k(x, v, a_np, a_p, dt, x_pred, v_pred):
+    i = cuda.grid(1)
+    if i < x.shape[0]:
+        predict_i(i, x, v, a_np, a_p, dt, x_pred, v_pred)
+
+
+@cuda.jit
+def pressure_update_k(rho_pred, rho0, delta, p, err):
+    i = cuda.grid(1)
+    if i < p.shape[0]:
+        pressure_update_i(i, rho_pred, rho0, delta, p, err)
+
+
+@cuda.jit
+def compression_k(rho, rho0, err):
+    i = cuda.grid(1)
+    if i < rho.shape[0]:
+        compression_i(i, rho, rho0, err)
+
+
+@cuda.jit
+def integrate_k(x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, clamped):
+    i = cuda.grid(1)
+    if i < x.shape[0]:
+        integrate_i(i, x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, clamped)
+
+
+@cuda.jit
+def sum_max_k(a, out):
+    """out[0] += sum(a), out[1] = max(out[1], max(a)): block tree reduction, one atomic per block."""
+    ssum = cuda.shared.array(THREADS, float64)
+    smax = cuda.shared.array(THREADS, float64)
+    tid = cuda.threadIdx.x
+    i = cuda.grid(1)
+    val = a[i] if i < a.shape[0] else 0.0
+    ssum[tid] = val
+    smax[tid] = val
+    cuda.syncthreads()
+    step = cuda.blockDim.x // 2
+    while step > 0:
+        if tid < step:
+            ssum[tid] += ssum[tid + step]
+            if smax[tid + step] > smax[tid]:
+                smax[tid] = smax[tid + step]
+        cuda.syncthreads()
+        step //= 2
+    if tid == 0:
+        cuda.atomic.add(out, 0, ssum[0])
+        cuda.atomic.max(out, 1, smax[0])
+
+
+@cuda.jit
+def max_norm2_k(a, out):
+    """out[0] = max |a_i|^2 (NaN counted in out[1])."""
+    smax = cuda.shared.array(THREADS, float64)
+    tid = cuda.threadIdx.x
+    i = cuda.grid(1)
+    val = 0.0
+    if i < a.shape[0]:
+        val = a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2]
+        if not (val == val) or math.isinf(val):
+            cuda.atomic.add(out, 1, 1.0)
+            val = 0.0
+    smax[tid] = val
+    cuda.syncthreads()
+    step = cuda.blockDim.x // 2
+    while step > 0:
+        if tid < step and smax[tid + step] > smax[tid]:
+            smax[tid] = smax[tid + step]
+        cuda.syncthreads()
+        step //= 2
+    if tid == 0:
+        cuda.atomic.max(out, 0, smax[0])
+
+
+@cuda.jit
+def count_nonzero_k(a, out):
+    i = cuda.grid(1)
+    if i < a.shape[0] and a[i] != 0:
+        cuda.atomic.add(out, 0, 1)
+
+
+# ---------------------------------------------------------------- kernels that take W or F
+def make_kernel_launchers(W, F):
+    """CUDA kernels specialised for one smoothing kernel (W, F device functions)."""
+
+    @cuda.jit
+    def density_k(x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, rho):
+        i = cuda.grid(1)
+        if i < x.shape[0]:
+            rho[i] = density_i(i, x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, W)
+
+    @cuda.jit
+    def kernel_sums_k(xb, nb_start, nb_idx, h, out):
+        i = cuda.grid(1)
+        if i < xb.shape[0]:
+            out[i] = kernel_sum_i(i, xb, nb_start, nb_idx, h, W)
+
+    @cuda.jit
+    def pressure_accel_k(x, m, p, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, a_p):
+        i = cuda.grid(1)
+        if i < x.shape[0]:
+            pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, a_p)
+
+    @cuda.jit
+    def viscosity_const_k(x, v, m, rho, mu, mu_b, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx,
+                          h, a_np):
+        i = cuda.grid(1)
+        if i < x.shape[0]:
+            viscosity_const_i(i, x, v, m, rho, mu, mu_b, rho0, nb_start, nb_idx, xb, psi_b, bnb_start,
+                              bnb_idx, h, F, a_np)
+
+    return dict(density_k=density_k, kernel_sums_k=kernel_sums_k, pressure_accel_k=pressure_accel_k,
+                viscosity_const_k=viscosity_const_k)
+
+
+_LAUNCHERS = {}
+
+
+def launchers(kernel):
+    if kernel not in _LAUNCHERS:
+        _LAUNCHERS[kernel] = make_kernel_launchers(*DEV_KERNELS[kernel])
+    return _LAUNCHERS[kernel]
+
+
+class CUDABackend:
+    """Array management and launches on a CUDA device (or the Numba CUDA simulator)."""
+
+    name = "cuda"
+
+    def __init__(self, kernel="cubic_spline"):
+        self.kernel = kernel
+        self.k = launchers(kernel)
+        self.device = self._device_name()
+        self._red = self.zeros(2, np.float64)
+        self._cnt = self.zeros(1, np.int64)
+
+    def _device_name(self):
+        try:
+            d = cuda.get_current_device()
+            name = d.name.decode() if isinstance(d.name, bytes) else str(d.name)
+            return f"CUDA {name}" + (" (simulator)" if cuda.simulator_enabled() else "")
+        except Exception:  # the simulator or a dry (PTX-only) backend
+            return "CUDA (simulator)"
+
+    # -- launches: one place, so that a dry backend can record every kernel and its argument types
+    def _launch(self, kern, n, *args, threads=THREADS):
+        if n <= 0:
+            return
+        kern[(n + threads - 1) // threads, threads](*args)
+
+    # -- arrays
+    def empty(self, shape, dtype):
+        return cuda.device_array(shape, dtype)
+
+    def zeros(self, shape, dtype):
+        return cuda.to_device(np.zeros(shape, dtype))
+
+    def asarray(self, a):
+        return cuda.to_device(np.ascontiguousarray(a))
+
+    def to_host(self, a):
+        return a.copy_to_host()
+
+    def sync(self):
+        cuda.synchronize()
+
+    def _scan(self, a):
+        self._launch(scan_k, SCAN_THREADS, a, threads=SCAN_THREADS)
+
+    # -- neighbour search
+    def sort_by_cell(self, x, grid, cell, perm, cell_start):
+        n = x.shape[0]
+        self._launch(cell_ids_k, n, x, *grid.args(), cell)
+        self._launch(fill_int_k, cell_start.shape[0], cell_start, 0)
+        self._launch(count_cells_k, n, cell, cell_start)
+        self._scan(cell_start)
+        if not hasattr(self, "_fill") or self._fill.shape[0] != cell_start.shape[0]:
+            self._fill = self.empty(cell_start.shape[0], np.int64)
+        self._launch(copy_int_k, cell_start.shape[0], cell_start, self._fill)
+        self._launch(scatter_k, n, cell, self._fill, perm)
+
+    def gather(self, src, perm, dst):
+        if src.ndim == 2:
+            k = gather2_k
+        else:
+            k = gather1f_k if src.dtype == np.float64 else gather1i_k
+        self._launch(k, perm.shape[0], src, perm, dst)
+
+    def neighbour_counts(self, xq, same, xs, cell_start, grid, h, counts):
+        self._launch(count_neighbours_k, xq.shape[0], xq, same, xs, cell_start, *grid.args(), h * h, counts)
+        self._scan(counts)
+        return int(counts[counts.shape[0] - 1])
+
+    def neighbour_fill(self, xq, same, xs, cell_start, grid, h, start, idx):
+        self._launch(fill_neighbours_k, xq.shape[0], xq, same, xs, cell_start, *grid.args(), h * h, start, idx)
+
+    # -- physics
+    def density(self, x, m, nb, bnd, h, rho):
+        self._launch(self.k["density_k"], x.shape[0], x, m, nb[0], nb[1], bnd["x"], bnd["psi"], nb[2], nb[3],
+                     h, rho)
+
+    def kernel_sums(self, xb, nb_start, nb_idx, h, out):
+        self._launch(self.k["kernel_sums_k"], xb.shape[0], xb, nb_start, nb_idx, h, out)
+
+    def fill_vec(self, a, g):
+        self._launch(fill_vec_k, a.shape[0], a, float(g[0]), float(g[1]), float(g[2]))
+
+    def fill_scalar(self, a, c):
+        self._launch(fill_scalar_k, a.shape[0], a, float(c))
+
+    def viscosity_const(self, x, v, m, rho, mu, mu_b, rho0, nb, bnd, h, a_np):
+        self._launch(self.k["viscosity_const_k"], x.shape[0], x, v, m, rho, mu, mu_b, rho0, nb[0], nb[1],
+                     bnd["x"], bnd["psi"], nb[2], nb[3], h, a_np)
+
+    def predict(self, x, v, a_np, a_p, dt, x_pred, v_pred):
+        self._launch(predict_k, x.shape[0], x, v, a_np, a_p, dt, x_pred, v_pred)
+
+    def pressure_update(self, rho_pred, rho0, delta, p, err):
+        self._launch(pressure_update_k, p.shape[0], rho_pred, rho0, delta, p, err)
+
+    def compression(self, rho, rho0, err):
+        self._launch(compression_k, rho.shape[0], rho, rho0, err)
+
+    def pressure_accel(self, x, m, p, rho0, nb, bnd, h, a_p):
+        self._launch(self.k["pressure_accel_k"], x.shape[0], x, m, p, rho0, nb[0], nb[1], bnd["x"], bnd["psi"],
+                     nb[2], nb[3], h, a_p)
+
+    def integrate(self, x, v, x_pred, v_pred, lo, hi, clamped):
+        self._launch(integrate_k, x.shape[0], x, v, x_pred, v_pred, lo[0], lo[1], lo[2], hi[0], hi[1], hi[2],
+                     clamped)
+
+    def _readback(self, a):
+        return a.copy_to_host()
+
+    def mean_max(self, a):
+        n = a.shape[0]
+        self._launch(fill_scalar_k, 2, self._red, 0.0)
+        self._launch(sum_max_k, n, a, self._red)
+        s, mx = self._readback(self._red)
+        return (float(s) / n if n else 0.0), float(mx)
+
+    def max_norm(self, a):
+        self._launch(fill_scalar_k, 2, self._red, 0.0)
+        self._launch(max_norm2_k, a.shape[0], a, self._red)
+        m2, bad = self._readback(self._red)
+        return float("nan") if bad > 0 else math.sqrt(float(m2))
+
+    def count_nonzero(self, a):
+        self._launch(fill_int_k, 1, self._cnt, 0)
+        self._launch(count_nonzero_k, a.shape[0], a, self._cnt)
+        return int(self._readback(self._cnt)[0])

@@ -1,0 +1,94 @@
+"""Compile every CUDA kernel of the solver to PTX without a GPU (``numba.cuda.compile_ptx``).
+
+A *dry* CUDA backend runs the solver's steps with host arrays and records each kernel launch with
+its argument types instead of launching; each recorded (kernel, signature) is then compiled to PTX
+for the requested compute capability (sm_90 = H100 by default). Kernels that no launch reached are
+reported, so a kernel the solver never uses on this scene cannot silently escape the check.
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba import cuda
+
+
+class _FakeDevice:
+    def __init__(self, cc):
+        self.compute_capability = cc
+
+
+def _all_kernels(mod):
+    out = {}
+    for name, obj in vars(mod).items():
+        if hasattr(obj, "py_func") and hasattr(obj, "configure") and name.endswith("_k"):
+            out[name] = obj
+    return out
+
+
+def dry_backend(kernel="cubic_spline"):
+    from . import cuda as cb
+
+    class DryCUDABackend(cb.CUDABackend):
+        def __init__(self, kernel):
+            self.kernel = kernel
+            self.k = cb.launchers(kernel)
+            self.device = "dry CUDA (PTX only)"
+            self.records = {}
+            self._red = np.zeros(2)
+            self._cnt = np.zeros(1, np.int64)
+
+        def _launch(self, kern, n, *args, threads=cb.THREADS):
+            sig = tuple(numba.typeof(a) for a in args)
+            name = next((k for k, v in {**_all_kernels(cb), **self.k}.items() if v is kern), repr(kern))
+            self.records.setdefault(name, (kern, set()))[1].add(sig)
+
+        def empty(self, shape, dtype):
+            return np.zeros(shape, dtype)
+
+        def zeros(self, shape, dtype):
+            return np.zeros(shape, dtype)
+
+        def asarray(self, a):
+            return np.ascontiguousarray(a)
+
+        def to_host(self, a):
+            return np.array(a)
+
+        def sync(self):
+            pass
+
+        def _readback(self, a):
+            return np.array(a)
+
+    return DryCUDABackend(kernel)
+
+
+def compile_all(scene_variants, cc=(9, 0), kernel="cubic_spline", steps=2):
+    """Run ``steps`` dry steps of each scene, compile every recorded kernel to PTX.
+
+    Returns (ptx_sizes: {kernel name: bytes}, missing: kernels never launched)."""
+    from ..solver import Solver
+    from . import cuda as cb
+    import numba.cuda.dispatcher as disp
+
+    b = dry_backend(kernel)
+    with np.errstate(all="ignore"):  # dry arrays are zeros: 1/0 volumes are expected, never used
+        for scene in scene_variants:
+            s = Solver(scene, backend=b)
+            for _ in range(steps):
+                s.step()
+    # device functions called from a kernel ask the current device for its compute capability;
+    # without a GPU we answer with the target's (only for this PTX compilation)
+    saved = disp.get_current_device
+    disp.get_current_device = lambda: _FakeDevice(cc)
+    sizes = {}
+    try:
+        for name, (kern, sigs) in b.records.items():
+            for sig in sigs:
+                ptx, _ = cuda.compile_ptx(kern.py_func, sig, cc=cc)
+                assert f".target sm_{cc[0]}{cc[1]}" in ptx
+                sizes[name] = sizes.get(name, 0) + len(ptx)
+    finally:
+        disp.get_current_device = saved
+    defined = set(_all_kernels(cb)) | set(b.k)
+    return sizes, sorted(defined - set(sizes))
