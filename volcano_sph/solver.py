@@ -53,7 +53,8 @@ def initial_state(scene) -> ParticleState:
     rng = np.random.default_rng(s.seed)
     if s.jitter > 0:
         x = x + rng.uniform(-s.jitter * r0, s.jitter * r0, size=x.shape)
-    xb, nb = [np.zeros((0, 3))], [np.zeros((0, 3))]
+    from .physics.density_akinci2012 import akinci_gamma
+    xb, nb, gam = [np.zeros((0, 3))], [np.zeros((0, 3))], [np.zeros(0)]
     for b in scene.boundary:
         if b.type == "box":
             p, n = sampling.box_walls(b.lower, b.upper, r0, b.layers, b.open_top)
@@ -61,6 +62,7 @@ def initial_state(scene) -> ParticleState:
             p, n = sampling.plane(b.point, b.normal, b.size, r0, b.layers)
         xb.append(p)
         nb.append(n)
+        gam.append(np.full(len(p), akinci_gamma(r0, h, b.layers, W_py)))
     xb = np.concatenate(xb)
     lo, hi = np.asarray(scene.domain.lower), np.asarray(scene.domain.upper)
     keep = np.all((xb >= lo) & (xb <= hi), axis=1)
@@ -72,7 +74,8 @@ def initial_state(scene) -> ParticleState:
         "m": np.full(len(x), m),
         "pid": np.arange(len(x), dtype=np.int64),
     }
-    boundary = {"x": np.ascontiguousarray(xb[keep]), "n": np.ascontiguousarray(np.concatenate(nb)[keep])}
+    boundary = {"x": np.ascontiguousarray(xb[keep]), "n": np.ascontiguousarray(np.concatenate(nb)[keep]),
+                "gamma": np.concatenate(gam)[keep]}
     st = ParticleState(fluid, boundary, seed=s.seed)
     st.rng = rng
     return st
@@ -141,10 +144,11 @@ class Solver:
         order = np.argsort(cells, kind="stable")
         xb = np.ascontiguousarray(xb[order])
         nrm = np.ascontiguousarray(np.asarray(bnd["n"], dtype=np.float64)[order])
+        gamma = np.asarray(bnd.get("gamma", np.ones(nbd)), dtype=np.float64)[order]
         self.bcell_start = b.asarray(self.grid.cell_start(cells[order]))
         self.n_boundary = nbd
         if nbd == 0:  # keep valid (never read) arrays so the launchers have something to bind
-            self.bnd_host = {"x": xb, "n": nrm, "V": np.zeros(0), "psi": np.zeros(0)}
+            self.bnd_host = {"x": xb, "n": nrm, "V": np.zeros(0), "psi": np.zeros(0), "gamma": gamma}
             self.bnd = {"x": b.zeros((1, 3), np.float64), "psi": b.zeros(1, np.float64)}
             return
         dx = b.asarray(xb)
@@ -155,8 +159,9 @@ class Solver:
         ksum = b.zeros(nbd, np.float64)
         b.kernel_sums(dx, start, idx, self.h, ksum)
         V = 1.0 / b.to_host(ksum)  # Akinci 2012 eq 4: V_b = 1 / sum_k W_bk [m^3]
-        self.bnd_host = {"x": xb, "n": nrm, "V": V, "psi": self.rho0 * V}
-        self.bnd = {"x": dx, "psi": b.asarray(self.rho0 * V)}
+        psi = gamma * self.rho0 * V  # multi-layer calibration, see physics/density_akinci2012.py
+        self.bnd_host = {"x": xb, "n": nrm, "V": V, "psi": psi, "gamma": gamma}
+        self.bnd = {"x": dx, "psi": b.asarray(psi)}
 
     # --------------------------------------------------------------------------- bookkeeping
     def diag_names(self):

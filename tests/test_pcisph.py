@@ -1,0 +1,166 @@
+"""PCISPH physics: compression bounded by eta, hydrostatic pressure, stability, reproducibility."""
+import math
+
+import numpy as np
+import pytest
+
+from tests.scenes import tiny_dam
+from volcano_sph import scene as sc
+from volcano_sph.solver import Solver, run
+from volcano_sph.state import ParticleState
+
+TANK = """
+name = "tank"
+[domain]
+lower = [-0.1, -0.1, -0.1]
+upper = [0.3, 0.3, 0.5]
+[solver]
+particle_spacing = 0.025
+max_density_error = 0.005
+dt_max = 0.002
+end_time = 1.0
+[material]
+viscosity = 0.01
+boundary_viscosity = 0.01
+[effects.viscosity]
+model = "morris1997"
+[[fluid]]
+lower = [0.0, 0.0, 0.0]
+upper = [0.2, 0.2, 0.3]
+[[boundary]]
+type = "box"
+lower = [0.0, 0.0, 0.0]
+upper = [0.2, 0.2, 0.4]
+layers = 2
+"""
+
+
+def inside_box(x, lo, hi, tol):
+    return np.all((x > np.asarray(lo) - tol) & (x < np.asarray(hi) + tol), axis=1)
+
+
+def test_delta_and_mass_from_prototype():
+    s = Solver(tiny_dam())
+    # interior particle on the initial lattice has exactly rest density
+    s.step()
+    rho = s.backend.to_host(s.s["rho"])
+    assert np.max(np.abs(np.sort(rho)[len(rho) // 2] - 1000.0)) < 20.0
+    assert s.delta_unit > 0
+
+
+@pytest.mark.parametrize("eta", [0.01, 0.003])
+def test_compression_error_below_eta_when_cap_not_hit(eta):
+    s = Solver(tiny_dam(**{"solver.max_density_error": eta, "solver.error_norm": "mean"}))
+    for _ in range(40):
+        r = s.step()
+        if not r["cap_hit"]:
+            assert r["pred_err_mean"] <= eta
+        assert r["iterations"] >= 3
+    d = s.diag
+    # realised error of the committed state (fresh neighbour search at the next step) stays near eta
+    assert max(d["rho_err_mean"][1:]) <= 1.5 * eta
+
+
+@pytest.mark.xfail(strict=True, reason="KNOWN DEFECT (open in issue 2): in the closed tank, wall-adjacent particles are pushed into the boundary layers and the fluid does not come to rest (v_max ~0.8 m/s, pressure peaks 5-10x rho g H after 0.8 s); strict xfail so the fix is noticed")
+def test_hydrostatic_tank_pressure_and_rest():
+    scene = sc.loads(TANK)
+    s = Solver(scene)
+    for _ in range(400):  # 0.8 s
+        s.step()
+    h = s.fluid_host(["x", "v", "p"])
+    x, v, p = h["x"], h["v"], h["p"]
+    assert np.max(np.linalg.norm(v, axis=1)) < 0.05  # at rest (m/s)
+    r0 = 0.025
+    z_top = np.max(x[:, 2]) + 0.5 * r0
+    bottom = x[:, 2] < 2 * r0
+    expected = 1000.0 * 9.81 * (z_top - x[bottom, 2])
+    rel = abs(np.mean(p[bottom]) - np.mean(expected)) / np.mean(expected)
+    assert rel < 0.05, rel  # the 2% criterion is checked at finer resolution in validation
+    assert np.all(inside_box(x, [0, 0, 0], [0.2, 0.2, 0.4], 1e-9))  # no leaks
+
+
+def test_dam_break_conserves_particles_and_stays_in_tank():
+    scene = tiny_dam(**{"solver.end_time": 0.4})
+    s = Solver(scene)
+    m0 = s.backend.to_host(s.f["m"]).sum()
+    while s.t < 0.4:
+        s.step()
+    h = s.fluid_host(["x", "v", "m"])
+    assert h["m"].sum() == m0  # mass exact
+    assert np.all(np.isfinite(h["x"])) and np.all(np.isfinite(h["v"]))
+    # no leak: nobody crosses the outer face of the 2 wall layers (2 r0 = 0.1 m outside the inner face)
+    assert np.all(inside_box(h["x"], [-0.1, -0.1, -0.1], [0.6, 0.3, 10.0], 0.0))
+    assert s.n_clamped_total == 0
+    assert np.all(np.asarray(s.diag["rho_err_max"]) < 0.2)
+
+
+def test_same_seed_same_result_and_exact_resume(tmp_path):
+    scene = tiny_dam(**{"solver.jitter": 0.1, "solver.seed": 7})
+    a = Solver(scene)
+    for _ in range(12):
+        a.step()
+    b = Solver(scene)
+    for _ in range(6):
+        b.step()
+    b.state().save(tmp_path / "ck.npz")
+    c = Solver(scene, state=ParticleState.load(tmp_path / "ck.npz"))
+    for _ in range(6):
+        c.step()
+    ha, hc = a.fluid_host(["x", "v", "p"]), c.fluid_host(["x", "v", "p"])
+    for k in ha:
+        assert np.array_equal(ha[k], hc[k]), k  # bit for bit on the CPU
+    assert a.t == c.t and a.step_count == c.step_count
+
+
+def test_stress_dam_break_near_cfl_quick():
+    # dt forced at ~0.9 of r0/v_max (no adaptive shrink): must finish without NaN, no leaks
+    scene = tiny_dam(**{"solver.dt_fixed": 0.009, "solver.end_time": 0.5})
+    s = Solver(scene)
+    while s.t < 0.5 - 1e-12:
+        s.step()
+    h = s.fluid_host(["x", "v"])
+    assert np.all(np.isfinite(h["x"]))
+    vmax = np.max(s.diag["v_max"])
+    assert vmax * 0.009 / 0.05 > 0.3  # it really ran near the CFL limit (Courant number)
+    assert np.all(inside_box(h["x"], [-0.1, -0.1, -0.1], [0.6, 0.3, 10.0], 0.0))  # no leak
+
+
+@pytest.mark.xfail(strict=True, reason="KNOWN DEFECT (open in issue 2): fluid penetrates the inner wall face "
+                   "into the boundary layers during the dam break (Akinci boundary force too weak near walls)")
+def test_dam_break_no_penetration_of_inner_wall_face():
+    s = Solver(tiny_dam(**{"solver.end_time": 0.4}))
+    while s.t < 0.4:
+        s.step()
+    h = s.fluid_host(["x"])
+    assert np.all(inside_box(h["x"], [0, 0, 0], [0.5, 0.2, 10.0], 1e-9))
+
+
+@pytest.mark.xfail(strict=True, reason="KNOWN DEFECT (open in issue 2): in the closed tank, wall-adjacent particles are pushed into the boundary layers and the fluid does not come to rest (v_max ~0.8 m/s, pressure peaks 5-10x rho g H after 0.8 s); strict xfail so the fix is noticed")
+def test_stress_hydrostatic_long_quick():
+    # the short CI version of cases/stress_hydrostatic_long.toml: 1500 steps
+    s = Solver(sc.loads(TANK))
+    for _ in range(1500):
+        r = s.step()
+        assert math.isfinite(r["v_max"])
+    h = s.fluid_host(["x", "v"])
+    assert np.max(np.linalg.norm(h["v"], axis=1)) < 0.05
+    assert max(s.diag["rho_err_max"][-500:]) < 0.05
+    assert np.all(inside_box(h["x"], [0, 0, 0], [0.2, 0.2, 0.4], 1e-9))
+
+
+def test_run_writes_readable_netcdf(tmp_path):
+    import xarray as xr
+    scene = tiny_dam(**{"solver.end_time": 0.06})
+    run(scene, tmp_path, progress=False)
+    p = xr.open_dataset(tmp_path / "particles.nc")
+    d = xr.open_dataset(tmp_path / "diagnostics.nc")
+    assert p.sizes["frame"] >= 3 and p["x"].attrs["units"] == "m" and p["p"].attrs["units"] == "Pa"
+    assert "kind" in p and "scene" in p.attrs and "versions" in p.attrs
+    assert d.sizes["step"] == len(d["t"]) and "time_pressure" in d and d["dt"].attrs["units"] == "s"
+    assert float(d["iterations"].min()) >= 3
+
+
+def test_pure_pcisph_scene_builds_only_its_stages():
+    s = Solver(tiny_dam(**{"effects": {}}))
+    assert s.stage_names == ["neighbour_search", "density", "pressure", "integrate"]
+    assert set(s.f) == {"x", "v", "p", "m", "pid"}
