@@ -1,0 +1,48 @@
+"""CUDA backend without a GPU: every kernel compiles to PTX for sm_90, and (in a separate process
+with NUMBA_ENABLE_CUDASIM=1) a small dam break on the simulator matches the CPU step by step."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.scenes import tiny_dam
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_every_cuda_kernel_compiles_to_ptx_for_sm90():
+    from volcano_sph.backends.ptx import compile_all
+    sizes, missing = compile_all([tiny_dam(), tiny_dam(**{"solver.warm_start": False}),
+                                  tiny_dam(**{"solver.kernel": "wendland_c2"})])
+    assert not missing, f"kernels never launched by the solver, hence not checked: {missing}"
+    assert len(sizes) >= 20 and all(v > 1000 for v in sizes.values())
+
+
+PARITY = r"""
+import numpy as np, sys
+sys.path.insert(0, {root!r})
+from tests.scenes import tiny_dam
+from volcano_sph.solver import Solver
+S = tiny_dam()
+a, b = Solver(S, "cpu"), Solver(S, "cuda")
+assert "simulator" in b.backend.device
+for k in range(3):
+    ra, rb = a.step(), b.step()
+    assert ra["iterations"] == rb["iterations"], (k, ra["iterations"], rb["iterations"])
+    ha, hb = a.fluid_host(["x", "v", "p", "rho"]), b.fluid_host(["x", "v", "p", "rho"])
+    for f in ha:
+        scale = max(np.abs(ha[f]).max(), 1e-30)
+        assert np.allclose(ha[f], hb[f], rtol=1e-9, atol=1e-9 * scale), (k, f, np.abs(ha[f] - hb[f]).max())
+print("PARITY OK")
+"""
+
+
+@pytest.mark.cudasim
+def test_cuda_simulator_matches_cpu_step_by_step():
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1")
+    r = subprocess.run([sys.executable, "-c", PARITY.format(root=str(ROOT))], env=env, capture_output=True,
+                       text=True, timeout=900)
+    assert r.returncode == 0 and "PARITY OK" in r.stdout, r.stdout[-2000:] + r.stderr[-4000:]
