@@ -1,0 +1,76 @@
+"""Time per fluid particle per step (total and per stage) for the dam break vs particle count.
+
+JIT warm-up runs outside the timer; the GPU is synchronised at each stage boundary by the solver's
+timers. Writes benchmarks/results/bench_<backend>.nc (xarray) and prints a table.
+Usage: python -m benchmarks.bench_step --counts 10000 30000 100000 300000 [--backend cpu|cuda]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from volcano_sph import scene as sc
+from volcano_sph.solver import Solver
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def dam_break_with(n_fluid):
+    """The shipped dam break with the spacing chosen for ~n_fluid particles (column 0.5 x 0.2 x 1 m)."""
+    r0 = (0.5 * 0.2 * 1.0 / n_fluid) ** (1 / 3)
+    return sc.load(ROOT / "cases/dam_break.toml", {"solver.particle_spacing": float(r0),
+                                                   "domain.lower": [-0.1, -0.1, -0.1]})
+
+
+def bench(n, backend="cpu", steps=20, warm=3):
+    s = Solver(dam_break_with(n), backend)
+    for _ in range(warm):  # JIT compile and first-touch outside the timer
+        s.step()
+    for k in s.timers:
+        s.timers[k] = 0.0
+    its = []
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        its.append(s.step()["iterations"])
+    wall = time.perf_counter() - t0
+    per = {k: v / steps / s.n_fluid * 1e6 for k, v in s.timers.items()}
+    return dict(n_fluid=s.n_fluid, n_boundary=s.n_boundary, us_per_particle_step=wall / steps / s.n_fluid * 1e6,
+                iterations=float(np.mean(its)), stages_us=per, device=s.backend.device)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser()
+    p.add_argument("--counts", type=int, nargs="+", default=[10_000, 30_000, 100_000, 300_000])
+    p.add_argument("--backend", default="cpu")
+    p.add_argument("--steps", type=int, default=20)
+    a = p.parse_args(argv)
+    rows = []
+    for n in a.counts:
+        r = bench(n, a.backend, a.steps)
+        rows.append(r)
+        print(f"{r['n_fluid']:>8d} fluid {r['n_boundary']:>8d} boundary  {r['us_per_particle_step']:7.3f} us/particle/step"
+              f"  {r['iterations']:.1f} it/step  " + " ".join(f"{k}={v:.3f}" for k, v in r["stages_us"].items()),
+              flush=True)
+    import xarray as xr
+    stages = list(rows[0]["stages_us"])
+    ds = xr.Dataset(
+        {"us_per_particle_step": ("n", [r["us_per_particle_step"] for r in rows], {"units": "us"}),
+         "iterations": ("n", [r["iterations"] for r in rows], {"units": "1"}),
+         "n_boundary": ("n", [r["n_boundary"] for r in rows], {"units": "1"}),
+         "stage_us_per_particle_step": (("n", "stage"), [[r["stages_us"][k] for k in stages] for r in rows],
+                                        {"units": "us"})},
+        coords={"n": ("n", [r["n_fluid"] for r in rows], {"long_name": "fluid particles"}), "stage": stages},
+        attrs={"device": rows[0]["device"], "backend": a.backend, "scene": "cases/dam_break.toml",
+               "rows": json.dumps(rows)})
+    out = ROOT / "benchmarks" / "results"
+    out.mkdir(exist_ok=True)
+    ds.to_netcdf(out / f"bench_{a.backend}.nc")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
