@@ -1,0 +1,28 @@
+"""Runs validation cases, writes reports/<case>.nc + .png and reports/summary.md."""
+import importlib
+import sys
+from pathlib import Path
+
+CASES = ["pcisph_density_error"]
+
+
+def main(cases=None, quick=False, out="reports", backend="cpu"):
+    from volcano_sph.io import git_rev, versions
+    import json
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = ["| case | passed | criterion |", "|---|---|---|"]
+    ok = True
+    for name in cases or CASES:
+        mod = importlib.import_module(f"validation.{name}")
+        ds = mod.run(quick=quick, backend=backend)
+        ds.attrs.update(git_rev=git_rev(), versions=json.dumps(versions()))
+        ds.to_netcdf(out / f"{name}.nc")
+        mod.plot(ds, out / f"{name}.png")
+        lines.append(f"| {name} | {'PASS' if ds.attrs['passed'] else 'FAIL'} | {ds.attrs['criterion']} |")
+        ok &= bool(ds.attrs["passed"])
+        print(f"{name}: {'PASS' if ds.attrs['passed'] else 'FAIL'}", flush=True)
+    (out / "summary.md").write_text("\n".join(lines) + "\n")
+    return 0 if ok else 1
