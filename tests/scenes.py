@@ -26,6 +26,32 @@ upper = [0.5, 0.2, 0.45]
 layers = 2
 """
 
+# closed-bottom tank at rest (hydrostatic tests and the validation case)
+TANK = """
+name = "tank"
+[domain]
+lower = [-0.1, -0.1, -0.1]
+upper = [0.3, 0.3, 0.5]
+[solver]
+particle_spacing = 0.025
+max_density_error = 0.005
+dt_max = 0.002
+end_time = 1.0
+[material]
+viscosity = 0.01
+boundary_viscosity = 0.01
+[effects.viscosity]
+model = "morris1997"
+[[fluid]]
+lower = [0.0, 0.0, 0.0]
+upper = [0.2, 0.2, 0.3]
+[[boundary]]
+type = "box"
+lower = [0.0, 0.0, 0.0]
+upper = [0.2, 0.2, 0.4]
+layers = 2
+"""
+
 
 def tiny_dam(**overrides):
     return sc.loads(TINY_DAM, overrides)

@@ -4,35 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from tests.scenes import tiny_dam
+from tests.scenes import TANK, tiny_dam
 from volcano_sph import scene as sc
 from volcano_sph.solver import Solver, run
 from volcano_sph.state import ParticleState
 
-TANK = """
-name = "tank"
-[domain]
-lower = [-0.1, -0.1, -0.1]
-upper = [0.3, 0.3, 0.5]
-[solver]
-particle_spacing = 0.025
-max_density_error = 0.005
-dt_max = 0.002
-end_time = 1.0
-[material]
-viscosity = 0.01
-boundary_viscosity = 0.01
-[effects.viscosity]
-model = "morris1997"
-[[fluid]]
-lower = [0.0, 0.0, 0.0]
-upper = [0.2, 0.2, 0.3]
-[[boundary]]
-type = "box"
-lower = [0.0, 0.0, 0.0]
-upper = [0.2, 0.2, 0.4]
-layers = 2
-"""
 
 
 def inside_box(x, lo, hi, tol):

@@ -18,7 +18,7 @@ CASE = "pcisph_density_error"
 
 
 def _tank(r0, end_time):
-    from tests.test_pcisph import TANK
+    from tests.scenes import TANK
     return sc.loads(TANK, {"solver.particle_spacing": r0, "solver.end_time": end_time})
 
 

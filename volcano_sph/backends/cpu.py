@@ -42,14 +42,16 @@ def cell_ids(x, ox, oy, oz, inv_cs, nx, ny, nz, cell):
 
 
 @njit(cache=True)
-def counting_sort(cell, n_cells, perm, cell_start):
-    """Stable counting sort by cell: perm[k] = index of the k-th particle; cell_start has n_cells+1."""
+def counting_sort(cell, n_cells, perm, cell_start, fill):
+    """Stable counting sort by cell: perm[k] = index of the k-th particle; cell_start and the
+    scratch ``fill`` have n_cells+1 entries (no allocation on the hot path)."""
     cell_start[:] = 0
     for i in range(cell.shape[0]):
         cell_start[cell[i] + 1] += 1
     for c in range(n_cells):
         cell_start[c + 1] += cell_start[c]
-    fill = cell_start[:-1].copy()
+    for c in range(n_cells):
+        fill[c] = cell_start[c]
     for i in range(cell.shape[0]):
         c = cell[i]
         perm[fill[c]] = i
@@ -214,7 +216,9 @@ class CPUBackend:
     # -- neighbour search
     def sort_by_cell(self, x, grid, cell, perm, cell_start):
         cell_ids(x, *grid.args(), cell)
-        counting_sort(cell, grid.n_cells, perm, cell_start)
+        if getattr(self, "_fill", None) is None or self._fill.shape[0] != cell_start.shape[0]:
+            self._fill = np.empty(cell_start.shape[0], np.int64)
+        counting_sort(cell, grid.n_cells, perm, cell_start, self._fill)
 
     def gather(self, src, perm, dst):
         (gather2 if src.ndim == 2 else gather1)(src, perm, dst)
