@@ -12,6 +12,7 @@ from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava
 
 ROOT = Path(__file__).resolve().parents[1]
 PHASE = {"effects.phase": {"T_solidify": 1449.9, "T_melt": 1460.0}}  # near-wall lava solidifies at once
+CONTACT = {"effects.collision": {"epsilon": 0.9}, "effects.friction": {"coefficient": 0.3}}
 IMPLICIT = {"effects.viscosity": {"model": "seeton2006", "preset": "basalt_fuji1707", "integration": "implicit"},
             "effects.phase": {"T_solidify": 1449.9, "T_melt": 1460.0}}
 
@@ -22,7 +23,8 @@ def test_every_cuda_kernel_compiles_to_ptx_for_sm90():
                                   tiny_dam(**{"solver.kernel": "wendland_c2"}), tiny_hot_dam(), tiny_lava(),
                                   tiny_lava(**PHASE),
                                   tiny_lava(**IMPLICIT),
-                                  tiny_hot_dam(**{"effects.cooling": {"h_conv": 20.0}})])
+                                  tiny_hot_dam(**{"effects.cooling": {"h_conv": 20.0}}),
+                                  tiny_dam(**CONTACT), tiny_lava(**PHASE, **CONTACT)])
     assert not missing, f"kernels never launched by the solver, hence not checked: {missing}"
     assert len(sizes) >= 20 and all(v > 1000 for v in sizes.values())
 
@@ -32,7 +34,11 @@ import numpy as np, sys
 sys.path.insert(0, {root!r})
 from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava
 from volcano_sph.solver import Solver
+CONTACT = {{"effects.collision": {{"epsilon": 0.9}}, "effects.friction": {{"coefficient": 0.3}}}}
 for S, fields in [(tiny_dam(), ["x", "v", "p", "rho"]),
+                  (tiny_dam(**CONTACT), ["x", "v", "p", "rho", "contact"]),
+                  (tiny_lava(**{{"effects.phase": {{"T_solidify": 1449.9, "T_melt": 1460.0}}}}, **CONTACT),
+                   ["x", "v", "p", "rho", "T", "phase", "contact"]),
                   (tiny_hot_dam(**{{"effects.cooling": {{"h_conv": 20.0}}}}), ["x", "v", "p", "rho", "T"]),
                   (tiny_lava(), ["x", "v", "p", "rho", "T", "mu"]),
                   (tiny_lava(**{{"effects.phase": {{"T_solidify": 1449.9, "T_melt": 1460.0}}}}),
@@ -50,6 +56,8 @@ for S, fields in [(tiny_dam(), ["x", "v", "p", "rho"]),
         for f in ha:
             scale = max(np.abs(ha[f]).max(), 1e-30)
             assert np.allclose(ha[f], hb[f], rtol=1e-9, atol=1e-9 * scale), (k, f, np.abs(ha[f] - hb[f]).max())
+        if "contact" in fields:
+            assert ha["contact"].sum() > 0  # the collision stage acted
         if "T" in fields:
             ta, tb = a.state().boundary["T"], b.state().boundary["T"]
             assert np.allclose(ta, tb, rtol=1e-9, atol=1e-9 * ta.max()), (k, np.abs(ta - tb).max())

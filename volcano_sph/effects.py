@@ -5,6 +5,7 @@ after its paper), ``stage`` (its place in Algorithm 2 of Zhang et al. 2017), ``f
 per-particle fields it needs: name -> (components, dtype, unit, long name)), ``apply(solver)`` and
 ``dt_limit(solver)`` [s]. An effect the scene does not name is never built, allocated or timed.
 """
+from .physics.collision_ihmsen2010 import Collision
 from .physics.conduction_cleary1999 import Conduction
 from .physics.cooling_air import AirCooling
 from .physics.phase_solenthaler2007 import PhaseTransition
@@ -17,6 +18,7 @@ REGISTRY = {
     ("conduction", None): Conduction,
     ("phase", None): PhaseTransition,
     ("cooling", None): AirCooling,
+    ("collision", None): Collision,
 }
 
 #: Algorithm 2 order of the stages that effects plug into (after neighbour search and density).
@@ -26,7 +28,7 @@ STAGE_ORDER = ("heat", "cooling", "state_transition", "viscosity", "smoke", "pre
 def build_effects(scene):
     """Instantiate the effects named in the scene, in Algorithm 2 order."""
     out = []
-    for key in ("conduction", "cooling", "phase", "viscosity"):
+    for key in ("conduction", "cooling", "phase", "viscosity", "collision"):  # friction: part of collision
         params = getattr(scene.effects, key)
         if params is None:
             continue

@@ -92,17 +92,31 @@ class FluidBlock:
 
 @dataclass
 class Boundary:
-    type: str = _f("box", "-", "geometry", choices=("box", "plane"))
+    type: str = _f("box", "-", "geometry: box walls, a plane patch, or terrain from a heightfield",
+                   choices=("box", "plane", "terrain"))
     lower: list = _vec([0.0, 0.0, 0.0], "m", "box: inner lower corner")
     upper: list = _vec([1.0, 1.0, 1.0], "m", "box: inner upper corner")
     open_top: bool = _f(True, "-", "box: no lid")
     point: list = _vec([0.0, 0.0, 0.0], "m", "plane: a point on the surface")
     normal: list = _vec([0.0, 0.0, 1.0], "-", "plane: outward normal (towards the fluid)")
     size: list = field(default_factory=lambda: [1.0, 1.0],
-                       metadata=dict(unit="m", doc="plane: extent along its two tangents", vec=2))
+                       metadata=dict(unit="m", doc="plane: extent along its two tangents; terrain (volcano): "
+                                     "extent in x and y", vec=2))
     layers: int = _f(2, "-", "number of particle layers", lo=2, hi=8)
     temperature: float = _f(300.0, "K", "initial temperature of these boundary particles (effects.conduction)",
                             lo=1.0, hi=1e4)
+    file: str = _f("", "-", "terrain: heightfield file (.npy in metres, or 8/16-bit grey .png scaled by "
+                   "vertical_scale), relative to the scene file; empty: the procedural volcano")
+    origin: list = _vec([0.0, 0.0, 0.0], "m", "terrain: position of heightfield sample [0, 0] at elevation 0")
+    cell_size: float = _f(0.05, "m", "terrain: heightfield sample spacing", lo=0.0, lo_open=True, hi=1e4)
+    vertical_scale: float = _f(1.0, "m", "terrain (.png): elevation of the full-scale grey value", lo=0.0,
+                               lo_open=True, hi=1e5)
+    height: float = _f(1.0, "m", "volcano: height of the cone apex above its base", lo=0.0, lo_open=True, hi=1e5)
+    radius: float = _f(2.0, "m", "volcano: cone base radius", lo=0.0, lo_open=True, hi=1e5)
+    crater_radius: float = _f(0.4, "m", "volcano: crater rim radius (< radius)", lo=0.0, lo_open=True, hi=1e5)
+    crater_depth: float = _f(0.1, "m", "volcano: crater depth below the rim", lo=0.0, hi=1e5)
+    vent_radius: float = _f(0.1, "m", "volcano: vent pipe radius (< crater_radius)", lo=0.0, hi=1e5)
+    vent_depth: float = _f(0.2, "m", "volcano: vent pipe depth below the crater floor", lo=0.0, hi=1e5)
 
 
 SEETON_PRESETS = ("", "water", "glycerol", "basalt_fuji1707", "shoshonite_vulcanello")
@@ -158,11 +172,25 @@ class CoolingEffect:
 
 
 @dataclass
+class CollisionEffect:
+    epsilon: float = _f(1.0, "-", "eq 6: factor on the tangential velocity after a collision (1: keep it; "
+                        "friction belongs to effects.friction)", lo=0.0, hi=1.0)
+
+
+@dataclass
+class FrictionEffect:
+    coefficient: float = _f(0.3, "-", "lambda of eq 9: Coulomb ground friction factor (0: none); a particle at rest "
+                            "on an incline of angle theta stays at rest when lambda >= tan(theta)", lo=0.0, hi=10.0)
+
+
+@dataclass
 class Effects:
     viscosity: typing.Optional[ViscosityEffect] = None
     conduction: typing.Optional[ConductionEffect] = None
     phase: typing.Optional[PhaseEffect] = None
     cooling: typing.Optional[CoolingEffect] = None
+    collision: typing.Optional[CollisionEffect] = None
+    friction: typing.Optional[FrictionEffect] = None
 
 
 @dataclass
@@ -183,6 +211,7 @@ class Scene:
     effects: Effects = field(default_factory=Effects)
     output: Output = field(default_factory=Output)
     source_text: str = field(default="", metadata=dict(internal=True))
+    base_dir: str = field(default="", metadata=dict(internal=True))  # folder of the scene file (relative paths)
 
     @property
     def h(self) -> float:
@@ -290,6 +319,9 @@ def validate(scene: Scene) -> Scene:
                              f"{d.lower}..{d.upper} m")
     if scene.effects.cooling is not None and scene.effects.conduction is None:
         raise SceneError("effects.cooling: surface cooling needs the temperature field; add [effects.conduction]")
+    if scene.effects.friction is not None and scene.effects.collision is None:
+        raise SceneError("effects.friction: ground friction (eq 8-9) is computed from the collision (eq 6); add "
+                         "[effects.collision]")
     ph = scene.effects.phase
     if ph is not None:
         if scene.effects.conduction is None:
@@ -322,6 +354,8 @@ def validate(scene: Scene) -> Scene:
             if not _inside(lo, hi, d.lower, d.upper):
                 raise SceneError(f"boundary[{i}]: the box walls ({b.layers} layers of {s.particle_spacing} m)"
                                  f" reach outside the domain {d.lower}..{d.upper} m")
+        elif b.type == "terrain":
+            _check_terrain(scene, i, b)
         else:
             n = math.sqrt(sum(c * c for c in b.normal))
             if n < 1e-12:
@@ -331,7 +365,33 @@ def validate(scene: Scene) -> Scene:
     return scene
 
 
-def loads(text: str, overrides: dict | None = None) -> Scene:
+def _check_terrain(scene, i, b):
+    from .terrain import TerrainError, terrain_of
+    p = f"boundary[{i}]"
+    if not b.file:
+        if any(c <= 0 for c in b.size):
+            raise SceneError(f"{p}.size: must be > 0 (got {b.size})")
+        if not b.crater_radius < b.radius:
+            raise SceneError(f"{p}.crater_radius: must be < {p}.radius ({b.radius} m) (got {b.crater_radius} m)")
+        if not b.vent_radius < b.crater_radius:
+            raise SceneError(f"{p}.vent_radius: must be < {p}.crater_radius ({b.crater_radius} m) (got {b.vent_radius} m)")
+        rim = b.height * (1.0 - b.crater_radius / b.radius) ** 1.5
+        if not b.crater_depth < rim:
+            raise SceneError(f"{p}.crater_depth: must be < the rim height {rim:.4g} m (got {b.crater_depth} m)")
+        if b.cell_size > b.vent_radius > 0:
+            raise SceneError(f"{p}.cell_size: must be <= {p}.vent_radius ({b.vent_radius} m) to resolve the vent "
+                             f"(got {b.cell_size} m)")
+    try:
+        H, cell, origin = terrain_of(b, scene)
+    except TerrainError as e:
+        raise SceneError(f"{p}.file: {e}") from None
+    ny, nx = H.shape
+    if (nx - 1) * cell < 2 * scene.solver.particle_spacing or (ny - 1) * cell < 2 * scene.solver.particle_spacing:
+        raise SceneError(f"{p}: the heightfield covers {(nx - 1) * cell} x {(ny - 1) * cell} m, less than two particle "
+                         "spacings")
+
+
+def loads(text: str, overrides: dict | None = None, base_dir: str = "") -> Scene:
     """Parse scene TOML text (optionally with dotted-key overrides) into a validated Scene."""
     try:
         data = tomllib.loads(text)
@@ -345,6 +405,7 @@ def loads(text: str, overrides: dict | None = None) -> Scene:
         node[parts[-1]] = value
     scene = _build(Scene, data, "")
     scene.source_text = text
+    scene.base_dir = str(base_dir)
     return validate(scene)
 
 
@@ -353,7 +414,7 @@ def load(path, overrides: dict | None = None) -> Scene:
     p = Path(path)
     if not p.is_file():
         raise SceneError(f"scene: file not found: {p}")
-    scene = loads(p.read_text(), overrides)
+    scene = loads(p.read_text(), overrides, base_dir=str(p.resolve().parent))
     if scene.name == "scene":
         scene.name = p.stem
     return scene

@@ -59,6 +59,10 @@ def initial_state(scene) -> ParticleState:
     for b in scene.boundary:
         if b.type == "box":
             p, n = sampling.box_walls(b.lower, b.upper, r0, b.layers, b.open_top)
+        elif b.type == "terrain":
+            from .terrain import sample_terrain, terrain_of
+            H, cell, origin = terrain_of(b, scene)
+            p, n, d_t = sample_terrain(H, cell, origin, r0, b.layers, scene.domain.lower[2])
         else:
             p, n = sampling.plane(b.point, b.normal, b.size, r0, b.layers)
         xb.append(p)
@@ -68,6 +72,8 @@ def initial_state(scene) -> ParticleState:
         if b.type == "box":  # depth behind the inner face [m] (Euclidean distance to the inner box)
             lo_, hi_ = np.asarray(b.lower, float), np.asarray(b.upper, float)
             dep.append(np.linalg.norm(np.maximum(lo_ - p, 0.0) + np.maximum(p - hi_, 0.0), axis=1))
+        elif b.type == "terrain":
+            dep.append(d_t)
         else:
             nn = np.asarray(b.normal, float) / np.linalg.norm(b.normal)
             dep.append((np.asarray(b.point, float) - p) @ nn)
@@ -146,6 +152,9 @@ class Solver:
             for k, (c, dtp, _, _) in getattr(e, "scratch", {}).items():
                 self.s[k] = b.zeros((n, c) if c > 1 else (n,), dtp)
         self.post_predict = [e for e in self.effects if hasattr(e, "after_predict")]
+        # effects that act on the accepted prediction (collision, friction: Algorithm 2 after PCISPH)
+        self.pre_effects = [e for e in self.effects if hasattr(e, "apply")]
+        self.post_effects = [e for e in self.effects if hasattr(e, "after_pressure")]
         self.cell_start = b.zeros(self.grid.n_cells + 1, np.int64)
         self.nb_start = b.zeros(n + 1, np.int64)
         self.bnb_start = b.zeros(n + 1, np.int64)
@@ -336,9 +345,9 @@ class Solver:
         dt = self._choose_dt(v_max, self.cap_hit_last)
         self.dt_next = dt  # the step the effects integrate over (heat) [s]
         b.fill_vec(s["a_np"], self.g * self.gravity_factor(self.t))
-        for e in self.effects:
-            with self.timer(e.stage, rec):
-                e.apply(self)
+        for eff in self.pre_effects:
+            with self.timer(eff.stage, rec):
+                eff.apply(self)
         inv_dt2 = 1.0 / (dt * dt)  # delta depends on dt: delta_i = dunit_i / dt^2, rescaled every step
         with self.timer("pressure", rec):
             if sv.warm_start:
@@ -367,6 +376,9 @@ class Solver:
                                            self.bnd["pb"])
                 b.pressure_accel(f["x"], f["m"], f["p"], self.rho0, self.nb, self.bnd, self.h, s["a_p"])
                 it += 1
+        for eff in self.post_effects:
+            with self.timer(eff.stage, rec):
+                eff.after_pressure(self)
         with self.timer("integrate", rec):
             b.integrate(f["x"], f["v"], s["x_pred"], s["v_pred"], self.lo, self.hi, s["clamped"])
             n_cl = b.count_nonzero(s["clamped"])

@@ -11,6 +11,7 @@ from numba import njit, prange
 
 from .. import kernels as _k
 from .. import neighbors as _nb
+from ..physics import collision_ihmsen2010 as _co
 from ..physics import conduction_cleary1999 as _hc
 from ..physics import cooling_air as _ca
 from ..physics import density_akinci2012 as _dens
@@ -60,6 +61,7 @@ precond_i = leaf(_vi.precond_i)
 xpby_i = leaf(_vi.xpby_i)
 rhs_i = leaf(_vi.rhs_i)
 accel_from_i = leaf(_vi.accel_from_i)
+collide_i = leaf(_co.collide_i)
 
 
 # ----------------------------------------------------------------------------- neighbour search
@@ -355,6 +357,14 @@ def cg_accel(v, u, dt, a_np):
         accel_from_i(i, v, u, dt, a_np)
 
 
+@njit(parallel=True, cache=True)
+def collide(x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, phase, use_phase, nb_start, nb_idx, r0,
+            eps, lam, g0, g1, g2, dt, contact):
+    for i in prange(x.shape[0]):
+        collide_i(i, x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, phase, use_phase, nb_start,
+                  nb_idx, r0, eps, lam, g0, g1, g2, dt, contact)
+
+
 @njit(cache=True)
 def count_values(a):
     n1 = 0
@@ -511,6 +521,11 @@ class CPUBackend:
 
     def mask_solid(self, phase, a):
         mask_solid(phase, a)
+
+    # -- collision and friction (physics/collision_ihmsen2010.py)
+    def collide(self, x, x_pred, v_pred, v, bnd, bcell_start, grid, nb, phase, use_phase, r0, eps, lam, g, dt, contact):
+        collide(x, x_pred, v_pred, v, bnd["xnd"], bcell_start, *grid.args(), phase, int(use_phase), nb[0], nb[1],
+                float(r0), float(eps), float(lam), float(g[0]), float(g[1]), float(g[2]), float(dt), contact)
 
     # -- state transition (physics/phase_solenthaler2007.py)
     def phase_update(self, T, phase, k, T_sol, T_melt, k_sol, k_liq):

@@ -14,6 +14,7 @@ from numba import cuda, int64, float64
 
 from .. import kernels as _k
 from .. import neighbors as _nb
+from ..physics import collision_ihmsen2010 as _co
 from ..physics import conduction_cleary1999 as _hc
 from ..physics import cooling_air as _ca
 from ..physics import density_akinci2012 as _dens
@@ -66,6 +67,7 @@ precond_i = dev(_vi.precond_i)
 xpby_i = dev(_vi.xpby_i)
 rhs_i = dev(_vi.rhs_i)
 accel_from_i = dev(_vi.accel_from_i)
+collide_i = dev(_co.collide_i)
 
 
 # ------------------------------------------------------------------ kernel-independent kernels
@@ -420,6 +422,15 @@ def cg_accel_k(v, u, dt, a_np):
 
 
 # ---------------------------------------------------------------- kernels that take W or F
+@cuda.jit
+def collide_k(x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, phase, use_phase, nb_start, nb_idx,
+              r0, eps, lam, g0, g1, g2, dt, contact):
+    i = cuda.grid(1)
+    if i < x.shape[0]:
+        collide_i(i, x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, phase, use_phase, nb_start,
+                  nb_idx, r0, eps, lam, g0, g1, g2, dt, contact)
+
+
 def make_kernel_launchers(W, F):
     """CUDA kernels specialised for one smoothing kernel (W, F device functions)."""
 
@@ -677,6 +688,11 @@ class CUDABackend:
 
     def wall_pressure_update(self, rho_w, sigma, dunitb, inv_dt2, pb):
         self._launch(wall_pressure_update_k, pb.shape[0], rho_w, sigma, dunitb, float(inv_dt2), pb)
+
+    def collide(self, x, x_pred, v_pred, v, bnd, bcell_start, grid, nb, phase, use_phase, r0, eps, lam, g, dt, contact):
+        self._launch(collide_k, x.shape[0], x, x_pred, v_pred, v, bnd["xnd"], bcell_start, *grid.args(), phase,
+                     int(use_phase), nb[0], nb[1], float(r0), float(eps), float(lam), float(g[0]), float(g[1]),
+                     float(g[2]), float(dt), contact)
 
     def integrate(self, x, v, x_pred, v_pred, lo, hi, clamped):
         self._launch(integrate_k, x.shape[0], x, v, x_pred, v_pred, lo[0], lo[1], lo[2], hi[0], hi[1], hi[2],
