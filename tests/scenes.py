@@ -87,3 +87,18 @@ def tank_with_phase(k=0.0, **overrides):
     sc_ = sc.loads(TANK, ov)
     sc_.fluid[0].temperature = 1450.0
     return sc_
+
+
+VENT = """
+[[emitter]]
+position = [0.3, 0.1, 0.25]
+direction = [0.0, 0.0, 1.0]
+radius = 0.06
+speed = 1.0
+duration = 0.1
+"""
+
+
+def tiny_vent(**overrides):
+    """The tiny dam with a vent above the floor erupting at once (1 m/s, 5-particle disc)."""
+    return sc.loads(TINY_DAM + VENT, overrides)

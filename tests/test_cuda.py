@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava
+from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava, tiny_vent
 
 ROOT = Path(__file__).resolve().parents[1]
 PHASE = {"effects.phase": {"T_solidify": 1449.9, "T_melt": 1460.0}}  # near-wall lava solidifies at once
@@ -24,7 +24,7 @@ def test_every_cuda_kernel_compiles_to_ptx_for_sm90():
                                   tiny_lava(**PHASE),
                                   tiny_lava(**IMPLICIT),
                                   tiny_hot_dam(**{"effects.cooling": {"h_conv": 20.0}}),
-                                  tiny_dam(**CONTACT), tiny_lava(**PHASE, **CONTACT)])
+                                  tiny_dam(**CONTACT), tiny_lava(**PHASE, **CONTACT), tiny_vent()])
     assert not missing, f"kernels never launched by the solver, hence not checked: {missing}"
     assert len(sizes) >= 20 and all(v > 1000 for v in sizes.values())
 
@@ -32,11 +32,12 @@ def test_every_cuda_kernel_compiles_to_ptx_for_sm90():
 PARITY = r"""
 import numpy as np, sys
 sys.path.insert(0, {root!r})
-from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava
+from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava, tiny_vent
 from volcano_sph.solver import Solver
 CONTACT = {{"effects.collision": {{"epsilon": 0.9}}, "effects.friction": {{"coefficient": 0.3}}}}
 for S, fields in [(tiny_dam(), ["x", "v", "p", "rho"]),
                   (tiny_dam(**CONTACT), ["x", "v", "p", "rho", "contact"]),
+                  (tiny_vent(), ["x", "v", "p", "rho", "pid"]),
                   (tiny_lava(**{{"effects.phase": {{"T_solidify": 1449.9, "T_melt": 1460.0}}}}, **CONTACT),
                    ["x", "v", "p", "rho", "T", "phase", "contact"]),
                   (tiny_hot_dam(**{{"effects.cooling": {{"h_conv": 20.0}}}}), ["x", "v", "p", "rho", "T"]),
@@ -52,6 +53,7 @@ for S, fields in [(tiny_dam(), ["x", "v", "p", "rho"]),
     for k in range(3):
         ra, rb = a.step(), b.step()
         assert ra["iterations"] == rb["iterations"], (k, ra["iterations"], rb["iterations"])
+        assert a.n_fluid == b.n_fluid, (k, a.n_fluid, b.n_fluid)
         ha, hb = a.fluid_host(fields), b.fluid_host(fields)
         for f in ha:
             scale = max(np.abs(ha[f]).max(), 1e-30)

@@ -119,6 +119,21 @@ class Boundary:
     vent_depth: float = _f(0.2, "m", "volcano: vent pipe depth below the crater floor", lo=0.0, hi=1e5)
 
 
+@dataclass
+class Emitter:
+    position: list = _vec([0.0, 0.0, 0.0], "m", "centre of the vent disc")
+    direction: list = _vec([0.0, 0.0, 1.0], "-", "direction of the lava jet (normalised)")
+    radius: float = _f(0.05, "m", "vent disc radius (ignored when rate > 0)", lo=0.0, lo_open=True, hi=1e4)
+    rate: float = _f(0.0, "m^3/s", "if > 0: volume rate while erupting; the radius becomes sqrt(rate / (pi speed))",
+                     lo=0.0, hi=1e6)
+    speed: float = _f(1.0, "m/s", "exit speed of the lava", lo=0.0, lo_open=True, hi=1e3)
+    temperature: float = _f(1450.0, "K", "temperature of the emitted lava (used by effects.conduction)", lo=1.0, hi=1e4)
+    start: float = _f(0.0, "s", "time of the first eruption", lo=0.0)
+    duration: float = _f(1.0, "s", "length of each eruption", lo=0.0, lo_open=True)
+    period: float = _f(0.0, "s", "time from one eruption's start to the next (0: a single eruption)", lo=0.0)
+    count: int = _f(1, "-", "number of eruptions (0: unlimited, needs period > 0)", lo=0, hi=100000)
+
+
 SEETON_PRESETS = ("", "water", "glycerol", "basalt_fuji1707", "shoshonite_vulcanello")
 
 
@@ -208,6 +223,7 @@ class Scene:
     material: Material = field(default_factory=Material)
     fluid: list = field(default_factory=list, metadata=dict(item=FluidBlock))
     boundary: list = field(default_factory=list, metadata=dict(item=Boundary))
+    emitter: list = field(default_factory=list, metadata=dict(item=Emitter))
     effects: Effects = field(default_factory=Effects)
     output: Output = field(default_factory=Output)
     source_text: str = field(default="", metadata=dict(internal=True))
@@ -341,6 +357,24 @@ def validate(scene: Scene) -> Scene:
         if not v.mu_min < v.mu_max:
             raise SceneError(f"effects.viscosity.mu_min: must be < effects.viscosity.mu_max ({v.mu_max}) "
                              f"(got {v.mu_min})")
+    for i, e in enumerate(scene.emitter):
+        p = f"emitter[{i}]"
+        if math.sqrt(sum(c * c for c in e.direction)) < 1e-12:
+            raise SceneError(f"{p}.direction: must be a non-zero vector (got {e.direction})")
+        if not _inside(e.position, e.position, d.lower, d.upper):
+            raise SceneError(f"{p}.position: must lie inside the domain {d.lower}..{d.upper} m (got {e.position})")
+        if (e.count != 1) and e.period <= 0:
+            raise SceneError(f"{p}.period: must be > 0 for {e.count or 'unlimited'} eruptions (got {e.period})")
+        if e.period > 0 and e.period < e.duration:
+            raise SceneError(f"{p}.period: must be >= {p}.duration ({e.duration} s) (got {e.period} s)")
+        R = math.sqrt(e.rate / (math.pi * e.speed)) if e.rate > 0 else e.radius
+        if R < 0.5 * s.particle_spacing:
+            raise SceneError(f"{p}: vent radius {R:.4g} m is below half a particle spacing ({0.5 * s.particle_spacing} m);"
+                             " raise radius or rate")
+        ph_ = scene.effects.phase
+        if ph_ is not None and e.temperature <= ph_.T_solidify:
+            raise SceneError(f"{p}.temperature: must be > effects.phase.T_solidify ({ph_.T_solidify} K), else the "
+                             f"lava leaves the vent solid (got {e.temperature} K)")
     for i, b in enumerate(scene.boundary):
         if b.type == "box":
             for k in range(3):

@@ -19,6 +19,8 @@ from .backends import get_backend
 from .effects import build_effects
 from .neighbors import Grid
 from .physics.pressure_pcisph2009 import pcisph_delta
+from .emitter import Vent
+from .particles import ParticleArrays
 from .state import FLUID_CORE, FLUID_SCRATCH, ParticleState
 
 MAX_GRID_CELLS = 200_000_000
@@ -126,7 +128,7 @@ class Solver:
             raise SceneError(f"domain: {self.grid.n_cells} grid cells of {self.h} m exceed {MAX_GRID_CELLS};"
                              " shrink the domain or enlarge solver.particle_spacing")
         self.effects = build_effects(scene)
-        self.stage_names = ["neighbour_search", "density"] + [e.stage for e in self.effects] + \
+        self.stage_names = (["emission"] if scene.emitter else []) + ["neighbour_search", "density"] + [e.stage for e in self.effects] + \
             ["pressure", "integrate"]
         self.timers = {k: 0.0 for k in self.stage_names}
         self.state0 = state if state is not None else initial_state(scene)
@@ -145,19 +147,25 @@ class Solver:
         for k, (c, dtp, _, _) in self.field_spec.items():  # effect fields computed each step (e.g. mu)
             if k not in st.fluid:
                 st.fluid[k] = np.zeros((n, c) if c > 1 else (n,), dtype=dtp)
-        self.f = {k: b.asarray(st.fluid[k]) for k in self.field_spec}
-        self.buf = {k: b.empty(st.fluid[k].shape, st.fluid[k].dtype) for k in self.field_spec}
-        self.s = {k: b.zeros((n, c) if c > 1 else (n,), dt) for k, (c, dt, _, _) in FLUID_SCRATCH.items()}
+        # persistent fields (reordered every step) and scratch: views of growable arrays
+        # (volcano_sph/particles.py), so emission never reallocates per step
+        self.fa = ParticleArrays(b, self.field_spec, n, buffers=True, init={k: st.fluid[k] for k in self.field_spec})
+        self.f = self.fa.views
+        sspec = dict(FLUID_SCRATCH)
         for e in self.effects:  # effect scratch (e.g. heat power q [W/m^3])
-            for k, (c, dtp, _, _) in getattr(e, "scratch", {}).items():
-                self.s[k] = b.zeros((n, c) if c > 1 else (n,), dtp)
+            sspec.update(getattr(e, "scratch", {}))
+        sspec.update(nb_start=(1, np.int64, "1", "CSR offsets"), bnb_start=(1, np.int64, "1", "CSR offsets"))
+        self.sa = ParticleArrays(b, sspec, n, extra_rows={"nb_start": 1, "bnb_start": 1})
+        self.s = self.sa.views
+        self.vents = [Vent(e, self.r0, b) for e in scene.emitter]
+        self.next_pid = int(st.meta.get("next_pid", int(np.max(st.fluid["pid"])) + 1 if n else 0))
+        for v, (tr, on, ne, nbk) in zip(self.vents, st.meta.get("vents", [])):
+            v.travel, v.was_on, v.n_emitted, v.n_blocked = float(tr), bool(on), int(ne), int(nbk)
         self.post_predict = [e for e in self.effects if hasattr(e, "after_predict")]
         # effects that act on the accepted prediction (collision, friction: Algorithm 2 after PCISPH)
         self.pre_effects = [e for e in self.effects if hasattr(e, "apply")]
         self.post_effects = [e for e in self.effects if hasattr(e, "after_pressure")]
         self.cell_start = b.zeros(self.grid.n_cells + 1, np.int64)
-        self.nb_start = b.zeros(n + 1, np.int64)
-        self.bnb_start = b.zeros(n + 1, np.int64)
         self.nb_idx = b.zeros(max(1, 40 * n), np.int64)
         self.bnb_idx = b.zeros(max(1, 10 * n), np.int64)
         self._setup_boundary(st.boundary)
@@ -225,6 +233,8 @@ class Solver:
     # --------------------------------------------------------------------------- bookkeeping
     def diag_names(self):
         extra = [n for e in self.effects for n in getattr(e, "diag_names", ())]
+        if self.scene.emitter:
+            extra = ["n_emitted"] + extra
         return (["t", "dt", "iterations", "cap_hit", "pred_err_mean", "pred_err_max", "rho_err_mean",
                  "rho_err_max", "v_max", "n_clamped", "n_fluid"] + extra + [f"time_{k}" for k in self.stage_names]
                 + ["time_step"])
@@ -252,7 +262,8 @@ class Solver:
             if "T" in self.bnd:
                 bh["T"] = self.backend.to_host(self.bnd["T"])
         st = ParticleState(fl, bh, self.t, self.step_count, self.dt,
-                           meta={"cap_hit_last": self.cap_hit_last})
+                           meta={"cap_hit_last": self.cap_hit_last, "next_pid": self.next_pid,
+                                 "vents": [[v.travel, v.was_on, v.n_emitted, v.n_blocked] for v in self.vents]})
         st.rng = self.rng
         return st
 
@@ -271,9 +282,10 @@ class Solver:
         b, f, s = self.backend, self.f, self.s
         b.sort_by_cell(f["x"], self.grid, s["cell"], s["perm"], self.cell_start)
         for k in self.field_spec:  # reorder every persistent field for locality
-            b.gather(f[k], s["perm"], self.buf[k])
-            f[k], self.buf[k] = self.buf[k], f[k]
+            b.gather(f[k], s["perm"], self.fa.bviews[k])
+            self.fa.swap(k)
         x = f["x"]
+        self.nb_start, self.bnb_start = s["nb_start"], s["bnb_start"]
         total = b.neighbour_counts(x, True, x, self.cell_start, self.grid, self.h, self.nb_start)
         if total > self.nb_idx.shape[0]:
             self.nb_idx = b.zeros(int(total * 1.25) + 1, np.int64)
@@ -292,6 +304,58 @@ class Solver:
                 b.transpose(self.bnb_start, self.bnb_idx, w["start"], w["idx"])
                 self.bf = (w["start"], w["idx"])
         self.nb = (self.nb_start, self.nb_idx, self.bnb_start, self.bnb_idx)
+
+    def _emit(self):
+        """Inject the layers that the vents owe for the last step (volcano_sph/emitter.py)."""
+        b = self.backend
+        dt = self.dt if self.dt > 0 else self.scene.solver.dt_max
+        added = 0
+        for v in self.vents:
+            offs = v.layers_due(self.t, dt)
+            if v.on(self.t) and not offs:
+                e = v.e
+                b.drive(self.f["x"], self.f["v"], np.asarray(e.position, float), v.dir, v.radius + 0.5 * self.r0,
+                        -0.5 * self.r0, self.r0, e.speed * v.dir)
+            if not offs:
+                continue
+            e = v.e
+            c = np.asarray(e.position, float)
+            b.drive(self.f["x"], self.f["v"], c, v.dir, v.radius + 0.5 * self.r0, -0.5 * self.r0, self.r0,
+                    e.speed * v.dir)
+            for off in offs:
+                c_l = c + off * v.dir  # where this layer goes
+                # blocked: a particle closer than 0.75 r0 to the new layer's plane, inside the disc
+                n_in = b.count_in_slab(self.f["x"], c_l, v.dir, v.radius + 0.75 * self.r0, 0.75 * self.r0,
+                                       self.s["clamped"])
+                if n_in > 0:
+                    v.n_blocked += 1
+                    v.travel = self.r0  # the owed layer leaves as soon as the vent is free
+                    break
+                k = len(v.template_host)
+                n0 = self.n_fluid
+                self.fa.set_n(n0 + k)
+                self.sa.set_n(n0 + k)
+                f = self.f
+                b.emit_rows(f["x"], f["v"], n0, v.template, c_l, e.speed * v.dir)
+                b.iota_rows(f["pid"], n0, k, self.next_pid)
+                self.next_pid += k
+                for name in self.field_spec:
+                    if name in ("x", "v", "pid"):
+                        continue
+                    b.fill_rows(f[name], n0, k, self._start_value(name, e))
+                v.n_emitted += k
+                added += k
+        return added
+
+    def _start_value(self, name, e):
+        """Start value of a persistent field for a freshly emitted lava particle."""
+        if name == "m":
+            return self.mass
+        if name == "T":
+            return e.temperature
+        if name == "k":
+            return self.scene.material.conductivity
+        return 0
 
     def gravity_factor(self, t):
         """Gravity ramp factor in [0, 1] at time t [s]: (1 - cos(pi t / T)) / 2 for t < T."""
@@ -325,6 +389,10 @@ class Solver:
         sv = self.scene.solver
         rec = {}
         t_start = time.perf_counter()
+        if self.vents:
+            with self.timer("emission", rec):
+                rec["n_emitted"] = self._emit()
+            f, s = self.f, self.s
         with self.timer("neighbour_search", rec):
             self._neighbour_search()
         with self.timer("density", rec):

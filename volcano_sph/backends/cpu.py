@@ -11,6 +11,7 @@ from numba import njit, prange
 
 from .. import kernels as _k
 from .. import neighbors as _nb
+from .. import emitter as _em
 from ..physics import collision_ihmsen2010 as _co
 from ..physics import conduction_cleary1999 as _hc
 from ..physics import cooling_air as _ca
@@ -62,6 +63,8 @@ xpby_i = leaf(_vi.xpby_i)
 rhs_i = leaf(_vi.rhs_i)
 accel_from_i = leaf(_vi.accel_from_i)
 collide_i = leaf(_co.collide_i)
+in_slab_i = leaf(_em.in_slab_i)
+drive_i = leaf(_em.drive_i)
 
 
 # ----------------------------------------------------------------------------- neighbour search
@@ -365,6 +368,18 @@ def collide(x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, phas
                   nb_idx, r0, eps, lam, g0, g1, g2, dt, contact)
 
 
+@njit(parallel=True, cache=True)
+def in_slab(x, c0, c1, c2, d0, d1, d2, R2, half, out):
+    for i in prange(x.shape[0]):
+        in_slab_i(i, x, c0, c1, c2, d0, d1, d2, R2, half, out)
+
+
+@njit(parallel=True, cache=True)
+def drive(x, v, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2):
+    for i in prange(x.shape[0]):
+        drive_i(i, x, v, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2)
+
+
 @njit(cache=True)
 def count_values(a):
     n1 = 0
@@ -521,6 +536,33 @@ class CPUBackend:
 
     def mask_solid(self, phase, a):
         mask_solid(phase, a)
+
+    # -- growable arrays and emission (particles.py, emitter.py)
+    def write_rows(self, dst, start, host):
+        dst[start:start + len(host)] = host
+
+    def copy_rows(self, src, dst, n):
+        dst[:n] = src[:n]
+
+    def emit_rows(self, x, v, start, template, origin, vel):
+        k = template.shape[0]
+        x[start:start + k] = template + np.asarray(origin)[None, :]
+        v[start:start + k] = np.asarray(vel)[None, :]
+
+    def iota_rows(self, a, start, count, first):
+        a[start:start + count] = np.arange(first, first + count)
+
+    def fill_rows(self, a, start, count, value):
+        a[start:start + count] = value
+
+    def drive(self, x, v, c, d, R, a_lo, a_hi, w):
+        drive(x, v, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]), float(d[2]), float(R * R),
+              float(a_lo), float(a_hi), float(w[0]), float(w[1]), float(w[2]))
+
+    def count_in_slab(self, x, c, d, R, half, scratch):
+        in_slab(x, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]), float(d[2]), float(R * R),
+                float(half), scratch)
+        return int(count_nonzero(scratch))
 
     # -- collision and friction (physics/collision_ihmsen2010.py)
     def collide(self, x, x_pred, v_pred, v, bnd, bcell_start, grid, nb, phase, use_phase, r0, eps, lam, g, dt, contact):

@@ -14,6 +14,7 @@ from numba import cuda, int64, float64
 
 from .. import kernels as _k
 from .. import neighbors as _nb
+from .. import emitter as _em
 from ..physics import collision_ihmsen2010 as _co
 from ..physics import conduction_cleary1999 as _hc
 from ..physics import cooling_air as _ca
@@ -68,6 +69,8 @@ xpby_i = dev(_vi.xpby_i)
 rhs_i = dev(_vi.rhs_i)
 accel_from_i = dev(_vi.accel_from_i)
 collide_i = dev(_co.collide_i)
+in_slab_i = dev(_em.in_slab_i)
+drive_i = dev(_em.drive_i)
 
 
 # ------------------------------------------------------------------ kernel-independent kernels
@@ -431,6 +434,62 @@ def collide_k(x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, ph
                   nb_idx, r0, eps, lam, g0, g1, g2, dt, contact)
 
 
+@cuda.jit
+def in_slab_k(x, c0, c1, c2, d0, d1, d2, R2, half, out):
+    i = cuda.grid(1)
+    if i < x.shape[0]:
+        in_slab_i(i, x, c0, c1, c2, d0, d1, d2, R2, half, out)
+
+
+@cuda.jit
+def drive_k(x, v, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2):
+    i = cuda.grid(1)
+    if i < x.shape[0]:
+        drive_i(i, x, v, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2)
+
+
+@cuda.jit
+def emit_rows_k(x, v, start, template, o0, o1, o2, v0, v1, v2):
+    k = cuda.grid(1)
+    if k < template.shape[0]:
+        i = start + k
+        x[i, 0] = o0 + template[k, 0]
+        x[i, 1] = o1 + template[k, 1]
+        x[i, 2] = o2 + template[k, 2]
+        v[i, 0] = v0
+        v[i, 1] = v1
+        v[i, 2] = v2
+
+
+@cuda.jit
+def iota_rows_k(a, start, count, first):
+    k = cuda.grid(1)
+    if k < count:
+        a[start + k] = first + k
+
+
+@cuda.jit
+def fill_rows_k(a, start, count, value):
+    k = cuda.grid(1)
+    if k < count:
+        a[start + k] = value
+
+
+@cuda.jit
+def copy_rows2_k(src, dst, n):
+    i = cuda.grid(1)
+    if i < n:
+        for d in range(src.shape[1]):
+            dst[i, d] = src[i, d]
+
+
+@cuda.jit
+def copy_rows1_k(src, dst, n):
+    i = cuda.grid(1)
+    if i < n:
+        dst[i] = src[i]
+
+
 def make_kernel_launchers(W, F):
     """CUDA kernels specialised for one smoothing kernel (W, F device functions)."""
 
@@ -688,6 +747,33 @@ class CUDABackend:
 
     def wall_pressure_update(self, rho_w, sigma, dunitb, inv_dt2, pb):
         self._launch(wall_pressure_update_k, pb.shape[0], rho_w, sigma, dunitb, float(inv_dt2), pb)
+
+    # -- growable arrays and emission (particles.py, emitter.py): all on the device
+    def write_rows(self, dst, start, host):
+        dst[start:start + len(host)].copy_to_device(np.ascontiguousarray(host))
+
+    def copy_rows(self, src, dst, n):
+        self._launch(copy_rows2_k if src.ndim == 2 else copy_rows1_k, n, src, dst, n)
+
+    def emit_rows(self, x, v, start, template, origin, vel):
+        self._launch(emit_rows_k, template.shape[0], x, v, int(start), template, float(origin[0]), float(origin[1]),
+                     float(origin[2]), float(vel[0]), float(vel[1]), float(vel[2]))
+
+    def iota_rows(self, a, start, count, first):
+        self._launch(iota_rows_k, count, a, int(start), int(count), int(first))
+
+    def fill_rows(self, a, start, count, value):
+        value = float(value) if a.dtype == np.float64 else int(value)
+        self._launch(fill_rows_k, count, a, int(start), int(count), value)
+
+    def drive(self, x, v, c, d, R, a_lo, a_hi, w):
+        self._launch(drive_k, x.shape[0], x, v, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]),
+                     float(d[2]), float(R * R), float(a_lo), float(a_hi), float(w[0]), float(w[1]), float(w[2]))
+
+    def count_in_slab(self, x, c, d, R, half, scratch):
+        self._launch(in_slab_k, x.shape[0], x, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]),
+                     float(d[2]), float(R * R), float(half), scratch)
+        return self.count_nonzero(scratch)
 
     def collide(self, x, x_pred, v_pred, v, bnd, bcell_start, grid, nb, phase, use_phase, r0, eps, lam, g, dt, contact):
         self._launch(collide_k, x.shape[0], x, x_pred, v_pred, v, bnd["xnd"], bcell_start, *grid.args(), phase,

@@ -60,6 +60,9 @@ def dry_backend(kernel="cubic_spline"):
         def _readback(self, a):
             return np.array(a)
 
+        def write_rows(self, dst, start, host):
+            dst[start:start + len(host)] = host
+
         def mdot(self, m, a, b, w):  # a non-zero inner product, so the CG loop launches all its kernels
             super().mdot(m, a, b, w)
             return 1.0

@@ -85,7 +85,7 @@ class Morris1997Viscosity:
         self.mu = scene.material.viscosity
         self.mu_b = scene.material.boundary_viscosity
         self.rho0 = scene.material.rest_density
-        self._filled = False
+        self._filled = -1
 
     def dt_limit(self, solver):
         mu = max(self.mu, self.mu_b)
@@ -93,9 +93,9 @@ class Morris1997Viscosity:
 
     def apply(self, solver):
         f, s = solver.f, solver.s
-        if not self._filled:  # the number of fluid particles never changes within a solver
+        if self._filled != solver.n_fluid:  # refilled when emission or deletion changed the count
             solver.backend.fill_scalar(s["mu_const"], self.mu)
-            self._filled = True
+            self._filled = solver.n_fluid
         solver.backend.viscosity_var(f["x"], f["v"], f["m"], s["rho"], s["mu_const"], self.mu_b,
                                      1 if self.mu_b > 0.0 else 0, self.rho0, solver.nb, solver.bnd, solver.h,
                                      s["a_np"])

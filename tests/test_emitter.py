@@ -1,0 +1,95 @@
+"""Eruption vents: rate, intermittent schedule, growth without per-step reallocation, unique ids,
+no stacking at a blocked vent, exact checkpoint/resume."""
+import numpy as np
+import pytest
+
+from volcano_sph import scene as sc
+from volcano_sph.emitter import disc_template
+from volcano_sph.solver import Solver
+from volcano_sph.state import ParticleState
+from tests.scenes import TINY_DAM
+
+VENT = """
+[[emitter]]
+position = [0.3, 0.1, 0.25]
+direction = [0.0, 0.0, 1.0]
+radius = {R}
+speed = 1.0
+duration = 0.1
+period = 0.25
+count = 2
+"""
+
+
+def _scene(R=0.06, **ov):
+    return sc.loads(TINY_DAM + VENT.format(R=R), ov)
+
+
+def test_disc_template_is_a_lattice_disc():
+    t = disc_template(0.1, 0.02, [0.0, 0.0, 1.0])
+    assert np.allclose(t[:, 2], 0.0) and np.all(np.linalg.norm(t, axis=1) <= 0.1 + 1e-12)
+    assert len(t) == pytest.approx(np.pi * 0.1 ** 2 / 0.02 ** 2, rel=0.1)
+    t2 = disc_template(0.1, 0.02, [1.0, 1.0, 0.0])
+    assert np.allclose(t2 @ np.array([1.0, 1.0, 0.0]) / np.sqrt(2), 0.0)
+
+
+def test_schedule_rate_growth_and_ids():
+    s = Solver(_scene())
+    n0, k = s.n_fluid, len(s.vents[0].template_host)
+    counts, reallocs, cap = [], 0, s.fa.capacity
+    while s.t < 0.6:
+        s.step()
+        counts.append((s.t, s.n_fluid))
+        if s.fa.capacity != cap:
+            reallocs += 1
+            cap = s.fa.capacity
+    t, n = np.array(counts).T
+    # particles appear only during the two eruptions [0, 0.1) and [0.25, 0.35) (+ one step)
+    grew = np.diff(n) > 0
+    tg = t[1:][grew]
+    assert np.all(((tg >= 0) & (tg < 0.11)) | ((tg >= 0.25) & (tg < 0.36)))
+    # volume: each eruption emits speed * duration / r0 layers (+1 for the layer at its start) unless blocked
+    layers = (n[-1] - n0) / k
+    assert 2 * (0.1 / 0.05) <= layers + 2 * s.vents[0].n_blocked and layers <= 2 * (0.1 / 0.05 + 1)
+    assert reallocs <= 3  # 1.5x growth, not one reallocation per emission
+    pid = s.fluid_host(["pid"])["pid"]
+    assert len(np.unique(pid)) == len(pid) == n[-1]
+    assert np.all(np.isfinite(s.fluid_host(["x", "v"])["v"]))
+
+
+def test_blocked_vent_does_not_stack_particles():
+    """A vent inside a pool of lava (blocked until the pool moves on): no particle is injected onto another."""
+    txt = TINY_DAM.replace("upper = [0.2, 0.2, 0.3]", "upper = [0.5, 0.2, 0.1]") + VENT.format(R=0.06).replace(
+        "position = [0.3, 0.1, 0.25]", "position = [0.3, 0.1, 0.05]").replace("speed = 1.0", "speed = 3.0")
+    s = Solver(sc.loads(txt))
+    for _ in range(60):
+        s.step()
+    from scipy.spatial import cKDTree
+    x = s.fluid_host(["x"])["x"]
+    d, _ = cKDTree(x).query(x, k=2)
+    assert d[:, 1].min() > 0.3 * 0.05
+    assert s.diag["rho_err_max"][-1] < 0.2
+
+
+def test_checkpoint_resume_with_emission_is_exact(tmp_path):
+    a = Solver(_scene())
+    for _ in range(20):
+        a.step()
+    a.state().save(tmp_path / "c.npz")
+    b = Solver(_scene(), state=ParticleState.load(tmp_path / "c.npz"))
+    for _ in range(40):
+        a.step()
+        b.step()
+    ha, hb = a.fluid_host(["x", "v", "pid"]), b.fluid_host(["x", "v", "pid"])
+    assert a.n_fluid == b.n_fluid > 100
+    for k in ha:
+        assert np.array_equal(ha[k], hb[k])
+
+
+def test_emitter_scene_errors():
+    with pytest.raises(sc.SceneError, match=r"emitter\[0\].period: must be > 0"):
+        sc.loads(TINY_DAM + VENT.format(R=0.06).replace("period = 0.25", "period = 0.0"))
+    with pytest.raises(sc.SceneError, match=r"emitter\[0\]: vent radius"):
+        sc.loads(TINY_DAM + VENT.format(R=0.01))
+    with pytest.raises(sc.SceneError, match=r"emitter\[0\].position: must lie inside the domain"):
+        sc.loads(TINY_DAM + VENT.format(R=0.06).replace("position = [0.3, 0.1, 0.25]", "position = [9.0, 0.1, 0.25]"))

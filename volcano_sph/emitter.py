@@ -1,0 +1,119 @@
+"""Eruption vents: lava injected at a temperature, speed and rate on a schedule of intermittent
+eruptions (the paper's Eruption scene, Fig 8).
+
+A vent is a disc of radius R [m] at ``position`` facing ``direction``. While an eruption is on,
+lava leaves the disc at ``speed`` [m/s]: the volume rate is pi R^2 speed [m^3/s] (give ``rate``
+instead of ``radius`` and R = sqrt(rate / (pi speed))). Particles are injected as layers: a disc
+of the cubic lattice (spacing r0) every time the lava has moved r0 through the vent plane, placed
+where that layer would be now (the travelled distance beyond r0 is kept, so the spacing along the
+jet is exactly r0 at any dt). Eruption k (k = 0 .. count-1) is on for start + k period <= t <
+start + k period + duration [s].
+
+Inflow zone and blocked vent: while a vent erupts, every lava particle within r0 ahead of the
+vent plane (inside the disc) moves at the jet velocity, so the vent pushes the lava in front of it
+(a vent under a pool of earlier lava keeps erupting). A layer is injected only when no lava
+particle lies closer than 0.75 r0 to the new layer's plane inside the disc (the previous layer has
+moved on);
+otherwise the vent waits, so a vent sealed by solid lava (frozen particles ignore the push) never
+stacks particles onto each other, which would explode the pressure solve.
+
+Emission runs on the device: the disc template is uploaded once; a step writes the new rows in
+place (x = centre + template, v = speed * direction, the other fields set to their start values).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def in_slab_i(i, x, c0, c1, c2, d0, d1, d2, R2, half, out):
+    """out[i] = 1 when particle i lies within ``half`` [m] of the vent plane and inside radius^2 R2."""
+    r0_ = x[i, 0] - c0
+    r1_ = x[i, 1] - c1
+    r2_ = x[i, 2] - c2
+    a = r0_ * d0 + r1_ * d1 + r2_ * d2
+    q = r0_ * r0_ + r1_ * r1_ + r2_ * r2_ - a * a
+    out[i] = 1 if (a > -half and a < half and q < R2) else 0
+
+
+def drive_i(i, x, v, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2):
+    """Inflow zone: a particle between a_lo and a_hi [m] along the jet from the vent plane, inside
+    radius^2 R2, moves at the jet velocity w [m/s]."""
+    r0_ = x[i, 0] - c0
+    r1_ = x[i, 1] - c1
+    r2_ = x[i, 2] - c2
+    a = r0_ * d0 + r1_ * d1 + r2_ * d2
+    q = r0_ * r0_ + r1_ * r1_ + r2_ * r2_ - a * a
+    if a > a_lo and a < a_hi and q < R2:
+        v[i, 0] = w0
+        v[i, 1] = w1
+        v[i, 2] = w2
+
+
+def disc_template(radius, r0, direction):
+    """Lattice points [m] of spacing r0 within ``radius`` of the centre, in the plane normal to
+    ``direction`` (at least the centre point)."""
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    a = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(d, a)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(d, e1)
+    m = int(math.ceil(radius / r0)) + 1
+    g = np.arange(-m, m + 1) * r0
+    U, V = np.meshgrid(g, g, indexing="ij")
+    keep = U ** 2 + V ** 2 <= radius ** 2 + 1e-12
+    pts = U[keep][:, None] * e1 + V[keep][:, None] * e2
+    if len(pts) == 0:
+        pts = np.zeros((1, 3))
+    return np.ascontiguousarray(pts)
+
+
+class Vent:
+    """One ``[[emitter]]`` of a scene (module docstring); ``travel`` [m] is its state."""
+
+    def __init__(self, e, r0, backend):
+        self.e = e
+        self.r0 = r0
+        d = np.asarray(e.direction, float)
+        self.dir = d / np.linalg.norm(d)
+        self.radius = math.sqrt(e.rate / (math.pi * e.speed)) if e.rate > 0 else e.radius
+        self.template_host = disc_template(self.radius, r0, self.dir)
+        self.template = backend.asarray(self.template_host)
+        self.travel = 0.0
+        self.was_on = False
+        self.n_emitted = 0
+        self.n_blocked = 0
+
+    @property
+    def volume_rate(self):
+        """Volume rate while erupting [m^3/s] (of the lattice disc: template size * r0^3 * speed / r0)."""
+        return len(self.template_host) * self.r0 ** 2 * self.e.speed
+
+    def on(self, t):
+        e = self.e
+        if t < e.start:
+            return False
+        k = int((t - e.start) // e.period) if e.period > 0 else 0
+        if e.count > 0 and k >= e.count:
+            return False
+        return (t - e.start - k * e.period) < e.duration
+
+    def layers_due(self, t, dt):
+        """Advance the vent by dt [s] at time t [s]; returns the offsets [m] (along the jet) of the
+        layers to inject now."""
+        if not self.on(t):
+            self.travel = 0.0
+            self.was_on = False
+            return []
+        if not self.was_on:  # an eruption starts: its first layer leaves now
+            self.was_on = True
+            self.travel = self.r0
+        else:
+            self.travel += self.e.speed * dt
+        out = []
+        while self.travel >= self.r0 and len(out) < 8:
+            self.travel -= self.r0
+            out.append(self.travel)
+        return out
