@@ -13,6 +13,7 @@ from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava, tiny_vent
 ROOT = Path(__file__).resolve().parents[1]
 PHASE = {"effects.phase": {"T_solidify": 1449.9, "T_melt": 1460.0}}  # near-wall lava solidifies at once
 CONTACT = {"effects.collision": {"epsilon": 0.9}, "effects.friction": {"coefficient": 0.3}}
+SMOKE = {"effects.smoke": {"T_smoke": 1300.0, "rate": 50.0, "vorticity": 0.5}}
 IMPLICIT = {"effects.viscosity": {"model": "seeton2006", "preset": "basalt_fuji1707", "integration": "implicit"},
             "effects.phase": {"T_solidify": 1449.9, "T_melt": 1460.0}}
 
@@ -24,7 +25,8 @@ def test_every_cuda_kernel_compiles_to_ptx_for_sm90():
                                   tiny_lava(**PHASE),
                                   tiny_lava(**IMPLICIT),
                                   tiny_hot_dam(**{"effects.cooling": {"h_conv": 20.0}}),
-                                  tiny_dam(**CONTACT), tiny_lava(**PHASE, **CONTACT), tiny_vent()])
+                                  tiny_dam(**CONTACT), tiny_lava(**PHASE, **CONTACT), tiny_vent(),
+                                  tiny_hot_dam(**SMOKE, **CONTACT)])
     assert not missing, f"kernels never launched by the solver, hence not checked: {missing}"
     assert len(sizes) >= 20 and all(v > 1000 for v in sizes.values())
 
@@ -38,6 +40,8 @@ CONTACT = {{"effects.collision": {{"epsilon": 0.9}}, "effects.friction": {{"coef
 for S, fields in [(tiny_dam(), ["x", "v", "p", "rho"]),
                   (tiny_dam(**CONTACT), ["x", "v", "p", "rho", "contact"]),
                   (tiny_vent(), ["x", "v", "p", "rho", "pid"]),
+                  (tiny_hot_dam(**{{"effects.smoke": {{"T_smoke": 1300.0, "rate": 50.0, "vorticity": 0.5}},
+                                   "effects.collision": {{}}}}), ["x", "v", "p", "rho", "T"]),
                   (tiny_lava(**{{"effects.phase": {{"T_solidify": 1449.9, "T_melt": 1460.0}}}}, **CONTACT),
                    ["x", "v", "p", "rho", "T", "phase", "contact"]),
                   (tiny_hot_dam(**{{"effects.cooling": {{"h_conv": 20.0}}}}), ["x", "v", "p", "rho", "T"]),
@@ -58,6 +62,12 @@ for S, fields in [(tiny_dam(), ["x", "v", "p", "rho"]),
         for f in ha:
             scale = max(np.abs(ha[f]).max(), 1e-30)
             assert np.allclose(ha[f], hb[f], rtol=1e-9, atol=1e-9 * scale), (k, f, np.abs(ha[f] - hb[f]).max())
+        if a.smoke is not None:  # same smoke particles (the random numbers hang on lava ids), any order
+            sa, sb = a.smoke.host_arrays(), b.smoke.host_arrays()
+            assert len(sa["x"]) == len(sb["x"]) > 0, (k, len(sa["x"]), len(sb["x"]))
+            oa, ob = np.lexsort(sa["x"].T), np.lexsort(sb["x"].T)
+            for f in ("x", "v", "age"):
+                assert np.allclose(sa[f][oa], sb[f][ob], rtol=1e-9, atol=1e-12), (k, f)
         if "contact" in fields:
             assert ha["contact"].sum() > 0  # the collision stage acted
         if "T" in fields:

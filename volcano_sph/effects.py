@@ -9,6 +9,7 @@ from .physics.collision_ihmsen2010 import Collision
 from .physics.conduction_cleary1999 import Conduction
 from .physics.cooling_air import AirCooling
 from .physics.phase_solenthaler2007 import PhaseTransition
+from .physics.smoke_zhang2017 import Smoke
 from .physics.viscosity_morris1997 import Morris1997Viscosity
 from .physics.viscosity_seeton2006 import Seeton2006Viscosity
 
@@ -19,6 +20,7 @@ REGISTRY = {
     ("phase", None): PhaseTransition,
     ("cooling", None): AirCooling,
     ("collision", None): Collision,
+    ("smoke", None): Smoke,
 }
 
 #: Algorithm 2 order of the stages that effects plug into (after neighbour search and density).
@@ -28,7 +30,7 @@ STAGE_ORDER = ("heat", "cooling", "state_transition", "viscosity", "smoke", "pre
 def build_effects(scene):
     """Instantiate the effects named in the scene, in Algorithm 2 order."""
     out = []
-    for key in ("conduction", "cooling", "phase", "viscosity", "collision"):  # friction: part of collision
+    for key in ("conduction", "cooling", "phase", "viscosity", "smoke", "collision"):  # friction: part of collision
         params = getattr(scene.effects, key)
         if params is None:
             continue

@@ -30,6 +30,15 @@ DIAG_UNITS = {
     "n_clamped": ("1", "particles clamped into the domain box this step"),
     "n_fluid": ("1", "number of fluid particles"),
     "time_step": ("s", "wall time of the whole step"),
+    "n_emitted": ("1", "lava particles injected by the vents this step"),
+    "n_solid": ("1", "solid lava particles"),
+    "n_intermediate": ("1", "lava particles in the intermediate band T_solidify < T < T_melt"),
+    "n_contact": ("1", "lava particles in contact with a rigid particle (eq 6) this step"),
+    "n_smoke": ("1", "smoke particles"),
+    "n_smoke_emitted": ("1", "smoke particles generated this step (eq 10-11)"),
+    "n_smoke_deleted": ("1", "smoke particles deleted past their lifetime this step"),
+    "cg_iterations": ("1", "conjugate-gradient iterations of the implicit viscosity solve"),
+    "cg_residual": ("1", "relative residual (mass-weighted) at the end of the implicit viscosity solve"),
 }
 
 
@@ -90,6 +99,17 @@ class RunWriter:
             dims = ("frame", "particle", "vec") if comps == 3 else ("frame", "particle")
             var = self.pf.createVariable(name, "f8" if np.dtype(dtype) == np.float64 else "i8", dims, zlib=False)
             var.units, var.long_name = unit, long
+        self.smoke = solver.smoke
+        if self.smoke is not None:  # smoke particles only when the scene has [effects.smoke]
+            self.pf.createDimension("smoke_particle", None)
+            ns = self.pf.createVariable("n_smoke", "i8", ("frame",))
+            ns.units, ns.long_name = "1", "number of smoke particles in the frame"
+            for name, comps, unit, long in (("smoke_x", 3, "m", "smoke particle position"),
+                                            ("smoke_v", 3, "m s-1", "smoke particle velocity"),
+                                            ("smoke_age", 1, "s", "time since the smoke particle was generated")):
+                dims = ("frame", "smoke_particle", "vec") if comps == 3 else ("frame", "smoke_particle")
+                var = self.pf.createVariable(name, "f8", dims)
+                var.units, var.long_name = unit, long
         bh = solver.bnd_host
         for name, data, unit, long in (("boundary_x", bh["x"], "m", "boundary particle position"),
                                        ("boundary_n", bh["n"], "1", "boundary particle normal"),
@@ -104,7 +124,12 @@ class RunWriter:
         self.df.setncatts(attrs)
         self.df.createDimension("step", None)
         for name in solver.diag_names():
-            unit, long = DIAG_UNITS.get(name, ("s", f"wall time of stage {name[5:]}"))
+            if name in DIAG_UNITS:
+                unit, long = DIAG_UNITS[name]
+            elif name.startswith("time_"):
+                unit, long = "s", f"wall time of stage {name[5:]}"
+            else:  # pragma: no cover - every diagnostic must be described above
+                raise KeyError(f"diagnostic {name!r} has no unit in io.DIAG_UNITS")
             var = self.df.createVariable(name, "f8", ("step",))
             var.units, var.long_name = unit, long
         self.n_frames = 0
@@ -119,6 +144,14 @@ class RunWriter:
         self.pf["kind"][i, : s.n_fluid] = np.zeros(s.n_fluid, np.int8)
         for name in self.fields:
             self.pf[name][i, : s.n_fluid] = data[name]
+        if self.smoke is not None:
+            h = self.smoke.host_arrays()
+            n = len(h.get("x", ()))
+            self.pf["n_smoke"][i] = n
+            if n:
+                self.pf["smoke_x"][i, :n] = h["x"]
+                self.pf["smoke_v"][i, :n] = h["v"]
+                self.pf["smoke_age"][i, :n] = h["age"]
         self.pf.sync()
         self.n_frames += 1
         self.flush_diagnostics()

@@ -199,6 +199,25 @@ class FrictionEffect:
 
 
 @dataclass
+class SmokeEffect:
+    T_smoke: float = _f(1400.0, "K", "fluid lava at or above this temperature emits smoke (Algorithm 1)", lo=1.0, hi=1e4)
+    rate: float = _f(5.0, "1/s", "expected smoke particles per hot surface lava particle per second", lo=0.0, hi=1e6)
+    radius: float = _f(0.02, "m", "R of eq 10: radius of the emission cylinder", lo=0.0, hi=1e3)
+    alpha: float = _f(0.5, "-", "alpha of eq 11: share of the lava velocity the smoke takes", lo=0.0, hi=10.0)
+    lifetime: float = _f(2.0, "s", "smoke particles older than this are deleted", lo=0.0, lo_open=True, hi=1e6)
+    buoyancy: float = _f(0.5, "-", "buoyant acceleration of smoke in units of |g|, against gravity", lo=0.0, hi=100.0)
+    drag: float = _f(1.0, "1/s", "drag towards still air: a = -drag v", lo=0.0, hi=1e4)
+    vorticity: float = _f(0.3, "-", "vorticity confinement strength (turbulence driving force, Macklin et al. 2014)",
+                          lo=0.0, hi=100.0)
+    rest_density: float = _f(1.0, "kg/m^3", "rest density of smoke (particle mass = rest_density r0^3)", lo=0.0,
+                             lo_open=True, hi=1e4)
+    sound_speed: float = _f(2.0, "m/s", "speed of sound of the smoke's repulsive pressure (limits dt to 0.4 h / c)",
+                            lo=0.0, lo_open=True, hi=1e4)
+    surface_density: float = _f(0.9, "-", "lava counts as free surface below this fraction of rho0", lo=0.1, hi=1.0)
+    max_particles: int = _f(5_000_000, "-", "no new smoke past this many smoke particles", lo=1, hi=10**9)
+
+
+@dataclass
 class Effects:
     viscosity: typing.Optional[ViscosityEffect] = None
     conduction: typing.Optional[ConductionEffect] = None
@@ -206,6 +225,7 @@ class Effects:
     cooling: typing.Optional[CoolingEffect] = None
     collision: typing.Optional[CollisionEffect] = None
     friction: typing.Optional[FrictionEffect] = None
+    smoke: typing.Optional[SmokeEffect] = None
 
 
 @dataclass
@@ -338,6 +358,8 @@ def validate(scene: Scene) -> Scene:
     if scene.effects.friction is not None and scene.effects.collision is None:
         raise SceneError("effects.friction: ground friction (eq 8-9) is computed from the collision (eq 6); add "
                          "[effects.collision]")
+    if scene.effects.smoke is not None and scene.effects.conduction is None:
+        raise SceneError("effects.smoke: smoke generation needs the lava temperature; add [effects.conduction]")
     ph = scene.effects.phase
     if ph is not None:
         if scene.effects.conduction is None:

@@ -155,7 +155,10 @@ class Solver:
         for e in self.effects:  # effect scratch (e.g. heat power q [W/m^3])
             sspec.update(getattr(e, "scratch", {}))
         sspec.update(nb_start=(1, np.int64, "1", "CSR offsets"), bnb_start=(1, np.int64, "1", "CSR offsets"))
-        self.sa = ParticleArrays(b, sspec, n, extra_rows={"nb_start": 1, "bnb_start": 1})
+        extra = {"nb_start": 1, "bnb_start": 1}
+        for e in self.effects:
+            extra.update(getattr(e, "scratch_extra", {}))
+        self.sa = ParticleArrays(b, sspec, n, extra_rows=extra)
         self.s = self.sa.views
         self.vents = [Vent(e, self.r0, b) for e in scene.emitter]
         self.next_pid = int(st.meta.get("next_pid", int(np.max(st.fluid["pid"])) + 1 if n else 0))
@@ -265,7 +268,15 @@ class Solver:
                            meta={"cap_hit_last": self.cap_hit_last, "next_pid": self.next_pid,
                                  "vents": [[v.travel, v.was_on, v.n_emitted, v.n_blocked] for v in self.vents]})
         st.rng = self.rng
+        sm = self.smoke
+        if sm is not None:
+            st.smoke = sm.host_arrays()
         return st
+
+    @property
+    def smoke(self):
+        """The smoke effect (its particles: ``.arr``), or None when the scene has no smoke."""
+        return next((e for e in self.effects if e.key == "smoke"), None)
 
     def fluid_host(self, names):
         """Host copies of fluid fields (persistent or scratch), in particle-id order."""

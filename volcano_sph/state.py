@@ -50,6 +50,7 @@ class ParticleState:
         self.dt = float(dt)
         self.rng = np.random.default_rng(seed)
         self.meta = dict(meta or {})  # small JSON-able solver scalars (e.g. last step hit the cap)
+        self.smoke = {}  # smoke particles (x, v, age) when the scene has [effects.smoke]
 
     @property
     def n_fluid(self) -> int:
@@ -63,6 +64,7 @@ class ParticleState:
         """Checkpoint to a .npz file (exact)."""
         arrays = {f"fluid__{k}": v for k, v in self.fluid.items()}
         arrays.update({f"boundary__{k}": v for k, v in self.boundary.items()})
+        arrays.update({f"smoke__{k}": v for k, v in self.smoke.items()})
         rng = self.rng.bit_generator.state
         np.savez(path, t=self.t, step=self.step, dt=self.dt,
                  rng_state=np.array(json.dumps(rng)),
@@ -74,6 +76,7 @@ class ParticleState:
             fluid = {k[7:]: z[k].copy() for k in z.files if k.startswith("fluid__")}
             boundary = {k[10:]: z[k].copy() for k in z.files if k.startswith("boundary__")}
             s = cls(fluid, boundary, float(z["t"]), int(z["step"]), float(z["dt"]))
+            s.smoke = {k[7:]: z[k].copy() for k in z.files if k.startswith("smoke__")}
             s.rng.bit_generator.state = json.loads(str(z["rng_state"]))
             s.meta = json.loads(str(z["meta"]))
         return s

@@ -14,6 +14,7 @@ from .. import neighbors as _nb
 from .. import emitter as _em
 from ..physics import collision_ihmsen2010 as _co
 from ..physics import conduction_cleary1999 as _hc
+from ..physics import smoke_zhang2017 as _sm
 from ..physics import cooling_air as _ca
 from ..physics import density_akinci2012 as _dens
 from ..physics import phase_solenthaler2007 as _ph
@@ -65,6 +66,13 @@ accel_from_i = leaf(_vi.accel_from_i)
 collide_i = leaf(_co.collide_i)
 in_slab_i = leaf(_em.in_slab_i)
 drive_i = leaf(_em.drive_i)
+smoke_count_i = leaf(_sm.smoke_count_i)
+smoke_spawn_i = leaf(_sm.smoke_spawn_i)
+smoke_density_i = leaf(_sm.smoke_density_i)
+smoke_vorticity_i = leaf(_sm.smoke_vorticity_i)
+smoke_accel_i = leaf(_sm.smoke_accel_i)
+smoke_commit_i = leaf(_sm.smoke_commit_i)
+smoke_kill_i = leaf(_sm.smoke_kill_i)
 
 
 # ----------------------------------------------------------------------------- neighbour search
@@ -380,6 +388,48 @@ def drive(x, v, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2):
         drive_i(i, x, v, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2)
 
 
+@njit(parallel=True, cache=True)
+def smoke_kill(age, lifetime, dead, cell):
+    for i in prange(age.shape[0]):
+        smoke_kill_i(i, age, lifetime, dead, cell)
+
+
+@njit(parallel=True, cache=True)
+def smoke_count(T, rho, rho0, surf, phase, use_phase, T_smoke, prob, seed, step, pid, counts):
+    for i in prange(T.shape[0]):
+        smoke_count_i(i, T, rho, rho0, surf, phase, use_phase, T_smoke, prob, seed, step, pid, counts)
+
+
+@njit(parallel=True, cache=True)
+def smoke_spawn(x, v, offs, pid, seed, step, R, alpha, ab0, ab1, ab2, dt, xs, vs, age, n0):
+    for i in prange(x.shape[0]):
+        smoke_spawn_i(i, x, v, offs, pid, seed, step, R, alpha, ab0, ab1, ab2, dt, xs, vs, age, n0)
+
+
+@njit(parallel=True, cache=True)
+def smoke_density(xs, m, nb_start, nb_idx, h, W, rho):
+    for i in prange(xs.shape[0]):
+        rho[i] = smoke_density_i(i, xs, m, nb_start, nb_idx, h, W)
+
+
+@njit(parallel=True, cache=True)
+def smoke_vorticity(xs, vs, rho, m, nb_start, nb_idx, h, F, om):
+    for i in prange(xs.shape[0]):
+        smoke_vorticity_i(i, xs, vs, rho, m, nb_start, nb_idx, h, F, om)
+
+
+@njit(parallel=True, cache=True)
+def smoke_accel(xs, vs, rho, om, m, rho0, c2, vc, drag, ab0, ab1, ab2, nb_start, nb_idx, h, F, a):
+    for i in prange(xs.shape[0]):
+        smoke_accel_i(i, xs, vs, rho, om, m, rho0, c2, vc, drag, ab0, ab1, ab2, nb_start, nb_idx, h, F, a)
+
+
+@njit(parallel=True, cache=True)
+def smoke_commit(xs, vs, x_pred, v_pred, age, dt, lo0, lo1, lo2, hi0, hi1, hi2):
+    for i in prange(xs.shape[0]):
+        smoke_commit_i(i, xs, vs, x_pred, v_pred, age, dt, lo0, lo1, lo2, hi0, hi1, hi2)
+
+
 @njit(cache=True)
 def count_values(a):
     n1 = 0
@@ -563,6 +613,41 @@ class CPUBackend:
         in_slab(x, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]), float(d[2]), float(R * R),
                 float(half), scratch)
         return int(count_nonzero(scratch))
+
+    # -- smoke (physics/smoke_zhang2017.py)
+    def smoke_sort(self, x, age, lifetime, grid, cell, perm, cell_start):
+        cell_ids(x, *grid.args(), cell)
+        smoke_kill(age, float(lifetime), grid.n_cells, cell)
+        if getattr(self, "_sfill", None) is None or self._sfill.shape[0] != cell_start.shape[0]:
+            self._sfill = np.empty(cell_start.shape[0], np.int64)
+        counting_sort(cell, grid.n_cells + 1, perm, cell_start, self._sfill)
+
+    def read_int(self, a, i):
+        return int(a[i])
+
+    def smoke_count(self, T, rho, rho0, surf, phase, use_phase, T_smoke, prob, seed, step, pid, counts):
+        smoke_count(T, rho, float(rho0), float(surf), phase, int(use_phase), float(T_smoke), float(prob), int(seed),
+                    int(step), pid, counts)
+        counts[0] = 0
+        exclusive_scan_inplace(counts)
+        return int(counts[-1])
+
+    def smoke_spawn(self, x, v, offs, pid, seed, step, R, alpha, ab, dt, xs, vs, age, n0):
+        smoke_spawn(x, v, offs, pid, int(seed), int(step), float(R), float(alpha), float(ab[0]), float(ab[1]),
+                    float(ab[2]), float(dt), xs, vs, age, int(n0))
+
+    def smoke_density(self, xs, m, nb, h, rho):
+        smoke_density(xs, float(m), nb[0], nb[1], h, self.W, rho)
+
+    def smoke_vorticity(self, xs, vs, rho, m, nb, h, om):
+        smoke_vorticity(xs, vs, rho, float(m), nb[0], nb[1], h, self.F, om)
+
+    def smoke_accel(self, xs, vs, rho, om, m, rho0, c2, vc, drag, ab, nb, h, a):
+        smoke_accel(xs, vs, rho, om, float(m), float(rho0), float(c2), float(vc), float(drag), float(ab[0]),
+                    float(ab[1]), float(ab[2]), nb[0], nb[1], h, self.F, a)
+
+    def smoke_commit(self, xs, vs, x_pred, v_pred, age, dt, lo, hi):
+        smoke_commit(xs, vs, x_pred, v_pred, age, float(dt), lo[0], lo[1], lo[2], hi[0], hi[1], hi[2])
 
     # -- collision and friction (physics/collision_ihmsen2010.py)
     def collide(self, x, x_pred, v_pred, v, bnd, bcell_start, grid, nb, phase, use_phase, r0, eps, lam, g, dt, contact):

@@ -17,6 +17,7 @@ from .. import neighbors as _nb
 from .. import emitter as _em
 from ..physics import collision_ihmsen2010 as _co
 from ..physics import conduction_cleary1999 as _hc
+from ..physics import smoke_zhang2017 as _sm
 from ..physics import cooling_air as _ca
 from ..physics import density_akinci2012 as _dens
 from ..physics import phase_solenthaler2007 as _ph
@@ -71,6 +72,13 @@ accel_from_i = dev(_vi.accel_from_i)
 collide_i = dev(_co.collide_i)
 in_slab_i = dev(_em.in_slab_i)
 drive_i = dev(_em.drive_i)
+smoke_count_i = dev(_sm.smoke_count_i)
+smoke_spawn_i = dev(_sm.smoke_spawn_i)
+smoke_density_i = dev(_sm.smoke_density_i)
+smoke_vorticity_i = dev(_sm.smoke_vorticity_i)
+smoke_accel_i = dev(_sm.smoke_accel_i)
+smoke_commit_i = dev(_sm.smoke_commit_i)
+smoke_kill_i = dev(_sm.smoke_kill_i)
 
 
 # ------------------------------------------------------------------ kernel-independent kernels
@@ -490,6 +498,36 @@ def copy_rows1_k(src, dst, n):
         dst[i] = src[i]
 
 
+@cuda.jit
+def smoke_kill_k(age, lifetime, dead, cell):
+    i = cuda.grid(1)
+    if i < age.shape[0]:
+        smoke_kill_i(i, age, lifetime, dead, cell)
+
+
+@cuda.jit
+def smoke_count_k(T, rho, rho0, surf, phase, use_phase, T_smoke, prob, seed, step, pid, counts):
+    i = cuda.grid(1)
+    if i == 0:
+        counts[0] = 0
+    if i < T.shape[0]:
+        smoke_count_i(i, T, rho, rho0, surf, phase, use_phase, T_smoke, prob, seed, step, pid, counts)
+
+
+@cuda.jit
+def smoke_spawn_k(x, v, offs, pid, seed, step, R, alpha, ab0, ab1, ab2, dt, xs, vs, age, n0):
+    i = cuda.grid(1)
+    if i < x.shape[0]:
+        smoke_spawn_i(i, x, v, offs, pid, seed, step, R, alpha, ab0, ab1, ab2, dt, xs, vs, age, n0)
+
+
+@cuda.jit
+def smoke_commit_k(xs, vs, x_pred, v_pred, age, dt, lo0, lo1, lo2, hi0, hi1, hi2):
+    i = cuda.grid(1)
+    if i < xs.shape[0]:
+        smoke_commit_i(i, xs, vs, x_pred, v_pred, age, dt, lo0, lo1, lo2, hi0, hi1, hi2)
+
+
 def make_kernel_launchers(W, F):
     """CUDA kernels specialised for one smoothing kernel (W, F device functions)."""
 
@@ -571,11 +609,30 @@ def make_kernel_launchers(W, F):
         if i < x.shape[0]:
             dunit[i] = delta_i(i, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, dunit_proto)
 
+    @cuda.jit
+    def smoke_density_k(xs, m, nb_start, nb_idx, h, rho):
+        i = cuda.grid(1)
+        if i < xs.shape[0]:
+            rho[i] = smoke_density_i(i, xs, m, nb_start, nb_idx, h, W)
+
+    @cuda.jit
+    def smoke_vorticity_k(xs, vs, rho, m, nb_start, nb_idx, h, om):
+        i = cuda.grid(1)
+        if i < xs.shape[0]:
+            smoke_vorticity_i(i, xs, vs, rho, m, nb_start, nb_idx, h, F, om)
+
+    @cuda.jit
+    def smoke_accel_k(xs, vs, rho, om, m, rho0, c2, vc, drag, ab0, ab1, ab2, nb_start, nb_idx, h, a):
+        i = cuda.grid(1)
+        if i < xs.shape[0]:
+            smoke_accel_i(i, xs, vs, rho, om, m, rho0, c2, vc, drag, ab0, ab1, ab2, nb_start, nb_idx, h, F, a)
+
     return dict(density_k=density_k, kernel_sums_k=kernel_sums_k, pressure_accel_k=pressure_accel_k,
                 local_delta_k=local_delta_k,
                 wall_density_k=wall_density_k, wall_delta_k=wall_delta_k, heat_rate_k=heat_rate_k,
                 boundary_heat_rate_k=boundary_heat_rate_k, viscosity_var_k=viscosity_var_k,
-                visc_apply_k=visc_apply_k, visc_diag_k=visc_diag_k, bb_weights_k=bb_weights_k)
+                visc_apply_k=visc_apply_k, visc_diag_k=visc_diag_k, bb_weights_k=bb_weights_k,
+                smoke_density_k=smoke_density_k, smoke_vorticity_k=smoke_vorticity_k, smoke_accel_k=smoke_accel_k)
 
 
 _LAUNCHERS = {}
@@ -774,6 +831,49 @@ class CUDABackend:
         self._launch(in_slab_k, x.shape[0], x, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]),
                      float(d[2]), float(R * R), float(half), scratch)
         return self.count_nonzero(scratch)
+
+    # -- smoke (physics/smoke_zhang2017.py)
+    def _count_sort(self, cell, n, perm, cell_start):
+        self._launch(fill_int_k, cell_start.shape[0], cell_start, 0)
+        self._launch(count_cells_k, n, cell, cell_start)
+        self._scan(cell_start)
+        if not hasattr(self, "_sfill") or self._sfill.shape[0] != cell_start.shape[0]:
+            self._sfill = self.empty(cell_start.shape[0], np.int64)
+        self._launch(copy_int_k, cell_start.shape[0], cell_start, self._sfill)
+        self._launch(scatter_k, n, cell, self._sfill, perm)
+
+    def smoke_sort(self, x, age, lifetime, grid, cell, perm, cell_start):
+        n = x.shape[0]
+        self._launch(cell_ids_k, n, x, *grid.args(), cell)
+        self._launch(smoke_kill_k, n, age, float(lifetime), int(grid.n_cells), cell)
+        self._count_sort(cell, n, perm, cell_start)
+
+    def read_int(self, a, i):
+        return int(self._readback(a[i:i + 1])[0])
+
+    def smoke_count(self, T, rho, rho0, surf, phase, use_phase, T_smoke, prob, seed, step, pid, counts):
+        self._launch(smoke_count_k, T.shape[0], T, rho, float(rho0), float(surf), phase, int(use_phase),
+                     float(T_smoke), float(prob), int(seed), int(step), pid, counts)
+        self._scan(counts)
+        return self.read_int(counts, counts.shape[0] - 1)
+
+    def smoke_spawn(self, x, v, offs, pid, seed, step, R, alpha, ab, dt, xs, vs, age, n0):
+        self._launch(smoke_spawn_k, x.shape[0], x, v, offs, pid, int(seed), int(step), float(R), float(alpha),
+                     float(ab[0]), float(ab[1]), float(ab[2]), float(dt), xs, vs, age, int(n0))
+
+    def smoke_density(self, xs, m, nb, h, rho):
+        self._launch(self.k["smoke_density_k"], xs.shape[0], xs, float(m), nb[0], nb[1], h, rho)
+
+    def smoke_vorticity(self, xs, vs, rho, m, nb, h, om):
+        self._launch(self.k["smoke_vorticity_k"], xs.shape[0], xs, vs, rho, float(m), nb[0], nb[1], h, om)
+
+    def smoke_accel(self, xs, vs, rho, om, m, rho0, c2, vc, drag, ab, nb, h, a):
+        self._launch(self.k["smoke_accel_k"], xs.shape[0], xs, vs, rho, om, float(m), float(rho0), float(c2),
+                     float(vc), float(drag), float(ab[0]), float(ab[1]), float(ab[2]), nb[0], nb[1], h, a)
+
+    def smoke_commit(self, xs, vs, x_pred, v_pred, age, dt, lo, hi):
+        self._launch(smoke_commit_k, xs.shape[0], xs, vs, x_pred, v_pred, age, float(dt), lo[0], lo[1], lo[2],
+                     hi[0], hi[1], hi[2])
 
     def collide(self, x, x_pred, v_pred, v, bnd, bcell_start, grid, nb, phase, use_phase, r0, eps, lam, g, dt, contact):
         self._launch(collide_k, x.shape[0], x, x_pred, v_pred, v, bnd["xnd"], bcell_start, *grid.args(), phase,

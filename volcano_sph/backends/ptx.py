@@ -63,6 +63,14 @@ def dry_backend(kernel="cubic_spline"):
         def write_rows(self, dst, start, host):
             dst[start:start + len(host)] = host
 
+        def smoke_count(self, *args):  # some smoke, so every smoke kernel launches
+            super().smoke_count(*args)
+            return min(4, args[0].shape[0])
+
+        def smoke_sort(self, x, age, lifetime, grid, cell, perm, cell_start):  # nobody dies in a dry run
+            super().smoke_sort(x, age, lifetime, grid, cell, perm, cell_start)
+            cell_start[grid.n_cells] = x.shape[0]
+
         def mdot(self, m, a, b, w):  # a non-zero inner product, so the CG loop launches all its kernels
             super().mdot(m, a, b, w)
             return 1.0
