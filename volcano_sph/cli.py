@@ -1,4 +1,4 @@
-"""Command line: ``volcano-sph run | validate | bench``.
+"""Command line: ``volcano-sph run | surface | render | report | validate | bench``.
 
 Bad scene input ends with one line ``error: <key path>: <what is allowed>`` and exit status 2.
 """
@@ -73,6 +73,21 @@ def cmd_surface(args):
     return 0
 
 
+def cmd_report(args):
+    from pathlib import Path
+
+    from .report import report
+    run = Path(args.run_dir)
+    if not (run / "particles.nc").exists() or not (run / "diagnostics.nc").exists():
+        print(f"error: {run}/particles.nc or diagnostics.nc not found (run a scene with --out {run} first)",
+              file=sys.stderr)
+        return 2
+    ds, table = report(run, args.every)
+    print(table)
+    print(f"wrote {run}/table2.nc and {run}/table2.png")
+    return 0
+
+
 def cmd_validate(args):
     from validation.runner import main as vmain
     return vmain(args.cases, quick=args.quick, out=args.out, backend=args.backend)
@@ -105,6 +120,10 @@ def main(argv=None):
     rd.add_argument("run_dir")
     rd.add_argument("--dx-factor", type=float, default=0.5, help="grid spacing as a fraction of r0")
     rd.set_defaults(func=cmd_render)
+    rp = sub.add_parser("report", help="the paper's Table 2 (counts and times per frame) of a finished run")
+    rp.add_argument("run_dir")
+    rp.add_argument("--every", type=int, default=1, help="print every k-th frame")
+    rp.set_defaults(func=cmd_report)
     v = sub.add_parser("validate", help="run validation cases, write reports/")
     v.add_argument("cases", nargs="*")
     v.add_argument("--quick", action="store_true")

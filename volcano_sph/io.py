@@ -81,6 +81,7 @@ class RunWriter:
                  "backend": solver.backend.name, "device": solver.backend.device,
                  "versions": json.dumps(versions()), "git_rev": git_rev(),
                  "Conventions": "CF-1.8", "particle_spacing_m": solver.r0, "support_radius_m": solver.h,
+                 "n_boundary": solver.n_boundary,
                  "rest_density_kg_m3": solver.rho0, "particle_mass_kg": solver.mass,
                  "kernel": solver.scene.solver.kernel}
         self.pf = netCDF4.Dataset(self.dir / "particles.nc", "w", format="NETCDF4")

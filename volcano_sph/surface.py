@@ -222,16 +222,25 @@ def surface_run(run_dir, dx_factor=0.5, iso=0.5, frames=None):
     out = run / "surface"
     out.mkdir(exist_ok=True)
     written = []
+    import json
+    import time
+    times_file = out / "surface_times.json"
+    times = json.loads(times_file.read_text()) if times_file.exists() else {}
     for fr in (range(ds.sizes["frame"]) if frames is None else frames):
+        t0 = time.perf_counter()
         d = ds.isel(frame=fr)
         fluid = d["kind"].values == 0
         x = d["x"].values[fluid]
         ok = np.all(np.isfinite(x), axis=1)
         x = x[ok]
         mass = float(ds.attrs.get("particle_mass_kg", 0.0))
-        vol = (mass / d["rho"].values[fluid][ok]) if ("rho" in d and mass > 0) else np.full(len(x), r0 ** 3)
+        vol = np.full(len(x), r0 ** 3)
+        if "rho" in d and mass > 0:  # frame 0 has no density yet (0): keep r0^3 there
+            rho = d["rho"].values[fluid][ok]
+            vol = np.where(rho > 0, mass / np.where(rho > 0, rho, 1.0), r0 ** 3)
         T = d["T"].values[fluid][ok] if "T" in d else None
         mesh = extract(x, vol, T, h, dx_factor * r0, iso, kernel, with_temperature=T is not None)
+        times[str(fr)] = time.perf_counter() - t0  # surface extraction (field, temperature, MC) [s]
         p = out / f"frame_{fr:04d}.ply"
         write_ply(p, mesh["verts"], mesh["faces"], mesh["T_vert"])
         fields = {k: d[k].values[fluid][ok] for k in d.data_vars if d[k].dims[-1:] == ("particle",)
@@ -242,6 +251,7 @@ def surface_run(run_dir, dx_factor=0.5, iso=0.5, frames=None):
         q = out / f"particles_{fr:04d}.vtu"
         write_vtu(q, x, fields)
         written += [p, q]
+    times_file.write_text(json.dumps(times, indent=1))
     return written
 
 
