@@ -4,7 +4,8 @@ import sys
 from pathlib import Path
 
 CASES = ["pcisph_density_error", "heat_vs_fipy", "seeton_curves", "slope_viscosity", "surface_accuracy",
-         "poiseuille_morris1997", "friction_slowdown"]
+         "poiseuille_morris1997", "friction_slowdown",
+         "casa_friction"]
 
 
 def main(cases=None, quick=False, out="reports", backend="cpu"):

@@ -247,7 +247,8 @@ class Scene:
     effects: Effects = field(default_factory=Effects)
     output: Output = field(default_factory=Output)
     source_text: str = field(default="", metadata=dict(internal=True))
-    base_dir: str = field(default="", metadata=dict(internal=True))  # folder of the scene file (relative paths)
+    base_dir: str = field(default="", metadata=dict(internal=True))
+    scale: str = field(default="", metadata=dict(internal=True))  # the [scale.<name>] applied, if any  # folder of the scene file (relative paths)
 
     @property
     def h(self) -> float:
@@ -344,8 +345,8 @@ def validate(scene: Scene) -> Scene:
     if s.particle_spacing * 4 > min(d.upper[k] - d.lower[k] for k in range(3)):
         raise SceneError("solver.particle_spacing: must be <= a quarter of the smallest domain extent"
                          f" (got {s.particle_spacing})")
-    if not scene.fluid:
-        raise SceneError("fluid: at least one [[fluid]] block is required")
+    if not scene.fluid and not scene.emitter:
+        raise SceneError("fluid: at least one [[fluid]] block or [[emitter]] is required")
     for i, b in enumerate(scene.fluid):
         for k in range(3):
             if not b.upper[k] > b.lower[k]:
@@ -447,30 +448,67 @@ def _check_terrain(scene, i, b):
                          "spacings")
 
 
-def loads(text: str, overrides: dict | None = None, base_dir: str = "") -> Scene:
-    """Parse scene TOML text (optionally with dotted-key overrides) into a validated Scene."""
+def _set_dotted(data, key, value):
+    """data[a][b]... = value for key "a.b..." ("a[k].b" picks item k of an array of tables; a plain
+    "a.b" on an array of tables sets b in every item)."""
+    import re
+    parts = key.split(".")
+    nodes = [data]
+    for i, part in enumerate(parts):
+        m = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?", part)
+        if not m:
+            raise SceneError(f"{key}: not a key path")
+        name, idx = m.group(1), m.group(2)
+        last = i == len(parts) - 1
+        nxt = []
+        for node in nodes:
+            if not isinstance(node, dict):
+                raise SceneError(f"{key}: {'.'.join(parts[:i])} is not a table")
+            if last and idx is None:
+                node[name] = value
+                continue
+            child = node.setdefault(name, {} if idx is None else [])
+            if idx is not None:
+                if not isinstance(child, list) or int(idx) >= len(child):
+                    raise SceneError(f"{key}: {name} has no item {idx}")
+                child = child[int(idx)]
+                if last:
+                    raise SceneError(f"{key}: cannot replace a whole table")
+            nxt.extend(child if isinstance(child, list) else [child])
+        nodes = nxt
+
+
+def loads(text: str, overrides: dict | None = None, base_dir: str = "", scale: str | None = None) -> Scene:
+    """Parse scene TOML text into a validated Scene. ``scale``: apply the overrides of the scene's
+    [scale.<name>] table (e.g. "paper"); ``overrides``: dotted-key overrides applied last."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"scene: not valid TOML ({e})") from None
+    scales = data.pop("scale", {})
+    if not isinstance(scales, dict):
+        raise SceneError("scale: must be a table of named override tables, e.g. [scale.paper]")
+    if scale:
+        if scale not in scales:
+            raise SceneError(f"scale: {scale!r} is not defined in this scene; defined: "
+                             f"{', '.join(sorted(scales)) or 'none'}")
+        for key, value in scales[scale].items():
+            _set_dotted(data, key, value)
     for key, value in (overrides or {}).items():
-        node = data
-        parts = key.split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = value
+        _set_dotted(data, key, value)
     scene = _build(Scene, data, "")
     scene.source_text = text
     scene.base_dir = str(base_dir)
+    scene.scale = scale or ""
     return validate(scene)
 
 
-def load(path, overrides: dict | None = None) -> Scene:
-    """Load a scene file (TOML)."""
+def load(path, overrides: dict | None = None, scale: str | None = None) -> Scene:
+    """Load a scene file (TOML); ``scale``: a named [scale.<name>] table of the scene (e.g. "paper")."""
     p = Path(path)
     if not p.is_file():
         raise SceneError(f"scene: file not found: {p}")
-    scene = loads(p.read_text(), overrides, base_dir=str(p.resolve().parent))
+    scene = loads(p.read_text(), overrides, base_dir=str(p.resolve().parent), scale=scale)
     if scene.name == "scene":
         scene.name = p.stem
     return scene

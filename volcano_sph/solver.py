@@ -50,9 +50,9 @@ def initial_state(scene) -> ParticleState:
         pts = sampling.lattice_block(b.lower, b.upper, r0)
         xs.append(pts)
         vs.append(np.repeat(np.asarray(b.velocity, float)[None, :], len(pts), axis=0))
-    x = np.concatenate(xs)
-    v = np.concatenate(vs)
-    block_T = np.concatenate([np.full(len(p), b.temperature) for p, b in zip(xs, scene.fluid)])
+    x = np.concatenate(xs) if xs else np.zeros((0, 3))
+    v = np.concatenate(vs) if vs else np.zeros((0, 3))
+    block_T = np.concatenate([np.full(len(p), b.temperature) for p, b in zip(xs, scene.fluid)] + [np.zeros(0)])
     rng = np.random.default_rng(s.seed)
     if s.jitter > 0:
         x = x + rng.uniform(-s.jitter * r0, s.jitter * r0, size=x.shape)
@@ -81,7 +81,10 @@ def initial_state(scene) -> ParticleState:
             dep.append((np.asarray(b.point, float) - p) @ nn)
     xb = np.concatenate(xb)
     lo, hi = np.asarray(scene.domain.lower), np.asarray(scene.domain.upper)
-    keep = np.all((xb >= lo) & (xb <= hi), axis=1)
+    # boundary particles up to r0 outside the domain are kept (a terrain's last column may reach r0/2
+    # past the domain face, and fluid clamped to that face must still find ground under it); the grid
+    # clamps their cells, and neighbour tests are by distance
+    keep = np.all((xb >= lo - r0) & (xb <= hi + r0), axis=1)
     m = lattice_mass(rho0, r0, h, W_py)
     fluid = {
         "x": np.ascontiguousarray(x),
@@ -136,7 +139,7 @@ class Solver:
         self.t, self.step_count, self.dt = st.t, st.step, st.dt
         self.rng = st.rng
         self.cap_hit_last = bool(st.meta.get("cap_hit_last", False))
-        self.mass = float(st.fluid["m"][0])
+        self.mass = lattice_mass(self.rho0, self.r0, self.h, _kernels.KERNELS[s.kernel][0])  # [kg]
         self.delta_unit = pcisph_delta(self.r0, self.h, self.mass, self.rho0, 1.0,
                                        _kernels.KERNELS[s.kernel][1])  # delta * dt^2 [Pa m^3 s^2/kg]
         # -- fields: core + effect fields, persistent (reordered) and scratch

@@ -108,8 +108,11 @@ def sample_terrain(H, cell, origin, r0, layers, z_lattice0, clip_lo=None, clip_h
     ny, nx = H.shape
     ox, oy, oz = (float(c) for c in origin)
     sx, sy = (nx - 1) * cell, (ny - 1) * cell
-    gx = ox + (np.arange(int(math.floor(sx / r0))) + 0.5) * r0
-    gy = oy + (np.arange(int(math.floor(sy / r0))) + 0.5) * r0
+    # columns cover the whole heightfield (the last one may reach r0/2 past its edge, where the
+    # elevation is the edge value), so lava clamped to a domain face that ends with the terrain
+    # still stands on ground
+    gx = ox + (np.arange(int(math.ceil(sx / r0 - 1e-9))) + 0.5) * r0
+    gy = oy + (np.arange(int(math.ceil(sy / r0 - 1e-9))) + 0.5) * r0
     X, Y = np.meshgrid(gx, gy, indexing="ij")
     X, Y = X.ravel(), Y.ravel()
     h, hx, hy = bilinear(H, cell, X - ox, Y - oy)
