@@ -53,7 +53,7 @@ def test_conductivity_interpolated_linearly_in_the_band():
                                                     "k_liquid": 1.0}, "solver.dt_fixed": 1e-9}))
     T = np.linspace(1300.0, 1450.0, s.n_fluid)
     s.f["T"][:] = T
-    s.backend.phase_update(s.f["T"], s.f["phase"], s.f["k"], 1350.0, 1400.0, 3.0, 1.0)
+    s.backend.phase_update(s.f["T"], s.f["phase"], s.f["k"], 1350.0, 1400.0, 3.0, 1.0, s.s["melted"])
     k = s.f["k"]
     want = np.interp(T, [1350.0, 1400.0], [3.0, 1.0])
     assert np.allclose(k, want, rtol=0, atol=1e-12)
@@ -77,3 +77,15 @@ def test_phase_scene_errors():
     with pytest.raises(sc.SceneError, match=r"effects.phase: the state transition needs"):
         tiny_dam(**{"effects.phase": {}})
     assert "phase" not in Solver(tiny_dam()).f
+
+
+def test_remelting_is_counted():
+    s = Solver(tank_with_phase(**{"effects.phase": {"T_solidify": 1350.0, "T_melt": 1400.0}, "solver.dt_fixed": 1e-9}))
+    s.f["T"][:] = 1300.0
+    s.step()  # all solid
+    assert s.diag["n_solid"][-1] == s.n_fluid and s.diag["n_melted"][-1] == 0
+    s.f["T"][: s.n_fluid // 2] = 1450.0
+    s.step()
+    assert s.diag["n_melted"][-1] == s.n_fluid // 2
+    s.step()
+    assert s.diag["n_melted"][-1] == 0  # a transition is counted once

@@ -30,7 +30,7 @@ def cmd_run(args):
         overrides["solver.backend"] = args.backend
     if args.end_time is not None:
         overrides["solver.end_time"] = args.end_time
-    scene = load(args.scene, overrides)
+    scene = load(args.scene, overrides, scale=args.scale)
     solver = run(scene, args.out, progress=not args.no_progress, resume=args.resume,
                  max_steps=args.max_steps)
     tot = sum(solver.timers.values())
@@ -88,6 +88,17 @@ def cmd_report(args):
     return 0
 
 
+def cmd_plan(args):
+    from .plan import plan
+    from .scene import load
+    scene = load(args.scene, _overrides(args.set), scale=args.scale)
+    c = plan(scene)
+    print(f"{scene.name}{' (scale ' + args.scale + ')' if args.scale else ''}: r0 = {c['particle_spacing_m']} m; "
+          f"lava {c['lava_initial']:,} at start + {c['lava_from_vents']:,} from vents = {c['lava_total']:,}; "
+          f"mountain {c['mountain']:,}; smoke cap {c['smoke_cap']:,}; grid cells {c['grid_cells']:,}")
+    return 0
+
+
 def cmd_validate(args):
     from validation.runner import main as vmain
     return vmain(args.cases, quick=args.quick, out=args.out, backend=args.backend)
@@ -111,6 +122,7 @@ def main(argv=None):
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key")
     r.add_argument("--no-progress", action="store_true")
     r.add_argument("--surface", action="store_true", help="also extract the lava surface of every frame")
+    r.add_argument("--scale", help="apply the scene's [scale.NAME] table (e.g. paper)")
     r.set_defaults(func=cmd_run)
     sf = sub.add_parser("surface", help="surface meshes (PLY) and particle files (VTU) of a finished run")
     sf.add_argument("run_dir")
@@ -120,6 +132,11 @@ def main(argv=None):
     rd.add_argument("run_dir")
     rd.add_argument("--dx-factor", type=float, default=0.5, help="grid spacing as a fraction of r0")
     rd.set_defaults(func=cmd_render)
+    pl = sub.add_parser("plan", help="particle counts a scene builds, without running it")
+    pl.add_argument("scene")
+    pl.add_argument("--scale", help="apply the scene's [scale.NAME] table (e.g. paper)")
+    pl.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key")
+    pl.set_defaults(func=cmd_plan)
     rp = sub.add_parser("report", help="the paper's Table 2 (counts and times per frame) of a finished run")
     rp.add_argument("run_dir")
     rp.add_argument("--every", type=int, default=1, help="print every k-th frame")

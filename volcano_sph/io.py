@@ -33,6 +33,7 @@ DIAG_UNITS = {
     "n_emitted": ("1", "lava particles injected by the vents this step"),
     "n_solid": ("1", "solid lava particles"),
     "n_intermediate": ("1", "lava particles in the intermediate band T_solidify < T < T_melt"),
+    "n_melted": ("1", "solid lava particles that melted again this step"),
     "n_contact": ("1", "lava particles in contact with a rigid particle (eq 6) this step"),
     "n_smoke": ("1", "smoke particles"),
     "n_smoke_emitted": ("1", "smoke particles generated this step (eq 10-11)"),

@@ -207,8 +207,8 @@ class SmokeEffect:
     lifetime: float = _f(2.0, "s", "smoke particles older than this are deleted", lo=0.0, lo_open=True, hi=1e6)
     buoyancy: float = _f(0.5, "-", "buoyant acceleration of smoke in units of |g|, against gravity", lo=0.0, hi=100.0)
     drag: float = _f(1.0, "1/s", "drag towards still air: a = -drag v", lo=0.0, hi=1e4)
-    vorticity: float = _f(0.3, "-", "vorticity confinement strength (turbulence driving force, Macklin et al. 2014)",
-                          lo=0.0, hi=100.0)
+    vorticity: float = _f(0.02, "m/s", "vorticity confinement strength epsilon, a = epsilon (N x omega) (turbulence "
+                          "driving force, Macklin et al. 2014)", lo=0.0, hi=10.0)
     rest_density: float = _f(1.0, "kg/m^3", "rest density of smoke (particle mass = rest_density r0^3)", lo=0.0,
                              lo_open=True, hi=1e4)
     sound_speed: float = _f(2.0, "m/s", "speed of sound of the smoke's repulsive pressure (limits dt to 0.4 h / c)",

@@ -286,9 +286,9 @@ def viscosity_var(x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_
 
 
 @njit(parallel=True, cache=True)
-def phase_update(T, phase, k, T_sol, T_melt, k_sol, k_liq):
+def phase_update(T, phase, k, T_sol, T_melt, k_sol, k_liq, melted):
     for i in prange(T.shape[0]):
-        phase_update_i(i, T, phase, k, T_sol, T_melt, k_sol, k_liq)
+        phase_update_i(i, T, phase, k, T_sol, T_melt, k_sol, k_liq, melted)
 
 
 @njit(parallel=True, cache=True)
@@ -655,8 +655,8 @@ class CPUBackend:
                 float(r0), float(eps), float(lam), float(g[0]), float(g[1]), float(g[2]), float(dt), contact)
 
     # -- state transition (physics/phase_solenthaler2007.py)
-    def phase_update(self, T, phase, k, T_sol, T_melt, k_sol, k_liq):
-        phase_update(T, phase, k, float(T_sol), float(T_melt), float(k_sol), float(k_liq))
+    def phase_update(self, T, phase, k, T_sol, T_melt, k_sol, k_liq, melted):
+        phase_update(T, phase, k, float(T_sol), float(T_melt), float(k_sol), float(k_liq), melted)
 
     def freeze(self, phase, x, x_pred, v_pred):
         freeze(phase, x, x_pred, v_pred)

@@ -355,10 +355,10 @@ def count_values_k(a, out):
 
 
 @cuda.jit
-def phase_update_k(T, phase, k, T_sol, T_melt, k_sol, k_liq):
+def phase_update_k(T, phase, k, T_sol, T_melt, k_sol, k_liq, melted):
     i = cuda.grid(1)
     if i < T.shape[0]:
-        phase_update_i(i, T, phase, k, T_sol, T_melt, k_sol, k_liq)
+        phase_update_i(i, T, phase, k, T_sol, T_melt, k_sol, k_liq, melted)
 
 
 @cuda.jit
@@ -936,9 +936,9 @@ class CUDABackend:
         self._launch(mask_solid_k, phase.shape[0], phase, a)
 
     # -- state transition (physics/phase_solenthaler2007.py)
-    def phase_update(self, T, phase, k, T_sol, T_melt, k_sol, k_liq):
+    def phase_update(self, T, phase, k, T_sol, T_melt, k_sol, k_liq, melted):
         self._launch(phase_update_k, T.shape[0], T, phase, k, float(T_sol), float(T_melt), float(k_sol),
-                     float(k_liq))
+                     float(k_liq), melted)
 
     def freeze(self, phase, x, x_pred, v_pred):
         self._launch(freeze_k, phase.shape[0], phase, x, x_pred, v_pred)

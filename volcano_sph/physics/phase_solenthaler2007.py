@@ -22,14 +22,17 @@ FLUID = 0
 SOLID = 1
 
 
-def phase_update_i(i, T, phase, k, T_sol, T_melt, k_sol, k_liq):
-    """Applies the transition rule and the conductivity interpolation to particle i."""
+def phase_update_i(i, T, phase, k, T_sol, T_melt, k_sol, k_liq, melted):
+    """Applies the transition rule and the conductivity interpolation to particle i;
+    melted[i] = 1 when i turned from solid to fluid in this call (re-melting, counted)."""
     Ti = T[i]
+    melted[i] = 0
     if phase[i] == FLUID:
         if Ti <= T_sol:
             phase[i] = SOLID
     elif Ti >= T_melt:
         phase[i] = FLUID
+        melted[i] = 1
     if Ti <= T_sol:
         k[i] = k_sol
     elif Ti >= T_melt:
@@ -69,14 +72,16 @@ class PhaseTransition:
 
     Parameters: ``T_solidify``, ``T_melt`` [K], ``k_solid``, ``k_liquid`` [W/m/K]. Needs
     ``[effects.conduction]``. Stage "state_transition" (after heat transfer, Algorithm 2).
-    Fields: phase [-] (0 fluid, 1 solid). Diagnostics per step: n_solid, n_intermediate.
+    Fields: phase [-] (0 fluid, 1 solid). Diagnostics per step: n_solid, n_intermediate, n_melted
+    (solid particles that melted again this step).
     """
 
     key = "phase"
     stage = "state_transition"
     fields = {"phase": (1, "int8", "1", "state: 0 fluid, 1 solid")}
-    scratch = {"phase_class": (1, "int32", "1", "1 solid, 2 intermediate band, 0 other")}
-    diag_names = ("n_solid", "n_intermediate")
+    scratch = {"phase_class": (1, "int32", "1", "1 solid, 2 intermediate band, 0 other"),
+               "melted": (1, "int32", "1", "turned from solid to fluid this step")}
+    diag_names = ("n_solid", "n_intermediate", "n_melted")
 
     def __init__(self, scene, params):
         self.model = "solenthaler2007"
@@ -88,7 +93,8 @@ class PhaseTransition:
 
     def apply(self, solver):
         f = solver.f
-        solver.backend.phase_update(f["T"], f["phase"], f["k"], self.T_sol, self.T_melt, self.k_sol, self.k_liq)
+        solver.backend.phase_update(f["T"], f["phase"], f["k"], self.T_sol, self.T_melt, self.k_sol, self.k_liq,
+                                    solver.s["melted"])
 
     def after_predict(self, solver):
         f, s = solver.f, solver.s
@@ -99,4 +105,4 @@ class PhaseTransition:
         b = solver.backend
         b.count_phase(f["T"], f["phase"], self.T_sol, self.T_melt, s["phase_class"])
         n1, n2 = b.count_values(s["phase_class"])
-        return {"n_solid": n1, "n_intermediate": n2}
+        return {"n_solid": n1, "n_intermediate": n2, "n_melted": b.count_nonzero(s["melted"])}

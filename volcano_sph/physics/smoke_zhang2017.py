@@ -16,12 +16,13 @@ reproducible, and the CPU and CUDA backends draw the same numbers without a shar
 Motion (Algorithm 2: "for smoke particle s: update position and velocity", before PCISPH).
 Smoke is its own SPH fluid of rest density ``rest_density``: density by summation over smoke
 neighbours, a weak-compressible repulsive pressure p = max(0, c^2 (rho - rho0)) (smoke spreads,
-never pulls together), no viscosity (as the paper), buoyancy a_buo = buoyancy * |g| upwards, a
+never pulls together; capped, see smoke_accel_i), no viscosity (as the paper), buoyancy a_buo = buoyancy * |g| upwards, a
 drag towards still air -drag v [1/s], and, as the turbulence driving force, vorticity confinement
 (Fedkiw et al. 2001, the force Macklin et al. 2014 use for their smoke):
 omega_i = sum_j m/rho_j (v_j - v_i) x grad_i W_ij, N = grad|omega| / |grad|omega||,
-a_vc = vorticity |v_i| (N x omega_i) (|v| omega has units of acceleration; ``vorticity`` is
-dimensionless). Smoke collides with the mountain by eq 6 (no friction). Smoke does not push the lava
+a_vc = vorticity (N x omega_i), ``vorticity`` [m/s] (Macklin et al.'s form). A form scaled by the
+particle speed, vorticity |v_i| (N x omega_i), feeds back on itself: measured on a 4 x 10^4-particle
+burst, the largest acceleration grew from 10^2 to 10^4 m/s^2 in 50 steps; this one stays bounded. Smoke collides with the mountain by eq 6 (no friction). Smoke does not push the lava
 (one-way lava -> smoke coupling, as in the paper).
 
 Lifetime: each smoke particle ages by dt; past ``lifetime`` [s] (or when it leaves the domain) it
@@ -162,11 +163,15 @@ def smoke_vorticity_i(i, xs, vs, rho, m, nb_start, nb_idx, h, F, om):
 
 
 def smoke_accel_i(i, xs, vs, rho, om, m, rho0, c2, vc, drag, ab0, ab1, ab2, nb_start, nb_idx, h, F, a):
-    """Smoke acceleration [m/s^2]: repulsive pressure, vorticity confinement, drag, buoyancy."""
-    pi = c2 * (rho[i] - rho0)
-    if pi < 0.0:
-        pi = 0.0
-    ri2 = rho[i] * rho[i]
+    """Smoke acceleration [m/s^2]: repulsive pressure, vorticity confinement, drag, buoyancy.
+
+    Pressure force in the volume-weighted form a = -1/rho_i sum_j m/rho_j (p_i + p_j)/2 grad W_ij with
+    the pressure p = c^2 rho0 min(max(rho/rho0 - 1, 0), 1): smoke marks a dilute gas, and a burst
+    born far above the rest density then spreads at about the sound speed (|a| <~ c^2 / h)
+    instead of exploding (measured: uncapped, a 10^5-particle burst drove dt to ~1e-6 s)."""
+    e = rho[i] / rho0 - 1.0
+    e = 0.0 if e < 0.0 else (1.0 if e > 1.0 else e)
+    pi = c2 * rho0 * e
     wi = math.sqrt(om[i, 0] * om[i, 0] + om[i, 1] * om[i, 1] + om[i, 2] * om[i, 2])
     a0 = 0.0
     a1 = 0.0
@@ -180,10 +185,9 @@ def smoke_accel_i(i, xs, vs, rho, om, m, rho0, c2, vc, drag, ab0, ab1, ab2, nb_s
         d1 = xs[i, 1] - xs[j, 1]
         d2 = xs[i, 2] - xs[j, 2]
         fr = F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
-        pj = c2 * (rho[j] - rho0)
-        if pj < 0.0:
-            pj = 0.0
-        f = -m * (pi / ri2 + pj / (rho[j] * rho[j])) * fr
+        ej = rho[j] / rho0 - 1.0
+        ej = 0.0 if ej < 0.0 else (1.0 if ej > 1.0 else ej)
+        f = -m / rho[j] * 0.5 * (pi + c2 * rho0 * ej) / rho[i] * fr
         a0 += f * d0
         a1 += f * d1
         a2 += f * d2
@@ -194,8 +198,7 @@ def smoke_accel_i(i, xs, vs, rho, om, m, rho0, c2, vc, drag, ab0, ab1, ab2, nb_s
         e2 += g * d2
     ne = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
     if ne > 1e-12 and vc > 0.0:
-        sp = math.sqrt(vs[i, 0] * vs[i, 0] + vs[i, 1] * vs[i, 1] + vs[i, 2] * vs[i, 2])
-        s = vc * sp / ne
+        s = vc / ne
         a0 += s * (e1 * om[i, 2] - e2 * om[i, 1])
         a1 += s * (e2 * om[i, 0] - e0 * om[i, 2])
         a2 += s * (e0 * om[i, 1] - e1 * om[i, 0])
@@ -280,10 +283,15 @@ class Smoke:
         return self.arr.n if self.arr is not None else 0
 
     def dt_limit(self, solver):
+        """Sound speed, CFL on the smoke speed, and the force criterion on the last smoke accelerations."""
+        lim = 0.4 * solver.h / self.p.sound_speed
         if self.arr is None or self.arr.n == 0:
-            return 0.4 * solver.h / self.p.sound_speed
-        vmax = solver.backend.max_norm(self.arr["v"])
-        return min(0.4 * solver.h / self.p.sound_speed, solver.scene.solver.cfl * self.r0 / max(vmax, 1e-12))
+            return lim
+        b = solver.backend
+        vmax = b.max_norm(self.arr["v"])
+        amax = b.max_norm(self.sc["a"])
+        lim = min(lim, solver.scene.solver.cfl * self.r0 / max(vmax, 1e-12))
+        return min(lim, 0.25 * math.sqrt(solver.h / max(amax, 1e-12)))
 
     def host_arrays(self):
         if self.arr is None:

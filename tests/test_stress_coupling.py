@@ -1,0 +1,75 @@
+"""Hard cases of the coupling issue (cases/stress_*.toml), run briefly: a 30 m/s vent jet at the
+crater wall, a smoke burst of >= 10^5 particles, lava on a 55 degree face with lambda = 0, and
+solid lava melting again under new lava. Each: no NaN, zero leaks, bounded density error."""
+from pathlib import Path
+
+import numpy as np
+
+from volcano_sph import scene as sc
+from volcano_sph.solver import Solver
+from volcano_sph.terrain import bilinear, terrain_of
+
+CASES = Path(__file__).resolve().parents[1] / "cases"
+
+
+def _terrain_leaks(s):
+    """Lava particles more than r0 below the terrain surface."""
+    b = next(b for b in s.scene.boundary if b.type == "terrain")
+    H, cell, origin = terrain_of(b, s.scene)
+    x = s.fluid_host(["x"])["x"]
+    hz, _, _ = bilinear(H, cell, x[:, 0] - origin[0], x[:, 1] - origin[1])
+    return int(np.sum(x[:, 2] < origin[2] + hz - s.r0))
+
+
+def _run(name, t_end, check, **ov):
+    s = Solver(sc.load(CASES / f"{name}.toml", {"solver.end_time": t_end, **ov}))
+    worst = 0
+    while s.t < t_end - 1e-12:
+        s.step()
+        if s.step_count % 10 == 0:
+            worst = max(worst, check(s))
+    h = s.fluid_host(["x", "v"])
+    assert np.all(np.isfinite(h["x"])) and np.all(np.isfinite(h["v"]))
+    return s, max(worst, check(s))
+
+
+def test_vent_jet_at_30_m_per_s_hits_the_crater_wall_without_leaks():
+    s, leaks = _run("stress_vent_jet", 0.12, _terrain_leaks)
+    assert leaks == 0
+    assert s.n_fluid > 500 and max(s.diag["v_max"]) > 29.0  # the jet was fired
+    assert max(s.diag["pred_err_max"]) < 0.1 and max(s.diag["n_contact"]) > 5  # it hit the wall
+
+
+def test_lava_on_a_55_degree_face_without_friction():
+    s, leaks = _run("stress_steep_slope", 0.5, _terrain_leaks)
+    assert leaks == 0
+    x = s.fluid_host(["x"])["x"]
+    assert x[:, 0].max() > 0.6  # it went over the edge and down the face
+    assert max(s.diag["pred_err_max"]) < 0.1 and sum(s.diag["cap_hit"]) == 0
+
+
+def test_smoke_burst_of_1e5_particles_stays_stable():
+    s = Solver(sc.load(CASES / "stress_smoke_burst.toml"))
+    while s.smoke.n < 100_000:
+        s.step()
+        assert s.step_count < 80
+    for _ in range(5):
+        s.step()
+    h = s.smoke.host_arrays()
+    lo, hi = np.asarray(s.lo), np.asarray(s.hi)
+    assert len(h["x"]) >= 100_000 and np.all(np.isfinite(h["x"])) and np.all(np.isfinite(h["v"]))
+    assert np.all((h["x"] >= lo) & (h["x"] <= hi))
+    assert h["v"][:, 2].mean() > 0.0  # rising
+    assert min(s.diag["dt"]) > 2e-4  # the time step did not collapse
+    assert max(s.diag["pred_err_max"]) < 0.05  # the lava under it is untouched
+
+
+def test_solid_lava_melts_again_under_new_lava():
+    def below_plate(s):
+        x = s.fluid_host(["x"])["x"]
+        return int(np.sum((x[:, 2] < -s.r0) | (x[:, 0] < -s.r0) | (x[:, 0] > 0.4 + s.r0)
+                          | (x[:, 1] < -s.r0) | (x[:, 1] > 0.4 + s.r0)))
+    s, leaks = _run("stress_remelt", 1.2, below_plate)
+    assert leaks == 0
+    assert s.diag["n_solid"][0] == 800 and sum(s.diag["n_melted"]) > 50
+    assert max(s.diag["pred_err_max"]) < 0.1
