@@ -58,17 +58,26 @@ def test_schedule_rate_growth_and_ids():
 
 
 def test_blocked_vent_does_not_stack_particles():
-    """A vent inside a pool of lava (blocked until the pool moves on): no particle is injected onto another."""
+    """A vent inside a pool of lava: the pool is lifted to make room, and no layer is ever injected
+    closer than r0/2 to a particle already there."""
+    from scipy.spatial import cKDTree
     txt = TINY_DAM.replace("upper = [0.2, 0.2, 0.3]", "upper = [0.5, 0.2, 0.1]") + VENT.format(R=0.06).replace(
         "position = [0.3, 0.1, 0.25]", "position = [0.3, 0.1, 0.05]").replace("speed = 1.0", "speed = 3.0")
     s = Solver(sc.loads(txt))
+    emit, layers = s._emit, []
+
+    def checked_emit():  # look at the new rows right after the emission stage, before the step moves them
+        n0 = s.n_fluid
+        out = emit()
+        if s.n_fluid > n0:
+            x = s.backend.to_host(s.f["x"])
+            layers.append(cKDTree(x[:n0]).query(x[n0:])[0].min())
+        return out
+    s._emit = checked_emit
     for _ in range(60):
         s.step()
-    from scipy.spatial import cKDTree
-    x = s.fluid_host(["x"])["x"]
-    d, _ = cKDTree(x).query(x, k=2)
-    assert d[:, 1].min() > 0.3 * 0.05
-    assert s.diag["rho_err_max"][-1] < 0.2
+    assert len(layers) >= 3 and min(layers) >= 0.5 * 0.05, layers  # the submerged vent erupted, unstacked
+    assert max(s.diag["rho_err_max"]) < 0.5 and np.all(np.isfinite(s.fluid_host(["x"])["x"]))
 
 
 def test_checkpoint_resume_with_emission_is_exact(tmp_path):

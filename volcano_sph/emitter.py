@@ -51,6 +51,27 @@ def drive_i(i, x, v, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2):
         v[i, 2] = w2
 
 
+def shift_column_i(i, x, c0, c1, c2, d0, d1, d2, R_in, R_out, a_min, step, phase, use_phase):
+    """Submerged vent: lava particle i in the column over the vent (at least a_min [m] along the jet
+    from the new layer's plane) moves ``step`` [m] along the jet inside radius R_in [m], tapering
+    linearly to 0 at R_out [m] (a sharp column edge would land lifted particles on their unlifted
+    neighbours); this makes room for the new layer. Solid lava stays (it seals the vent)."""
+    if use_phase != 0:
+        if phase[i] != 0:
+            return
+    r0_ = x[i, 0] - c0
+    r1_ = x[i, 1] - c1
+    r2_ = x[i, 2] - c2
+    a = r0_ * d0 + r1_ * d1 + r2_ * d2
+    q = r0_ * r0_ + r1_ * r1_ + r2_ * r2_ - a * a
+    if a >= a_min and q < R_out * R_out:
+        rho_ = math.sqrt(q) if q > 0.0 else 0.0
+        w = 1.0 if rho_ <= R_in else (R_out - rho_) / (R_out - R_in)
+        x[i, 0] += w * step * d0
+        x[i, 1] += w * step * d1
+        x[i, 2] += w * step * d2
+
+
 def disc_template(radius, r0, direction):
     """Lattice points [m] of spacing r0 within ``radius`` of the centre, in the plane normal to
     ``direction`` (at least the centre point)."""

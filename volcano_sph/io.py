@@ -93,13 +93,16 @@ class RunWriter:
         self.pf.createDimension("boundary_particle", max(solver.n_boundary, 1))
         t = self.pf.createVariable("time", "f8", ("frame",))
         t.units, t.long_name = "s", "simulated time"
-        k = self.pf.createVariable("kind", "i1", ("frame", "particle"))
+        # rows past a frame's particle count (counts change with vents and smoke) read as NaN / -1
+        k = self.pf.createVariable("kind", "i1", ("frame", "particle"), fill_value=np.int8(-1))
         k.long_name, k.flag_values, k.flag_meanings = "particle kind", np.int8([0]), "lava_fluid"
         spec = {**FLUID_CORE, **FLUID_SCRATCH, **solver.field_spec}
         for name in self.fields:
             comps, dtype, unit, long = spec[name]
             dims = ("frame", "particle", "vec") if comps == 3 else ("frame", "particle")
-            var = self.pf.createVariable(name, "f8" if np.dtype(dtype) == np.float64 else "i8", dims, zlib=False)
+            isf = np.dtype(dtype) == np.float64
+            var = self.pf.createVariable(name, "f8" if isf else "i8", dims, zlib=False,
+                                         fill_value=np.nan if isf else np.int64(-1))
             var.units, var.long_name = unit, long
         self.smoke = solver.smoke
         if self.smoke is not None:  # smoke particles only when the scene has [effects.smoke]
@@ -110,7 +113,7 @@ class RunWriter:
                                             ("smoke_v", 3, "m s-1", "smoke particle velocity"),
                                             ("smoke_age", 1, "s", "time since the smoke particle was generated")):
                 dims = ("frame", "smoke_particle", "vec") if comps == 3 else ("frame", "smoke_particle")
-                var = self.pf.createVariable(name, "f8", dims)
+                var = self.pf.createVariable(name, "f8", dims, fill_value=np.nan)
                 var.units, var.long_name = unit, long
         bh = solver.bnd_host
         for name, data, unit, long in (("boundary_x", bh["x"], "m", "boundary particle position"),

@@ -117,6 +117,8 @@ class Boundary:
     crater_depth: float = _f(0.1, "m", "volcano: crater depth below the rim", lo=0.0, hi=1e5)
     vent_radius: float = _f(0.1, "m", "volcano: vent pipe radius (< crater_radius)", lo=0.0, hi=1e5)
     vent_depth: float = _f(0.2, "m", "volcano: vent pipe depth below the crater floor", lo=0.0, hi=1e5)
+    crater_temperature: float = _f(0.0, "K", "volcano: temperature of the rock inside the crater rim (the hot "
+                                   "conduit; 0: the boundary's temperature)", lo=0.0, hi=1e4)
 
 
 @dataclass

@@ -70,7 +70,12 @@ def initial_state(scene) -> ParticleState:
         xb.append(p)
         nb.append(n)
         gam.append(np.full(len(p), akinci_gamma(r0, h, b.layers, W_py)))
-        bT.append(np.full(len(p), b.temperature))
+        Tb_ = np.full(len(p), b.temperature)
+        if b.type == "terrain" and not b.file and b.crater_temperature > 0:  # the hot conduit of the volcano
+            cx = b.origin[0] + 0.5 * (int(round(b.size[0] / b.cell_size))) * b.cell_size
+            cy = b.origin[1] + 0.5 * (int(round(b.size[1] / b.cell_size))) * b.cell_size
+            Tb_[np.hypot(p[:, 0] - cx, p[:, 1] - cy) < b.crater_radius] = b.crater_temperature
+        bT.append(Tb_)
         if b.type == "box":  # depth behind the inner face [m] (Euclidean distance to the inner box)
             lo_, hi_ = np.asarray(b.lower, float), np.asarray(b.upper, float)
             dep.append(np.linalg.norm(np.maximum(lo_ - p, 0.0) + np.maximum(p - hi_, 0.0), axis=1))
@@ -341,6 +346,13 @@ class Solver:
                 # blocked: a particle closer than 0.75 r0 to the new layer's plane, inside the disc
                 n_in = b.count_in_slab(self.f["x"], c_l, v.dir, v.radius + 0.75 * self.r0, 0.75 * self.r0,
                                        self.s["clamped"])
+                if n_in > 0:  # submerged: lift the fluid column over the vent by r0, then look again
+                    use_ph = "phase" in self.f
+                    b.shift_column(self.f["x"], c_l, v.dir, v.radius + 0.75 * self.r0, v.radius + 1.75 * self.r0,
+                                   -0.75 * self.r0, self.r0,
+                                   self.f["phase"] if use_ph else self.s["clamped"], use_ph)
+                    n_in = b.count_in_slab(self.f["x"], c_l, v.dir, v.radius + 0.75 * self.r0, 0.75 * self.r0,
+                                           self.s["clamped"])
                 if n_in > 0:
                     v.n_blocked += 1
                     v.travel = self.r0  # the owed layer leaves as soon as the vent is free

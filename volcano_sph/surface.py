@@ -257,7 +257,8 @@ def surface_run(run_dir, dx_factor=0.5, iso=0.5, frames=None):
 
 def render_run(run_dir, dx_factor=0.5, frames=None, elev=25.0, azim=-60.0, dpi=100):
     """PNG frames RUN_DIR/render/frame_NNNN.png: boundary particles as grey points, the lava surface
-    coloured by temperature (volcano_lava map), headless (Agg). Writes RUN_DIR/render/movie.mp4 too
+    coloured by temperature (volcano_lava map), smoke as dark points, headless (Agg); the view is the
+    box the lava and smoke reach over the run (padded). Writes RUN_DIR/render/movie.mp4 too
     when imageio-ffmpeg is installed. Returns the files written."""
     from pathlib import Path
 
@@ -276,22 +277,45 @@ def render_run(run_dir, dx_factor=0.5, frames=None, elev=25.0, azim=-60.0, dpi=1
     out = run / "render"
     out.mkdir(exist_ok=True)
     cmap, norm = lava_colormap(), lava_norm()
-    lo = np.nanmin(np.concatenate([xb, ds["x"].values.reshape(-1, 3)]), axis=0)
-    hi = np.nanmax(np.concatenate([xb, ds["x"].values.reshape(-1, 3)]), axis=0)
+    # view box: the region the lava (and smoke) reaches over the run, padded, so a small flow on a
+    # big mountain is not a speck; the mountain is drawn inside that box
+    xl = ds["x"].values.reshape(-1, 3)
+    if "smoke_x" in ds:
+        xl = np.concatenate([xl, ds["smoke_x"].values.reshape(-1, 3)])
+    xl = xl[np.all(np.isfinite(xl), axis=1)]
+    if len(xl) == 0:
+        xl = xb
+    lo, hi = xl.min(axis=0), xl.max(axis=0)
+    pad = 0.3 * np.maximum(hi - lo, 4 * r0)
+    lo, hi = lo - pad, hi + pad
+    if len(xb):
+        xb = xb[np.all((xb >= lo) & (xb <= hi), axis=1)]
+        lo[2] = min(lo[2], xb[:, 2].min()) if len(xb) else lo[2]
     files = []
     for fr in (range(ds.sizes["frame"]) if frames is None else frames):
         d = ds.isel(frame=fr)
         x = d["x"].values
         ok = np.all(np.isfinite(x), axis=1) & (d["kind"].values == 0)
         x = x[ok]
-        vol = mass / d["rho"].values[ok] if ("rho" in d and mass > 0) else np.full(len(x), r0 ** 3)
+        vol = np.full(len(x), r0 ** 3)
+        if "rho" in d and mass > 0:
+            rho = d["rho"].values[ok]
+            vol = np.where(rho > 0, mass / np.where(rho > 0, rho, 1.0), r0 ** 3)
         T = d["T"].values[ok] if "T" in d else None
-        mesh = extract(x, vol, T, h, dx_factor * r0, 0.5, kernel, with_temperature=T is not None)
+        mesh = (extract(x, vol, T, h, dx_factor * r0, 0.5, kernel, with_temperature=T is not None) if len(x)
+                else {"faces": np.zeros((0, 3), int)})
         fig = plt.figure(figsize=(6.4, 4.8))
         ax = fig.add_subplot(projection="3d")
         if len(xb):
             sub = xb[:: max(1, len(xb) // 4000)]
             ax.scatter(sub[:, 0], sub[:, 1], sub[:, 2], s=0.5, c="0.55", alpha=0.4, depthshade=False)
+        if "smoke_x" in d:  # smoke as points, fading with age
+            xs = d["smoke_x"].values
+            oks = np.all(np.isfinite(xs), axis=1)
+            xs = xs[oks]
+            if len(xs):
+                sub = slice(None, None, max(1, len(xs) // 20000))
+                ax.scatter(xs[sub, 0], xs[sub, 1], xs[sub, 2], s=1.0, c="0.25", alpha=0.25, depthshade=False)
         if len(mesh["faces"]):
             tri = mesh["verts"][mesh["faces"]]
             col = cmap(norm(mesh["T_face"])) if mesh["T_face"] is not None else (0.2, 0.4, 0.9, 1.0)

@@ -11,6 +11,9 @@ measured along the surface normal, d = (H(x, y) - z) cos(alpha), alpha the local
 mountain has >= ``layers`` layers normal to its surface at any slope (no holes on steep flanks,
 where vertical columns of ``layers`` particles would leave gaps). Normals come from the gradient of
 the bilinearly interpolated heightfield, n = (-dH/dx, -dH/dy, 1)/|.|, not from the lattice.
+Cliffs (steps of the heightfield such as a vent pipe wall) are sampled by the true distance to the
+surface instead (see sample_terrain): a local-plane depth there leaves the wall one column thick,
+and lava went through the pipe wall of the eruption volcano (measured, before this rule).
 """
 from __future__ import annotations
 
@@ -118,19 +121,45 @@ def sample_terrain(H, cell, origin, r0, layers, z_lattice0, clip_lo=None, clip_h
     h, hx, hy = bilinear(H, cell, X - ox, Y - oy)
     zs = oz + h
     cosa = 1.0 / np.sqrt(1.0 + hx * hx + hy * hy)
-    thick = layers * r0 / cosa  # vertical extent of `layers` normal layers
+    L = layers * r0
+    thick = L / cosa  # vertical extent of `layers` normal layers
+    # cliffs (a step of the heightfield, e.g. a vent pipe wall): the local-plane depth misses points
+    # beside a cliff that are close to its face; the true distance to the surface, probed on a stencil
+    # of columns (r0/2 apart, within L), catches them. zlow: the lowest surface point within L.
+    st = [(a * 0.5 * r0, b * 0.5 * r0) for a in range(-2 * layers, 2 * layers + 1)
+          for b in range(-2 * layers, 2 * layers + 1) if a * a + b * b <= 4 * layers * layers]
+    zlow = zs.copy()
+    for a, b in st:
+        zlow = np.minimum(zlow, oz + bilinear(H, cell, X + a - ox, Y + b - oy)[0])
     k_hi = np.floor((zs - z_lattice0) / r0 - 0.5).astype(np.int64)  # highest lattice level below the surface
-    k_lo = np.ceil((zs - thick - z_lattice0) / r0 - 0.5).astype(np.int64)
+    k_lo = np.ceil((np.minimum(zs - thick, zlow - L) - z_lattice0) / r0 - 0.5).astype(np.int64)
     cnt = np.maximum(k_hi - k_lo + 1, 0)
     col = np.repeat(np.arange(len(X)), cnt)
     start = np.repeat(np.cumsum(cnt) - cnt, cnt)
     k = k_lo[col] + (np.arange(cnt.sum()) - start)
     z = z_lattice0 + (k + 0.5) * r0
     depth = (zs[col] - z) * cosa[col]
-    keep = (depth >= 0.0) & (depth < layers * r0)
-    col, z, depth = col[keep], z[keep], depth[keep]
-    x = np.stack([X[col], Y[col], z], axis=1)
     n = np.stack([-hx[col], -hy[col], np.ones(len(col))], axis=1) * cosa[col, None]
+    plane_ok = (depth >= 0.0) & (depth < L)
+    ext = np.flatnonzero(~plane_ok & (depth >= 0.0) & (zlow[col] - z < L))  # cliff candidates
+    if len(ext):
+        px, py, pz = X[col[ext]], Y[col[ext]], z[ext]
+        best = np.full(len(ext), np.inf)
+        near = np.zeros((len(ext), 3))
+        for a, b in st:
+            sz = oz + bilinear(H, cell, px + a - ox, py + b - oy)[0]
+            d = np.sqrt(a * a + b * b + (sz - pz) ** 2)
+            better = d < best
+            best[better] = d[better]
+            near[better] = np.stack([px[better] + a, py[better] + b, sz[better]], axis=1)
+        okx = best < L
+        idx = ext[okx]
+        depth[idx] = best[okx]
+        v = near[okx] - np.stack([px[okx], py[okx], pz[okx]], axis=1)
+        n[idx] = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-30)
+        plane_ok[idx] = True
+    col, z, depth, n = col[plane_ok], z[plane_ok], depth[plane_ok], n[plane_ok]
+    x = np.stack([X[col], Y[col], z], axis=1)
     if clip_lo is not None:
         inside = np.all((x >= np.asarray(clip_lo)) & (x <= np.asarray(clip_hi)), axis=1)
         x, n, depth = x[inside], n[inside], depth[inside]

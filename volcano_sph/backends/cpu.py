@@ -66,6 +66,7 @@ accel_from_i = leaf(_vi.accel_from_i)
 collide_i = leaf(_co.collide_i)
 in_slab_i = leaf(_em.in_slab_i)
 drive_i = leaf(_em.drive_i)
+shift_column_i = leaf(_em.shift_column_i)
 smoke_count_i = leaf(_sm.smoke_count_i)
 smoke_spawn_i = leaf(_sm.smoke_spawn_i)
 smoke_density_i = leaf(_sm.smoke_density_i)
@@ -430,6 +431,12 @@ def smoke_commit(xs, vs, x_pred, v_pred, age, dt, lo0, lo1, lo2, hi0, hi1, hi2):
         smoke_commit_i(i, xs, vs, x_pred, v_pred, age, dt, lo0, lo1, lo2, hi0, hi1, hi2)
 
 
+@njit(parallel=True, cache=True)
+def shift_column(x, c0, c1, c2, d0, d1, d2, R_in, R_out, a_min, step, phase, use_phase):
+    for i in prange(x.shape[0]):
+        shift_column_i(i, x, c0, c1, c2, d0, d1, d2, R_in, R_out, a_min, step, phase, use_phase)
+
+
 @njit(cache=True)
 def count_values(a):
     n1 = 0
@@ -608,6 +615,10 @@ class CPUBackend:
     def drive(self, x, v, c, d, R, a_lo, a_hi, w):
         drive(x, v, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]), float(d[2]), float(R * R),
               float(a_lo), float(a_hi), float(w[0]), float(w[1]), float(w[2]))
+
+    def shift_column(self, x, c, d, R_in, R_out, a_min, step, phase, use_phase):
+        shift_column(x, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]), float(d[2]), float(R_in),
+                     float(R_out), float(a_min), float(step), phase, int(use_phase))
 
     def count_in_slab(self, x, c, d, R, half, scratch):
         in_slab(x, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]), float(d[2]), float(R * R),

@@ -72,6 +72,7 @@ accel_from_i = dev(_vi.accel_from_i)
 collide_i = dev(_co.collide_i)
 in_slab_i = dev(_em.in_slab_i)
 drive_i = dev(_em.drive_i)
+shift_column_i = dev(_em.shift_column_i)
 smoke_count_i = dev(_sm.smoke_count_i)
 smoke_spawn_i = dev(_sm.smoke_spawn_i)
 smoke_density_i = dev(_sm.smoke_density_i)
@@ -457,6 +458,13 @@ def drive_k(x, v, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2):
 
 
 @cuda.jit
+def shift_column_k(x, c0, c1, c2, d0, d1, d2, R_in, R_out, a_min, step, phase, use_phase):
+    i = cuda.grid(1)
+    if i < x.shape[0]:
+        shift_column_i(i, x, c0, c1, c2, d0, d1, d2, R_in, R_out, a_min, step, phase, use_phase)
+
+
+@cuda.jit
 def emit_rows_k(x, v, start, template, o0, o1, o2, v0, v1, v2):
     k = cuda.grid(1)
     if k < template.shape[0]:
@@ -826,6 +834,10 @@ class CUDABackend:
     def drive(self, x, v, c, d, R, a_lo, a_hi, w):
         self._launch(drive_k, x.shape[0], x, v, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]),
                      float(d[2]), float(R * R), float(a_lo), float(a_hi), float(w[0]), float(w[1]), float(w[2]))
+
+    def shift_column(self, x, c, d, R_in, R_out, a_min, step, phase, use_phase):
+        self._launch(shift_column_k, x.shape[0], x, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]),
+                     float(d[2]), float(R_in), float(R_out), float(a_min), float(step), phase, int(use_phase))
 
     def count_in_slab(self, x, c, d, R, half, scratch):
         self._launch(in_slab_k, x.shape[0], x, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]),

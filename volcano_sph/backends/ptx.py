@@ -71,6 +71,11 @@ def dry_backend(kernel="cubic_spline"):
             super().smoke_sort(x, age, lifetime, grid, cell, perm, cell_start)
             cell_start[grid.n_cells] = x.shape[0]
 
+        def count_in_slab(self, *args):  # "occupied" every other call: the submerged-vent path launches too
+            super().count_in_slab(*args)
+            self._slab = not getattr(self, "_slab", False)
+            return 1 if self._slab else 0
+
         def mdot(self, m, a, b, w):  # a non-zero inner product, so the CG loop launches all its kernels
             super().mdot(m, a, b, w)
             return 1.0
