@@ -18,5 +18,8 @@ ha, hb = a.fluid_host(["x", "v", "p"]), b.fluid_host(["x", "v", "p"])
 for f in ha:
     print(f, "max abs diff", float(np.abs(ha[f] - hb[f]).max()), "scale", float(np.abs(ha[f]).max()))
 PY
+# the simulator parity of tests/test_cuda.py (dam, heat, lava, phase, implicit viscosity, collision and
+# friction, vent emission, smoke) on the real device, step by step
+timeout 240 python3 -c "import sys; sys.path.insert(0, '.'); from tests.test_cuda import PARITY; exec(PARITY.format(root='.'))" 2>&1 | tee "$OUT/gpu_parity_all.txt" || true
 timeout 480 python3 -m benchmarks.bench_step --backend cuda --counts 100000 1000000 --steps 20 2>&1 | tee "$OUT/gpu_bench.txt"
 cp benchmarks/results/bench_cuda.nc "$OUT/" || true

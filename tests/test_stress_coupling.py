@@ -7,18 +7,18 @@ import numpy as np
 
 from volcano_sph import scene as sc
 from volcano_sph.solver import Solver
-from volcano_sph.terrain import bilinear, terrain_of
+from volcano_sph.terrain import depth_below, terrain_of
 
 CASES = Path(__file__).resolve().parents[1] / "cases"
 
 
 def _terrain_leaks(s):
-    """Lava particles more than r0 below the terrain surface."""
+    """Lava particles more than r0 inside the rock (true distance to the surface: at a vertical
+    pipe wall z - H is no measure of penetration)."""
     b = next(b for b in s.scene.boundary if b.type == "terrain")
     H, cell, origin = terrain_of(b, s.scene)
     x = s.fluid_host(["x"])["x"]
-    hz, _, _ = bilinear(H, cell, x[:, 0] - origin[0], x[:, 1] - origin[1])
-    return int(np.sum(x[:, 2] < origin[2] + hz - s.r0))
+    return int(np.sum(depth_below(H, cell, origin, x, 2 * s.r0) > s.r0))
 
 
 def _run(name, t_end, check, **ov):

@@ -170,8 +170,8 @@ class Solver:
         self.s = self.sa.views
         self.vents = [Vent(e, self.r0, b) for e in scene.emitter]
         self.next_pid = int(st.meta.get("next_pid", int(np.max(st.fluid["pid"])) + 1 if n else 0))
-        for v, (tr, on, ne, nbk) in zip(self.vents, st.meta.get("vents", [])):
-            v.travel, v.was_on, v.n_emitted, v.n_blocked = float(tr), bool(on), int(ne), int(nbk)
+        for v, (tr, on, ne, nbk, brun) in zip(self.vents, st.meta.get("vents", [])):
+            v.travel, v.was_on, v.n_emitted, v.n_blocked, v.blocked_run = float(tr), bool(on), int(ne), int(nbk), int(brun)
         self.post_predict = [e for e in self.effects if hasattr(e, "after_predict")]
         # effects that act on the accepted prediction (collision, friction: Algorithm 2 after PCISPH)
         self.pre_effects = [e for e in self.effects if hasattr(e, "apply")]
@@ -274,7 +274,7 @@ class Solver:
                 bh["T"] = self.backend.to_host(self.bnd["T"])
         st = ParticleState(fl, bh, self.t, self.step_count, self.dt,
                            meta={"cap_hit_last": self.cap_hit_last, "next_pid": self.next_pid,
-                                 "vents": [[v.travel, v.was_on, v.n_emitted, v.n_blocked] for v in self.vents]})
+                                 "vents": [[v.travel, v.was_on, v.n_emitted, v.n_blocked, v.blocked_run] for v in self.vents]})
         st.rng = self.rng
         sm = self.smoke
         if sm is not None:
@@ -346,7 +346,7 @@ class Solver:
                 # blocked: a particle closer than 0.75 r0 to the new layer's plane, inside the disc
                 n_in = b.count_in_slab(self.f["x"], c_l, v.dir, v.radius + 0.75 * self.r0, 0.75 * self.r0,
                                        self.s["clamped"])
-                if n_in > 0:  # submerged: lift the fluid column over the vent by r0, then look again
+                if n_in > 0 and v.blocked_run >= 5:  # submerged (5 steps without room): lift the column
                     use_ph = "phase" in self.f
                     b.shift_column(self.f["x"], c_l, v.dir, v.radius + 0.75 * self.r0, v.radius + 1.75 * self.r0,
                                    -0.75 * self.r0, self.r0,
@@ -355,8 +355,10 @@ class Solver:
                                            self.s["clamped"])
                 if n_in > 0:
                     v.n_blocked += 1
+                    v.blocked_run += 1
                     v.travel = self.r0  # the owed layer leaves as soon as the vent is free
                     break
+                v.blocked_run = 0
                 k = len(v.template_host)
                 n0 = self.n_fluid
                 self.fa.set_n(n0 + k)

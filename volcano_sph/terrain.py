@@ -177,3 +177,24 @@ def terrain_of(b, scene):
     H, _, _ = volcano_heightfield(b.size, b.cell_size, b.height, b.radius, b.crater_radius, b.crater_depth,
                                   b.vent_radius, b.vent_depth)
     return H, b.cell_size, tuple(b.origin)
+
+
+def depth_below(H, cell, origin, pts, reach):
+    """Distance [m] of points below the heightfield surface to that surface (true distance, probed
+    on a stencil of columns r0/2 apart within ``reach`` [m]; capped at ``reach``); 0 above it.
+    A point r0/3 inside a vertical cliff is 0.33 r0 deep here, while z - H would call it far below."""
+    ox, oy, oz = (float(c) for c in origin)
+    px, py, pz = pts[:, 0], pts[:, 1], pts[:, 2]
+    h0 = oz + bilinear(H, cell, px - ox, py - oy)[0]
+    best = np.where(pz < h0, np.minimum(h0 - pz, reach), 0.0)
+    step = 0.25 * reach
+    m = 4
+    for a in range(-m, m + 1):
+        for b in range(-m, m + 1):
+            if a * a + b * b > m * m or (a == 0 and b == 0):
+                continue
+            dx, dy = a * step, b * step
+            sz = oz + bilinear(H, cell, px + dx - ox, py + dy - oy)[0]
+            d = np.sqrt(dx * dx + dy * dy + np.maximum(sz - pz, 0.0) ** 2)
+            best = np.where(pz < h0, np.minimum(best, d), 0.0)
+    return best

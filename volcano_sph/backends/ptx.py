@@ -97,6 +97,9 @@ def compile_all(scene_variants, cc=(9, 0), kernel="cubic_spline", steps=2):
             s = Solver(scene, backend=b)
             for _ in range(steps):
                 s.step()
+            for v in s.vents:  # the submerged-vent lift runs only after 5 blocked steps: launch it here
+                b.shift_column(s.f["x"], v.e.position, v.dir, v.radius, v.radius + s.r0, -s.r0, s.r0,
+                               s.s["clamped"], 0)
     # device functions called from a kernel ask the current device for its compute capability;
     # without a GPU we answer with the target's (only for this PTX compilation)
     saved = disp.get_current_device
