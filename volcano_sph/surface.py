@@ -100,6 +100,9 @@ def extract(x, vol, T, h, dx, iso=0.5, kernel="cubic_spline", with_temperature=T
     from scipy.ndimage import map_coordinates
     from skimage.measure import marching_cubes
     t0 = time.perf_counter()
+    if len(x) == 0:  # a frame without lava (an eruption before its first layer)
+        return dict(verts=np.zeros((0, 3)), faces=np.zeros((0, 3), np.int64), T_vert=np.zeros(0),
+                    T_face=np.zeros(0), timings=dict(field=0.0, mc=0.0, temperature=0.0))
     lo, phi, Tv = field(x, vol, T, h, dx, kernel, with_temperature)
     t1 = time.perf_counter()
     if phi.max() <= iso:
