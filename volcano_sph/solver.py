@@ -72,9 +72,10 @@ def initial_state(scene) -> ParticleState:
         gam.append(np.full(len(p), akinci_gamma(r0, h, b.layers, W_py)))
         Tb_ = np.full(len(p), b.temperature)
         if b.type == "terrain" and not b.file and b.crater_temperature > 0:  # the hot conduit of the volcano
-            cx = b.origin[0] + 0.5 * (int(round(b.size[0] / b.cell_size))) * b.cell_size
-            cy = b.origin[1] + 0.5 * (int(round(b.size[1] / b.cell_size))) * b.cell_size
-            Tb_[np.hypot(p[:, 0] - cx, p[:, 1] - cy) < b.crater_radius] = b.crater_temperature
+            from .terrain import volcano_centre
+            cx, cy = volcano_centre(b.size, b.cell_size)
+            Tb_[np.hypot(p[:, 0] - b.origin[0] - cx, p[:, 1] - b.origin[1] - cy) < b.crater_radius] = \
+                b.crater_temperature
         bT.append(Tb_)
         if b.type == "box":  # depth behind the inner face [m] (Euclidean distance to the inner box)
             lo_, hi_ = np.asarray(b.lower, float), np.asarray(b.upper, float)
@@ -331,16 +332,12 @@ class Solver:
         added = 0
         for v in self.vents:
             offs = v.layers_due(self.t, dt)
-            if v.on(self.t) and not offs:
-                e = v.e
-                b.drive(self.f["x"], self.f["v"], np.asarray(e.position, float), v.dir, v.radius + 0.5 * self.r0,
-                        -0.5 * self.r0, self.r0, e.speed * v.dir)
-            if not offs:
+            if not v.on(self.t):
                 continue
             e = v.e
             c = np.asarray(e.position, float)
             b.drive(self.f["x"], self.f["v"], c, v.dir, v.radius + 0.5 * self.r0, -0.5 * self.r0, self.r0,
-                    e.speed * v.dir)
+                    e.speed * v.dir)  # the inflow zone moves at jet speed while the vent erupts
             for off in offs:
                 c_l = c + off * v.dir  # where this layer goes
                 # blocked: a particle closer than 0.75 r0 to the new layer's plane, inside the disc

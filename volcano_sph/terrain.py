@@ -60,6 +60,11 @@ def load_heightfield(path, vertical_scale):
     return H
 
 
+def volcano_centre(size, cell):
+    """Axis of the procedural volcano [m], relative to the terrain origin: the middle sample."""
+    return (0.5 * int(round(size[0] / cell)) * cell, 0.5 * int(round(size[1] / cell)) * cell)
+
+
 def volcano_heightfield(size, cell, height, radius, crater_radius, crater_depth, vent_radius, vent_depth):
     """Procedural volcano on a size[0] x size[1] m area sampled every ``cell`` m, centred.
 
@@ -71,7 +76,7 @@ def volcano_heightfield(size, cell, height, radius, crater_radius, crater_depth,
     ny = int(round(size[1] / cell)) + 1
     x = np.arange(nx) * cell
     y = np.arange(ny) * cell
-    cx, cy = 0.5 * (nx - 1) * cell, 0.5 * (ny - 1) * cell
+    cx, cy = volcano_centre(size, cell)
     X, Y = np.meshgrid(x, y)  # rows: y, columns: x
     r = np.hypot(X - cx, Y - cy)
     cone = lambda rr: height * np.clip(1.0 - rr / radius, 0.0, None) ** 1.5  # noqa: E731

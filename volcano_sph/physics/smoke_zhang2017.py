@@ -254,7 +254,6 @@ class Smoke:
     diag_names = ("n_smoke", "n_smoke_emitted", "n_smoke_deleted")
 
     def __init__(self, scene, params):
-        from ..scene import SceneError  # noqa: F401  (scene checks are in scene.validate)
         self.p = params
         self.scene = scene
         self.r0 = scene.solver.particle_spacing
