@@ -74,6 +74,20 @@ for S, fields in [(tiny_dam(), ["x", "v", "p", "rho"]),
             ta, tb = a.state().boundary["T"], b.state().boundary["T"]
             assert np.allclose(ta, tb, rtol=1e-9, atol=1e-9 * ta.max()), (k, np.abs(ta - tb).max())
             assert ha["T"].min() < S.fluid[0].temperature - 1e-6  # heat actually moved
+# the eq (12) surface field pass: CPU (Numba-parallel) against the CUDA kernel on the same blob
+from volcano_sph import surface as su
+from volcano_sph.backends import get_backend
+rng = np.random.default_rng(3)
+xs = rng.random((60, 3)) * 0.06
+xs = xs[np.linalg.norm(xs - 0.03, axis=1) < 0.03]
+Ts = 900.0 + 5000.0 * xs[:, 0]
+for withT in (True, False):
+    lo_a, phi_a, T_a = su.field(xs, np.full(len(xs), 1e-6), Ts, 0.02, 0.008, with_temperature=withT)
+    lo_b, phi_b, T_b = su.field(xs, np.full(len(xs), 1e-6), Ts, 0.02, 0.008, with_temperature=withT,
+                                backend=get_backend("cuda"))
+    assert phi_a.max() > 0.05 and np.allclose(phi_a, phi_b, rtol=1e-12, atol=1e-15), np.abs(phi_a - phi_b).max()
+    if withT:
+        assert T_a.max() > 900.0 and np.allclose(T_a, T_b, rtol=1e-12, atol=1e-9), np.abs(T_a - T_b).max()
 print("PARITY OK")
 """
 

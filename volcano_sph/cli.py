@@ -37,16 +37,17 @@ def cmd_run(args):
     print(f"{scene.name}: {solver.step_count} steps to t = {solver.t:.4f} s, {solver.n_fluid} fluid + "
           f"{solver.n_boundary} boundary particles on {solver.backend.device}; "
           f"{tot:.2f} s in stages; wrote {args.out}/particles.nc, diagnostics.nc")
-    if args.surface:
-        _surface(args.out)
+    if args.surface:  # on the run's own backend: a CUDA run extracts with the CUDA field pass
+        _surface(args.out, backend=solver.backend)
     return 0
 
 
-def _surface(run_dir, dx_factor=0.5):
+def _surface(run_dir, dx_factor=0.5, backend=None):
     from .surface import surface_run
-    files = surface_run(run_dir, dx_factor=dx_factor)
+    files = surface_run(run_dir, dx_factor=dx_factor, backend=backend)
+    name = getattr(backend, "device", None) or "CPU"
     print(f"wrote {len(files) // 2} surface meshes (PLY, per-vertex temperature and colour) and particle files "
-          f"(VTU) to {run_dir}/surface/")
+          f"(VTU) to {run_dir}/surface/ (field pass on {name})")
 
 
 def cmd_render(args):
@@ -69,7 +70,8 @@ def cmd_surface(args):
         print(f"error: {args.run_dir}/particles.nc not found (run a scene with --out {args.run_dir} first)",
               file=sys.stderr)
         return 2
-    _surface(args.run_dir, args.dx_factor)
+    from .backends import get_backend
+    _surface(args.run_dir, args.dx_factor, backend=get_backend(args.backend))
     return 0
 
 
@@ -127,6 +129,8 @@ def main(argv=None):
     sf = sub.add_parser("surface", help="surface meshes (PLY) and particle files (VTU) of a finished run")
     sf.add_argument("run_dir")
     sf.add_argument("--dx-factor", type=float, default=0.5, help="grid spacing as a fraction of r0")
+    sf.add_argument("--backend", default="cpu", choices=("cpu", "cuda", "auto"),
+                    help="where the field + temperature pass runs (marching cubes runs on the CPU)")
     sf.set_defaults(func=cmd_surface)
     rd = sub.add_parser("render", help="PNG frames (and MP4 with imageio-ffmpeg) of a finished run")
     rd.add_argument("run_dir")

@@ -25,54 +25,71 @@ from . import kernels as _k
 from .backends.cpu import KERNELS as _CPU_KERNELS
 
 
-@njit(parallel=True, cache=True)
-def _field(ox, oy, oz, dx, nx, ny, nz, x, vol, T, cell_start, order, cox, coy, coz, cs, cnx, cny, cnz, h, W,
-           with_T, phi, Tv):
+def field_vertex_i(g, ox, oy, oz, dx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, W, with_T,
+                   phi, Tv):
+    """Grid vertex g (flat index over nx*ny*nz, z fastest): volume fraction phi [-] and, when
+    with_T, the eq (12) temperature T_v [K] in the same neighbour loop. Particle cells of size cs [m]
+    share the grid's origin; ``order`` lists particles by cell, ``cell_start`` their offsets.
+    One source for both backends (njit on the CPU, a CUDA device function on the GPU)."""
+    a = g // (ny * nz)
+    b = (g // nz) % ny
+    c = g % nz
+    vx = ox + a * dx
+    vy = oy + b * dx
+    vz = oz + c * dx
+    ci = int((vx - ox) / cs)
+    cj = int((vy - oy) / cs)
+    ck = int((vz - oz) / cs)
     h2 = h * h
-    for a in prange(nx):
-        for b in range(ny):
-            for c in range(nz):
-                vx = ox + a * dx
-                vy = oy + b * dx
-                vz = oz + c * dx
-                ci = int((vx - cox) / cs)
-                cj = int((vy - coy) / cs)
-                ck = int((vz - coz) / cs)
-                s = 0.0
-                sw = 0.0
-                st = 0.0
-                for di in range(-1, 2):
-                    ii = ci + di
-                    if ii < 0 or ii >= cnx:
-                        continue
-                    for dj in range(-1, 2):
-                        jj = cj + dj
-                        if jj < 0 or jj >= cny:
-                            continue
-                        for dk in range(-1, 2):
-                            kk = ck + dk
-                            if kk < 0 or kk >= cnz:
-                                continue
-                            cell = (ii * cny + jj) * cnz + kk
-                            for p in range(cell_start[cell], cell_start[cell + 1]):
-                                j = order[p]
-                                d0 = vx - x[j, 0]
-                                d1 = vy - x[j, 1]
-                                d2 = vz - x[j, 2]
-                                r2 = d0 * d0 + d1 * d1 + d2 * d2
-                                if r2 < h2:
-                                    w = W(math.sqrt(r2), h)
-                                    s += vol[j] * w
-                                    if with_T:
-                                        sw += w
-                                        st += T[j] * w
-                phi[a, b, c] = s
-                if with_T:
-                    Tv[a, b, c] = st / sw if sw > 0.0 else 0.0
+    s = 0.0
+    sw = 0.0
+    st = 0.0
+    for di in range(-1, 2):
+        ii = ci + di
+        if ii < 0 or ii >= cnx:
+            continue
+        for dj in range(-1, 2):
+            jj = cj + dj
+            if jj < 0 or jj >= cny:
+                continue
+            # the three cells kk-1..kk+1 of one (ii, jj) column are contiguous in ``order``
+            k_lo = max(ck - 1, 0)
+            k_hi = min(ck + 1, cnz - 1)
+            row = (ii * cny + jj) * cnz
+            for p in range(cell_start[row + k_lo], cell_start[row + k_hi + 1]):
+                j = order[p]
+                d0 = vx - x[j, 0]
+                d1 = vy - x[j, 1]
+                d2 = vz - x[j, 2]
+                r2 = d0 * d0 + d1 * d1 + d2 * d2
+                if r2 < h2:
+                    w = W(math.sqrt(r2), h)
+                    s += vol[j] * w
+                    if with_T:
+                        sw += w
+                        st += T[j] * w
+    phi[g] = s
+    if with_T:
+        Tv[g] = st / sw if sw > 0.0 else 0.0
 
 
-def field(x, vol, T, h, dx, kernel="cubic_spline", with_temperature=True):
-    """phi and T_v on the occupied grid. Returns (origin [m], phi, T_v or None)."""
+_field_vertex = njit(cache=True)(field_vertex_i)
+
+
+@njit(parallel=True, cache=True)
+def _field_cpu(ox, oy, oz, dx, nx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, W, with_T, phi, Tv):
+    for g in prange(nx * ny * nz):
+        _field_vertex(g, ox, oy, oz, dx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, W, with_T,
+                      phi, Tv)
+
+
+def field(x, vol, T, h, dx, kernel="cubic_spline", with_temperature=True, backend=None):
+    """phi [-] and T_v [K] on the occupied grid (spacing dx [m], particle support h [m]).
+
+    ``backend``: None or a CPU backend runs the Numba-parallel pass; a CUDA backend (its
+    ``surface_field``) runs one thread per vertex on the device (the cell sort of the particles is
+    a host argsort here: frames come from the host or netCDF, and the sort is O(n log n) against
+    the O(n_vertices * neighbours) field). Returns (origin [m], phi, T_v or None)."""
     x = np.ascontiguousarray(x, np.float64)
     lo = x.min(axis=0) - h - dx
     hi = x.max(axis=0) + h + dx
@@ -84,16 +101,22 @@ def field(x, vol, T, h, dx, kernel="cubic_spline", with_temperature=True):
     order = np.argsort(cid, kind="stable")
     counts = np.bincount(cid, minlength=int(np.prod(cn)))
     cell_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    phi = np.zeros(tuple(n))
-    Tv = np.zeros(tuple(n)) if with_temperature else np.zeros((1, 1, 1))
+    nv = int(np.prod(n))
     Tin = np.ascontiguousarray(T if T is not None else np.zeros(len(x)), np.float64)
-    _field(lo[0], lo[1], lo[2], dx, n[0], n[1], n[2], x, np.ascontiguousarray(vol, np.float64), Tin,
-           cell_start, order, lo[0], lo[1], lo[2], h, cn[0], cn[1], cn[2], h, _CPU_KERNELS[kernel][0],
-           with_temperature, phi, Tv)
-    return lo, phi, (Tv if with_temperature else None)
+    volc = np.ascontiguousarray(vol, np.float64)
+    args = (lo[0], lo[1], lo[2], dx, int(n[0]), int(n[1]), int(n[2]), x, volc, Tin, cell_start, order, h,
+            int(cn[0]), int(cn[1]), int(cn[2]), h)
+    if backend is not None and hasattr(backend, "surface_field"):
+        phi, Tv = backend.surface_field(*args, with_temperature, nv, kernel)
+    else:
+        phi = np.zeros(nv)
+        Tv = np.zeros(nv) if with_temperature else np.zeros(1)
+        _field_cpu(*args, _CPU_KERNELS[kernel][0], with_temperature, phi, Tv)
+    shape = tuple(int(v) for v in n)
+    return lo, phi.reshape(shape), (Tv.reshape(shape) if with_temperature else None)
 
 
-def extract(x, vol, T, h, dx, iso=0.5, kernel="cubic_spline", with_temperature=True):
+def extract(x, vol, T, h, dx, iso=0.5, kernel="cubic_spline", with_temperature=True, backend=None):
     """Surface mesh of the particles x [m] with volumes vol [m^3] and temperatures T [K].
 
     Returns dict(verts [m] (n, 3), faces (m, 3), T_vert [K], T_face [K], timings [s])."""
@@ -103,7 +126,7 @@ def extract(x, vol, T, h, dx, iso=0.5, kernel="cubic_spline", with_temperature=T
     if len(x) == 0:  # a frame without lava (an eruption before its first layer)
         return dict(verts=np.zeros((0, 3)), faces=np.zeros((0, 3), np.int64), T_vert=np.zeros(0),
                     T_face=np.zeros(0), timings=dict(field=0.0, mc=0.0, temperature=0.0))
-    lo, phi, Tv = field(x, vol, T, h, dx, kernel, with_temperature)
+    lo, phi, Tv = field(x, vol, T, h, dx, kernel, with_temperature, backend)
     t1 = time.perf_counter()
     if phi.max() <= iso:
         return dict(verts=np.zeros((0, 3)), faces=np.zeros((0, 3), np.int64), T_vert=np.zeros(0),
@@ -211,9 +234,10 @@ def write_vtu(path, x, fields):
                               point_data={k: np.asarray(v) for k, v in fields.items()})
 
 
-def surface_run(run_dir, dx_factor=0.5, iso=0.5, frames=None):
+def surface_run(run_dir, dx_factor=0.5, iso=0.5, frames=None, backend=None):
     """Writes RUN_DIR/surface/frame_NNNN.ply (lava surface with temperature) and particles_NNNN.vtu
-    for every frame of RUN_DIR/particles.nc. dx = dx_factor * r0. Returns the files written."""
+    for every frame of RUN_DIR/particles.nc. dx = dx_factor * r0; ``backend`` (a backend object or
+    None for the CPU) runs the field pass. Returns the files written."""
     from pathlib import Path
 
     import xarray as xr
@@ -242,7 +266,7 @@ def surface_run(run_dir, dx_factor=0.5, iso=0.5, frames=None):
             rho = d["rho"].values[fluid][ok]
             vol = np.where(rho > 0, mass / np.where(rho > 0, rho, 1.0), r0 ** 3)
         T = d["T"].values[fluid][ok] if "T" in d else None
-        mesh = extract(x, vol, T, h, dx_factor * r0, iso, kernel, with_temperature=T is not None)
+        mesh = extract(x, vol, T, h, dx_factor * r0, iso, kernel, with_temperature=T is not None, backend=backend)
         times[str(fr)] = time.perf_counter() - t0  # surface extraction (field, temperature, MC) [s]
         p = out / f"frame_{fr:04d}.ply"
         write_ply(p, mesh["verts"], mesh["faces"], mesh["T_vert"])

@@ -15,6 +15,7 @@ from numba import cuda, int64, float64
 from .. import kernels as _k
 from .. import neighbors as _nb
 from .. import emitter as _em
+from .. import surface as _su
 from ..physics import collision_ihmsen2010 as _co
 from ..physics import conduction_cleary1999 as _hc
 from ..physics import smoke_zhang2017 as _sm
@@ -78,6 +79,7 @@ smoke_spawn_i = dev(_sm.smoke_spawn_i)
 smoke_density_i = dev(_sm.smoke_density_i)
 smoke_vorticity_i = dev(_sm.smoke_vorticity_i)
 smoke_accel_i = dev(_sm.smoke_accel_i)
+field_vertex_i = dev(_su.field_vertex_i)
 smoke_commit_i = dev(_sm.smoke_commit_i)
 smoke_kill_i = dev(_sm.smoke_kill_i)
 
@@ -635,7 +637,15 @@ def make_kernel_launchers(W, F):
         if i < xs.shape[0]:
             smoke_accel_i(i, xs, vs, rho, om, m, rho0, c2, vc, drag, ab0, ab1, ab2, nb_start, nb_idx, h, F, a)
 
-    return dict(density_k=density_k, kernel_sums_k=kernel_sums_k, pressure_accel_k=pressure_accel_k,
+    @cuda.jit
+    def surface_field_k(ox, oy, oz, dx, nx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, with_T,
+                        phi, Tv):
+        g = cuda.grid(1)
+        if g < phi.shape[0]:
+            field_vertex_i(g, ox, oy, oz, dx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, W, with_T,
+                           phi, Tv)
+
+    return dict(density_k=density_k, kernel_sums_k=kernel_sums_k, surface_field_k=surface_field_k, pressure_accel_k=pressure_accel_k,
                 local_delta_k=local_delta_k,
                 wall_density_k=wall_density_k, wall_delta_k=wall_delta_k, heat_rate_k=heat_rate_k,
                 boundary_heat_rate_k=boundary_heat_rate_k, viscosity_var_k=viscosity_var_k,
@@ -693,6 +703,18 @@ class CUDABackend:
 
     def sync(self):
         cuda.synchronize()
+
+    def surface_field(self, ox, oy, oz, dx, nx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h,
+                      with_T, nv, kernel=None):
+        """The eq (12) field pass (surface.field_vertex_i) with the named smoothing kernel (default:
+        this backend's), one thread per grid vertex; host arrays in, host (phi [-], T_v [K]) out."""
+        phi = self.empty(nv, np.float64)
+        Tv = self.zeros(nv if with_T else 1, np.float64)
+        kern = (self.k if kernel in (None, self.kernel) else launchers(kernel))["surface_field_k"]
+        self._launch(kern, nv, ox, oy, oz, dx, nx, ny, nz, self.asarray(x), self.asarray(vol),
+                     self.asarray(T), self.asarray(cell_start), self.asarray(order), cs, cnx, cny, cnz, h,
+                     with_T, phi, Tv)
+        return self._readback(phi), self._readback(Tv)
 
     def _scan(self, a):
         self._launch(scan_k, SCAN_THREADS, a, threads=SCAN_THREADS)

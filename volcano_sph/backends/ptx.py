@@ -100,6 +100,10 @@ def compile_all(scene_variants, cc=(9, 0), kernel="cubic_spline", steps=2):
             for v in s.vents:  # the submerged-vent lift runs only after 5 blocked steps: launch it here
                 b.shift_column(s.f["x"], v.e.position, v.dir, v.radius, v.radius + s.r0, -s.r0, s.r0,
                                s.s["clamped"], 0)
+        # the surface field pass (eq 12) runs on frames, not in steps: launch it on a small blob
+        from .. import surface as su
+        xs = np.random.default_rng(0).random((16, 3)) * 0.05
+        su.field(xs, np.full(16, 1e-6), np.full(16, 1000.0), 0.02, 0.01, kernel, True, backend=b)
     # device functions called from a kernel ask the current device for its compute capability;
     # without a GPU we answer with the target's (only for this PTX compilation)
     saved = disp.get_current_device
