@@ -26,7 +26,7 @@ def test_every_cuda_kernel_compiles_to_ptx_for_sm90():
                                   tiny_lava(**IMPLICIT),
                                   tiny_hot_dam(**{"effects.cooling": {"h_conv": 20.0}}),
                                   tiny_dam(**CONTACT), tiny_lava(**PHASE, **CONTACT), tiny_vent(),
-                                  tiny_hot_dam(**SMOKE, **CONTACT)])
+                                  tiny_hot_dam(**SMOKE, **CONTACT), tiny_dam(**{"effects.xsph": {"epsilon": 0.05}})])
     assert not missing, f"kernels never launched by the solver, hence not checked: {missing}"
     assert len(sizes) >= 20 and all(v > 1000 for v in sizes.values())
 
@@ -38,6 +38,7 @@ from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava, tiny_vent
 from volcano_sph.solver import Solver
 CONTACT = {{"effects.collision": {{"epsilon": 0.9}}, "effects.friction": {{"coefficient": 0.3}}}}
 for S, fields in [(tiny_dam(), ["x", "v", "p", "rho"]),
+                  (tiny_dam(**{{"effects.xsph": {{"epsilon": 0.05}}}}), ["x", "v", "p", "rho"]),
                   (tiny_dam(**CONTACT), ["x", "v", "p", "rho", "contact"]),
                   (tiny_vent(), ["x", "v", "p", "rho", "pid"]),
                   (tiny_hot_dam(**{{"effects.smoke": {{"T_smoke": 1300.0, "rate": 50.0, "vorticity": 0.5}},

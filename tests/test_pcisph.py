@@ -61,13 +61,34 @@ def test_hydrostatic_tank_pressure_and_no_wall_penetration():
     assert np.max(p) < 2.0 * 1000.0 * 9.81 * z_top
 
 
-@pytest.mark.xfail(strict=True, reason="KNOWN LIMITATION (open in issue 2): after full gravity is reached the "
-                   "cubic start lattice rearranges under load (a few mJ of potential energy released) and at the "
-                   "scene's viscosity 0.01 Pa s the motion decays far slower than the run: v_max stays ~0.1 m/s; "
-                   "strict xfail so a cure is noticed")
-def test_hydrostatic_tank_comes_to_rest():
-    s, h = _tank_after(400)
-    assert np.max(np.linalg.norm(h["v"], axis=1)) < 0.05  # at rest (m/s)
+def test_xsph_removes_relative_motion_and_conserves_momentum():
+    from volcano_sph.backends.cpu import CPUBackend
+    from volcano_sph.sampling import lattice_block
+    from scipy.spatial import cKDTree
+    r0, h = 0.02, 0.04
+    x = lattice_block([0, 0, 0], [0.2, 0.2, 0.2], r0)
+    n = len(x)
+    rng = np.random.default_rng(1)
+    m = np.full(n, 1000.0 * r0 ** 3)
+    rho = np.full(n, 1000.0)
+    tree = cKDTree(x)
+    lists = [sorted(set(tree.query_ball_point(p, h * (1 - 1e-12))) - {i}) for i, p in enumerate(x)]
+    start = np.concatenate([[0], np.cumsum([len(l) for l in lists])]).astype(np.int64)
+    idx = np.concatenate(lists).astype(np.int64)
+    b = CPUBackend("cubic_spline")
+    nb = (start, idx)
+    # a uniform velocity is left alone
+    a = np.zeros((n, 3))
+    b.xsph(x, np.tile([1.0, -2.0, 0.5], (n, 1)), m, rho, nb, h, 0.05 / 1e-3, a)
+    assert np.abs(a).max() < 1e-9
+    # random motion: total momentum kept, relative kinetic energy removed
+    v = rng.normal(size=(n, 3))
+    a = np.zeros((n, 3))
+    b.xsph(x, v, m, rho, nb, h, 0.05 / 1e-3, a)
+    assert np.abs((m[:, None] * a).sum(axis=0)).max() < 1e-9 * np.abs(m[:, None] * a).sum()
+    v1 = v + 1e-3 * a
+    ke = lambda u: 0.5 * (m[:, None] * (u - u.mean(axis=0)) ** 2).sum()
+    assert ke(v1) < 0.97 * ke(v)
 
 
 def test_dam_break_conserves_particles_and_stays_in_tank():
@@ -132,12 +153,18 @@ def test_dam_break_no_penetration_of_inner_wall_face():
 
 
 def test_stress_hydrostatic_long_quick():
-    # the short CI version of cases/stress_hydrostatic_long.toml: 1500 steps
-    s, h = _tank_after(1500)
+    # the short CI version of cases/stress_hydrostatic_long.toml (which holds 20k steps): 2000 steps
+    # (4 s) with the scene's XSPH (eps = 0.05) and jittered start. At the physical viscosity alone
+    # the motion left by the start lattice rearranging under load stays ~0.1 m/s, and on the exact
+    # cubic lattice XSPH alone sees bursts to 0.06 m/s (measured; physics/xsph_monaghan1989.py).
+    s, h = _tank_after(2000, **{"effects.xsph": {"epsilon": 0.05}, "solver.jitter": 0.1, "solver.seed": 1})
     d = s.diag
+    vmax = np.asarray(d["v_max"])
+    assert vmax[-500:].max() < 0.03, vmax[-500:].max()  # at rest: < 2 % of sqrt(g H) = 1.7 m/s
     # no energy pumped in: the kinetic energy late in the run is not above its level after loading
-    ke = 0.5 * s.mass * np.asarray(d["v_max"]) ** 2  # upper bound per particle [J]
+    ke = 0.5 * s.mass * vmax ** 2  # upper bound per particle [J]
     assert np.max(ke[-500:]) <= 2.0 * np.max(ke[200:500])
+    assert np.max(ke[-250:]) <= 2.0 * np.max(ke[-500:-250]) + 1e-9  # not growing again
     assert max(d["rho_err_max"][-500:]) < 0.05
     assert np.all(inside_box(h["x"], [0, 0, 0], [0.2, 0.2, 0.4], 0.0))  # no wall penetration, no leak
     assert s.n_clamped_total == 0

@@ -12,6 +12,7 @@ from .physics.phase_solenthaler2007 import PhaseTransition
 from .physics.smoke_zhang2017 import Smoke
 from .physics.viscosity_morris1997 import Morris1997Viscosity
 from .physics.viscosity_seeton2006 import Seeton2006Viscosity
+from .physics.xsph_monaghan1989 import XSPH
 
 REGISTRY = {
     ("viscosity", "morris1997"): Morris1997Viscosity,
@@ -21,16 +22,17 @@ REGISTRY = {
     ("cooling", None): AirCooling,
     ("collision", None): Collision,
     ("smoke", None): Smoke,
+    ("xsph", None): XSPH,
 }
 
 #: Algorithm 2 order of the stages that effects plug into (after neighbour search and density).
-STAGE_ORDER = ("heat", "cooling", "state_transition", "viscosity", "smoke", "pressure", "collision")
+STAGE_ORDER = ("heat", "cooling", "state_transition", "viscosity", "xsph", "smoke", "pressure", "collision")
 
 
 def build_effects(scene):
     """Instantiate the effects named in the scene, in Algorithm 2 order."""
     out = []
-    for key in ("conduction", "cooling", "phase", "viscosity", "smoke", "collision"):  # friction: part of collision
+    for key in ("conduction", "cooling", "phase", "viscosity", "xsph", "smoke", "collision"):  # friction: part of collision
         params = getattr(scene.effects, key)
         if params is None:
             continue

@@ -220,6 +220,12 @@ class SmokeEffect:
 
 
 @dataclass
+class XSPHEffect:
+    epsilon: float = _f(0.05, "-", "XSPH blend per step (Monaghan 1989): an artificial viscosity that damps "
+                        "particle-scale relative motion", lo=0.0, hi=1.0, hi_open=True)
+
+
+@dataclass
 class Effects:
     viscosity: typing.Optional[ViscosityEffect] = None
     conduction: typing.Optional[ConductionEffect] = None
@@ -228,6 +234,7 @@ class Effects:
     collision: typing.Optional[CollisionEffect] = None
     friction: typing.Optional[FrictionEffect] = None
     smoke: typing.Optional[SmokeEffect] = None
+    xsph: typing.Optional[XSPHEffect] = None
 
 
 @dataclass

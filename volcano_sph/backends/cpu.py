@@ -20,6 +20,7 @@ from ..physics import density_akinci2012 as _dens
 from ..physics import phase_solenthaler2007 as _ph
 from ..physics import pressure_pcisph2009 as _pc
 from ..physics import viscosity_morris1997 as _vm
+from ..physics import xsph_monaghan1989 as _xs
 from ..physics import viscosity_seeton2006 as _vs
 from ..physics import viscosity_implicit as _vi
 
@@ -51,6 +52,7 @@ advance_Tb_i = leaf(_hc.advance_Tb_i)
 cool_i = leaf(_ca.cool_i)
 seeton_mu_i = leaf(_vs.seeton_mu_i)
 viscosity_var_i = leaf(_vm.viscosity_i)
+xsph_i = leaf(_xs.xsph_i)
 phase_update_i = leaf(_ph.phase_update_i)
 freeze_i = leaf(_ph.freeze_i)
 count_phase_i = leaf(_ph.count_phase_i)
@@ -284,6 +286,12 @@ def viscosity_var(x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_
     for i in prange(x.shape[0]):
         viscosity_var_i(i, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx,
                         h, F, a_np)
+
+
+@njit(parallel=True, cache=True)
+def xsph(x, v, m, rho, nb_start, nb_idx, h, W, coef, a_np):
+    for i in prange(x.shape[0]):
+        xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, W, coef, a_np)
 
 
 @njit(parallel=True, cache=True)
@@ -559,6 +567,9 @@ class CPUBackend:
     def viscosity_var(self, x, v, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, a_np):
         viscosity_var(x, v, m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0], nb[1], bnd["xnd"], bnd["psi"],
                       nb[2], nb[3], h, self.F, a_np)
+
+    def xsph(self, x, v, m, rho, nb, h, coef, a_np):
+        xsph(x, v, m, rho, nb[0], nb[1], h, self.W, float(coef), a_np)
 
     # -- implicit viscosity (physics/viscosity_implicit.py)
     def visc_apply(self, x, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, dt, u, out):

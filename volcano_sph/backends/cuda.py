@@ -24,6 +24,7 @@ from ..physics import density_akinci2012 as _dens
 from ..physics import phase_solenthaler2007 as _ph
 from ..physics import pressure_pcisph2009 as _pc
 from ..physics import viscosity_morris1997 as _vm
+from ..physics import xsph_monaghan1989 as _xs
 from ..physics import viscosity_seeton2006 as _vs
 from ..physics import viscosity_implicit as _vi
 
@@ -58,6 +59,7 @@ advance_Tb_i = dev(_hc.advance_Tb_i)
 cool_i = dev(_ca.cool_i)
 seeton_mu_i = dev(_vs.seeton_mu_i)
 viscosity_var_i = dev(_vm.viscosity_i)
+xsph_i = dev(_xs.xsph_i)
 phase_update_i = dev(_ph.phase_update_i)
 freeze_i = dev(_ph.freeze_i)
 count_phase_i = dev(_ph.count_phase_i)
@@ -638,6 +640,12 @@ def make_kernel_launchers(W, F):
             smoke_accel_i(i, xs, vs, rho, om, m, rho0, c2, vc, drag, ab0, ab1, ab2, nb_start, nb_idx, h, F, a)
 
     @cuda.jit
+    def xsph_k(x, v, m, rho, nb_start, nb_idx, h, coef, a_np):
+        i = cuda.grid(1)
+        if i < x.shape[0]:
+            xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, W, coef, a_np)
+
+    @cuda.jit
     def surface_field_k(ox, oy, oz, dx, nx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, with_T,
                         phi, Tv):
         g = cuda.grid(1)
@@ -645,7 +653,7 @@ def make_kernel_launchers(W, F):
             field_vertex_i(g, ox, oy, oz, dx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, W, with_T,
                            phi, Tv)
 
-    return dict(density_k=density_k, kernel_sums_k=kernel_sums_k, surface_field_k=surface_field_k, pressure_accel_k=pressure_accel_k,
+    return dict(density_k=density_k, kernel_sums_k=kernel_sums_k, surface_field_k=surface_field_k, xsph_k=xsph_k, pressure_accel_k=pressure_accel_k,
                 local_delta_k=local_delta_k,
                 wall_density_k=wall_density_k, wall_delta_k=wall_delta_k, heat_rate_k=heat_rate_k,
                 boundary_heat_rate_k=boundary_heat_rate_k, viscosity_var_k=viscosity_var_k,
@@ -785,6 +793,9 @@ class CUDABackend:
     def viscosity_var(self, x, v, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, a_np):
         self._launch(self.k["viscosity_var_k"], x.shape[0], x, v, m, rho, mu, float(mu_b), int(wall), float(rho0),
                      nb[0], nb[1], bnd["xnd"], bnd["psi"], nb[2], nb[3], h, a_np)
+
+    def xsph(self, x, v, m, rho, nb, h, coef, a_np):
+        self._launch(self.k["xsph_k"], x.shape[0], x, v, m, rho, nb[0], nb[1], h, float(coef), a_np)
 
     # -- heat transfer (physics/conduction_cleary1999.py)
     def heat_rate(self, x, m, rho, T, k, nb, bnd, h, form, q):

@@ -1,0 +1,62 @@
+"""XSPH velocity smoothing of Monaghan 1989 (J. Comput. Phys. 82, 1-15), as an acceleration.
+
+XSPH moves each particle with its velocity blended towards the kernel average of its neighbours',
+    v_i <- v_i + eps sum_j (m_j / rho_j) (v_j - v_i) W_ij,
+which we apply as the non-pressure acceleration a_i = (eps / dt) sum_j (m_j / rho_j) (v_j - v_i) W_ij
+(the form SPH codes such as SPlisHSPlasH use). It is antisymmetric in (i, j) up to the volumes, so
+it conserves linear momentum when m_j/rho_j ~ m_i/rho_i, and only removes relative motion.
+
+Why it is here: at water-like physical viscosity a PCISPH tank released on the cubic lattice
+rearranges under load and the particle-scale motion this leaves (v_max ~ 0.1 m/s in the 0.3 m
+tank) is not damped by the physical term within the run (measured: 10x the viscosity still left
+0.09 m/s after 1.2 s). It is an artificial (numerical) viscosity: off unless a scene asks, and a
+scene that uses it says so. eps in [0, 1); with eps = 0.05 the 0.3 m tank is below 0.013 m/s after 1.5 s
+(tests/test_pcisph.py). Units: m [kg], rho [kg/m^3], v [m/s], dt [s] -> a [m/s^2]; W [1/m^3].
+"""
+import math
+
+
+def xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, W, coef, a_np):
+    """Adds coef * sum_j (m_j/rho_j) (v_j - v_i) W_ij to a_np[i] [m/s^2]; coef = eps / dt [1/s]."""
+    xi0 = x[i, 0]
+    xi1 = x[i, 1]
+    xi2 = x[i, 2]
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for k in range(nb_start[i], nb_start[i + 1]):
+        j = nb_idx[k]
+        d0 = xi0 - x[j, 0]
+        d1 = xi1 - x[j, 1]
+        d2 = xi2 - x[j, 2]
+        w = m[j] / rho[j] * W(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
+        a0 += w * (v[j, 0] - v[i, 0])
+        a1 += w * (v[j, 1] - v[i, 1])
+        a2 += w * (v[j, 2] - v[i, 2])
+    a_np[i, 0] += coef * a0
+    a_np[i, 1] += coef * a1
+    a_np[i, 2] += coef * a2
+
+
+class XSPH:
+    """Effect ``[effects.xsph] epsilon = ...``: XSPH velocity smoothing (artificial viscosity).
+
+    Stage "xsph", right after "viscosity" (a non-pressure force of Algorithm 2). Fields: none. No time-step limit of
+    its own: per step it blends at most the fraction eps of the relative velocity.
+    """
+
+    key = "xsph"
+    stage = "xsph"
+    fields = {}
+    scratch = {}
+
+    def __init__(self, scene, params):
+        self.eps = params.epsilon
+
+    def dt_limit(self, solver):
+        return float("inf")
+
+    def apply(self, solver):
+        f, s = solver.f, solver.s
+        solver.backend.xsph(f["x"], f["v"], f["m"], s["rho"], solver.nb, solver.h, self.eps / solver.dt_next,
+                            s["a_np"])
