@@ -26,15 +26,20 @@ def dam_break_with(n_fluid):
                                                    "domain.lower": [-0.1, -0.1, -0.1]})
 
 
+# hot fluid (1400 K) on 300 K walls, so heat really flows into the walls and the heat stage's active
+# set (physics/conduction_cleary1999.py) holds the walls the fluid touches plus the layers it heats;
+# the phase thresholds keep the fluid liquid (the state-transition stage still runs every step)
 THERMAL = {"effects.conduction": {"boundary_conductivity": 2.0}, "material.conductivity": 1.5,
-           "effects.phase": {"T_solidify": 250.0, "T_melt": 260.0}}
+           "effects.phase": {"T_solidify": 250.0, "T_melt": 260.0}, "fluid[0].temperature": 1400.0}
 
 
-def bench(n, backend="cpu", steps=20, warm=3, thermal=False):
+def bench(n, backend="cpu", steps=20, warm=3, thermal=False, active_set=True):
     scene = dam_break_with(n)
     if thermal:  # heat transfer + state transition on top (the paper's Table 2 reports their share)
+        th = dict(THERMAL)
+        th["effects.conduction"] = {**th["effects.conduction"], "active_set": active_set}
         scene = sc.load(ROOT / "cases/dam_break.toml", {"solver.particle_spacing": scene.solver.particle_spacing,
-                                                       "domain.lower": [-0.1, -0.1, -0.1], **THERMAL})
+                                                       "domain.lower": [-0.1, -0.1, -0.1], **th})
     s = Solver(scene, backend)
     for _ in range(warm):  # JIT compile and first-touch outside the timer
         s.step()
@@ -56,10 +61,12 @@ def main(argv=None):
     p.add_argument("--backend", default="cpu")
     p.add_argument("--steps", type=int, default=20)
     p.add_argument("--thermal", action="store_true", help="add heat transfer and state transition")
+    p.add_argument("--no-active-set", action="store_true",
+                   help="with --thermal: update every boundary particle's temperature every step")
     a = p.parse_args(argv)
     rows = []
     for n in a.counts:
-        r = bench(n, a.backend, a.steps, thermal=a.thermal)
+        r = bench(n, a.backend, a.steps, thermal=a.thermal, active_set=not a.no_active_set)
         rows.append(r)
         print(f"{r['n_fluid']:>8d} fluid {r['n_boundary']:>8d} boundary  {r['us_per_particle_step']:7.3f} us/particle/step"
               f"  {r['iterations']:.1f} it/step  " + " ".join(f"{k}={v:.3f}" for k, v in r["stages_us"].items())
@@ -79,7 +86,8 @@ def main(argv=None):
                "rows": json.dumps(rows)})
     out = ROOT / "benchmarks" / "results"
     out.mkdir(exist_ok=True)
-    ds.to_netcdf(out / f"bench_{a.backend}{'_thermal' if a.thermal else ''}.nc")
+    ds.attrs["heat_active_set"] = int(not a.no_active_set)
+    ds.to_netcdf(out / f"bench_{a.backend}{'_thermal' if a.thermal else ''}{'_full_heat' if a.no_active_set else ''}.nc")
     return 0
 
 

@@ -26,7 +26,9 @@ def test_every_cuda_kernel_compiles_to_ptx_for_sm90():
                                   tiny_lava(**IMPLICIT),
                                   tiny_hot_dam(**{"effects.cooling": {"h_conv": 20.0}}),
                                   tiny_dam(**CONTACT), tiny_lava(**PHASE, **CONTACT), tiny_vent(),
-                                  tiny_hot_dam(**SMOKE, **CONTACT), tiny_dam(**{"effects.xsph": {"epsilon": 0.05}})])
+                                  tiny_hot_dam(**SMOKE, **CONTACT), tiny_dam(**{"effects.xsph": {"epsilon": 0.05}}),
+                                  tiny_hot_dam(**{"effects.conduction": {"boundary_conductivity": 20.0,
+                                                                         "active_set": False}})])
     assert not missing, f"kernels never launched by the solver, hence not checked: {missing}"
     assert len(sizes) >= 20 and all(v > 1000 for v in sizes.values())
 

@@ -131,3 +131,31 @@ def test_air_cooling_never_passes_the_air_temperature():
         s.step()
     T = s.fluid_host(["T"])["T"]
     assert T.min() == 1399.9 and T.max() == 1400.0
+
+
+def test_boundary_active_set_gives_the_full_update_and_skips_far_rock(tmp_path):
+    # the heat stage's active set (physics/conduction_cleary1999.py) against every boundary
+    # particle every step: same temperatures; far walls skipped; exact resume with its flags
+    from tests.scenes import tiny_hot_dam
+    from volcano_sph.state import ParticleState
+    full = {"effects.conduction": {"boundary_conductivity": 20.0, "active_set": False}}
+    a, b = Solver(tiny_hot_dam()), Solver(tiny_hot_dam(**full))
+    for _ in range(30):
+        a.step()
+        b.step()
+    ta, tb = a.state().boundary["T"], b.state().boundary["T"]
+    assert tb.max() > 300.0 + 0.1  # the walls heated up (0.58 K in 30 steps)
+    assert np.allclose(ta, tb, rtol=0, atol=1e-9), np.abs(ta - tb).max()
+    assert np.allclose(a.fluid_host(["T"])["T"], b.fluid_host(["T"])["T"], rtol=0, atol=1e-9)
+    n_act = np.asarray(a.diag["n_heat_boundary"])
+    assert n_act[0] == a.n_boundary and 0 < n_act[-1] < 0.8 * a.n_boundary, (n_act[-1], a.n_boundary)
+    # exact resume: the flags travel in the checkpoint
+    c = Solver(tiny_hot_dam())
+    for _ in range(15):
+        c.step()
+    c.state().save(tmp_path / "ck.npz")
+    d = Solver(tiny_hot_dam(), state=ParticleState.load(tmp_path / "ck.npz"))
+    for _ in range(15):
+        d.step()
+    assert np.array_equal(d.state().boundary["T"], ta) and np.array_equal(d.fluid_host(["T"])["T"],
+                                                                        a.fluid_host(["T"])["T"])

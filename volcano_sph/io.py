@@ -32,6 +32,7 @@ DIAG_UNITS = {
     "time_step": ("s", "wall time of the whole step"),
     "n_emitted": ("1", "lava particles injected by the vents this step"),
     "n_solid": ("1", "solid lava particles"),
+    "n_heat_boundary": ("1", "boundary particles in the heat stage's active set this step"),
     "n_intermediate": ("1", "lava particles in the intermediate band T_solidify < T < T_melt"),
     "n_melted": ("1", "solid lava particles that melted again this step"),
     "n_contact": ("1", "lava particles in contact with a rigid particle (eq 6) this step"),

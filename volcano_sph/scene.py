@@ -170,6 +170,8 @@ class ConductionEffect:
                                  "volume is boundary_density * boundary_heat_capacity)", lo=0.0, lo_open=True, hi=1e5)
     boundary_heat_capacity: float = _f(1000.0, "J/kg/K", "specific heat capacity of the boundary material",
                                        lo=0.0, lo_open=True, hi=1e6)
+    active_set: bool = _f(True, "-", "update only boundary particles near fluid or near a temperature change "
+                          "(false: all of them every step; see physics/conduction_cleary1999.py)")
 
 
 @dataclass

@@ -233,6 +233,10 @@ class Solver:
             self.bnd_host["k"] = np.asarray(bnd["k"], np.float64)[order]
             self.bnd.update(T=b.asarray(self.bnd_host["T"]), k=b.asarray(self.bnd_host["k"]),
                             Vb=b.asarray(np.full(nbd, self.r0 ** 3)), q=b.zeros(nbd, np.float64))
+            # heat-stage active set (physics/conduction_cleary1999.py): flags carried in checkpoints,
+            # all set at a fresh start
+            flag = (np.asarray(bnd["heat_flag"], np.uint8)[order] if "heat_flag" in bnd else np.ones(nbd, np.uint8))
+            self.bnd.update(heat_flag=b.asarray(flag), heat_act=b.zeros(nbd, np.int64), heat_cnt=b.zeros(1, np.int64))
             w = b.zeros(max(int(b.to_host(start)[-1]), 1), np.float64)  # static boundary-boundary heat weights
             b.bb_weights(dx, self.bnd["Vb"], start, idx, self.h, w)
             self.bb_heat = (start, idx, w)
@@ -273,6 +277,7 @@ class Solver:
             bh["pb"] = self.backend.to_host(self.bnd["pb"])
             if "T" in self.bnd:
                 bh["T"] = self.backend.to_host(self.bnd["T"])
+                bh["heat_flag"] = self.backend.to_host(self.bnd["heat_flag"])
         st = ParticleState(fl, bh, self.t, self.step_count, self.dt,
                            meta={"cap_hit_last": self.cap_hit_last, "next_pid": self.next_pid,
                                  "vents": [[v.travel, v.was_on, v.n_emitted, v.n_blocked, v.blocked_run] for v in self.vents]})

@@ -49,6 +49,7 @@ boundary_heat_rate_i = leaf(_hc.boundary_heat_rate_i)
 bb_weight_i = leaf(_hc.bb_weight_i)
 advance_T_i = leaf(_hc.advance_T_i)
 advance_Tb_i = leaf(_hc.advance_Tb_i)
+advance_Tb_active_i = leaf(_hc.advance_Tb_active_i)
 cool_i = leaf(_ca.cool_i)
 seeton_mu_i = leaf(_vs.seeton_mu_i)
 viscosity_var_i = leaf(_vm.viscosity_i)
@@ -249,6 +250,34 @@ def boundary_heat_rate(xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, 
     for b in prange(xb.shape[0]):
         boundary_heat_rate_i(b, xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx, h, F,
                              form, qb)
+
+
+@njit(cache=True)
+def heat_active(flag, bf_start, act, cnt):
+    """Active boundary set of the heat stage (physics/conduction_cleary1999.py): flagged particles
+    and those with fluid neighbours, in index order; clears the flags. cnt[0] = their number."""
+    n = 0
+    for b in range(flag.shape[0]):
+        if flag[b] != 0 or bf_start[b + 1] > bf_start[b]:
+            act[n] = b
+            n += 1
+            flag[b] = 0
+    cnt[0] = n
+
+
+@njit(parallel=True, cache=True)
+def boundary_heat_rate_active(act, n, xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx, h,
+                              F, form, qb):
+    for t in prange(n):
+        boundary_heat_rate_i(act[t], xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx, h, F,
+                             form, qb)
+
+
+@njit(parallel=True, cache=True)
+def advance_Tb_active(act, n, Tb, qb, rho_b, c_b, dt, bb_start, bb_idx, flag):
+    # flag writes of neighbouring threads may meet on one byte: all write 1, the result is the same
+    for t in prange(n):
+        advance_Tb_active_i(t, act, Tb, qb, rho_b, c_b, dt, bb_start, bb_idx, flag)
 
 
 @njit(parallel=True, cache=True)
@@ -707,6 +736,16 @@ class CPUBackend:
 
     def bb_weights(self, xb, Vb, bb_start, bb_idx, h, w):
         bb_weights(xb, Vb, bb_start, bb_idx, h, self.F, w)
+
+    def heat_active(self, flag, bf, act, cnt):
+        heat_active(flag, bf[0], act, cnt)
+
+    def boundary_heat_rate_active(self, bnd, bb, x, m, rho, T, k, bf, h, form, qb, act, cnt):
+        boundary_heat_rate_active(act, int(cnt[0]), bnd["x"], bnd["Vb"], bnd["T"], bnd["k"], bb[0], bb[1], bb[2], x, m,
+                                  rho, T, k, bf[0], bf[1], h, self.F, int(form), qb)
+
+    def advance_Tb_active(self, Tb, qb, rho_b, c_b, dt, act, cnt, bb, flag):
+        advance_Tb_active(act, int(cnt[0]), Tb, qb, float(rho_b), float(c_b), float(dt), bb[0], bb[1], flag)
 
     def advance_T(self, T, q, rho, c, dt):
         advance_T(T, q, rho, float(c), float(dt))

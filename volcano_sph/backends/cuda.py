@@ -56,6 +56,7 @@ boundary_heat_rate_i = dev(_hc.boundary_heat_rate_i)
 bb_weight_i = dev(_hc.bb_weight_i)
 advance_T_i = dev(_hc.advance_T_i)
 advance_Tb_i = dev(_hc.advance_Tb_i)
+advance_Tb_active_i = dev(_hc.advance_Tb_active_i)
 cool_i = dev(_ca.cool_i)
 seeton_mu_i = dev(_vs.seeton_mu_i)
 viscosity_var_i = dev(_vm.viscosity_i)
@@ -277,6 +278,24 @@ def advance_Tb_k(Tb, qb, rho_b, c_b, dt):
     b = cuda.grid(1)
     if b < Tb.shape[0]:
         advance_Tb_i(b, Tb, qb, rho_b, c_b, dt)
+
+
+@cuda.jit
+def heat_active_k(flag, bf_start, act, cnt):
+    """Active boundary set of the heat stage (physics/conduction_cleary1999.py), appended by atomics
+    (any order: each particle's rate depends on its own lists only); clears the flags."""
+    b = cuda.grid(1)
+    if b < flag.shape[0]:
+        if flag[b] != 0 or bf_start[b + 1] > bf_start[b]:
+            act[cuda.atomic.add(cnt, 0, 1)] = b
+            flag[b] = 0
+
+
+@cuda.jit
+def advance_Tb_active_k(act, cnt, Tb, qb, rho_b, c_b, dt, bb_start, bb_idx, flag):
+    t = cuda.grid(1)
+    if t < cnt[0]:  # launched over all boundary particles: the count stays on the device
+        advance_Tb_active_i(t, act, Tb, qb, rho_b, c_b, dt, bb_start, bb_idx, flag)
 
 
 @cuda.jit
@@ -598,6 +617,14 @@ def make_kernel_launchers(W, F):
                                  form, qb)
 
     @cuda.jit
+    def boundary_heat_rate_active_k(act, cnt, xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx,
+                                    h, form, qb):
+        t = cuda.grid(1)
+        if t < cnt[0]:
+            boundary_heat_rate_i(act[t], xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx, h,
+                                 F, form, qb)
+
+    @cuda.jit
     def bb_weights_k(xb, Vb, bb_start, bb_idx, h, w):
         b = cuda.grid(1)
         if b < xb.shape[0]:
@@ -653,7 +680,8 @@ def make_kernel_launchers(W, F):
             field_vertex_i(g, ox, oy, oz, dx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, W, with_T,
                            phi, Tv)
 
-    return dict(density_k=density_k, kernel_sums_k=kernel_sums_k, surface_field_k=surface_field_k, xsph_k=xsph_k, pressure_accel_k=pressure_accel_k,
+    return dict(density_k=density_k, kernel_sums_k=kernel_sums_k, surface_field_k=surface_field_k, xsph_k=xsph_k,
+                boundary_heat_rate_active_k=boundary_heat_rate_active_k, pressure_accel_k=pressure_accel_k,
                 local_delta_k=local_delta_k,
                 wall_density_k=wall_density_k, wall_delta_k=wall_delta_k, heat_rate_k=heat_rate_k,
                 boundary_heat_rate_k=boundary_heat_rate_k, viscosity_var_k=viscosity_var_k,
@@ -814,6 +842,18 @@ class CUDABackend:
 
     def bb_weights(self, xb, Vb, bb_start, bb_idx, h, w):
         self._launch(self.k["bb_weights_k"], xb.shape[0], xb, Vb, bb_start, bb_idx, h, w)
+
+    def heat_active(self, flag, bf, act, cnt):
+        self._launch(fill_int_k, 1, cnt, 0)
+        self._launch(heat_active_k, flag.shape[0], flag, bf[0], act, cnt)
+
+    def boundary_heat_rate_active(self, bnd, bb, x, m, rho, T, k, bf, h, form, qb, act, cnt):
+        self._launch(self.k["boundary_heat_rate_active_k"], qb.shape[0], act, cnt, bnd["x"], bnd["Vb"], bnd["T"],
+                     bnd["k"], bb[0], bb[1], bb[2], x, m, rho, T, k, bf[0], bf[1], h, int(form), qb)
+
+    def advance_Tb_active(self, Tb, qb, rho_b, c_b, dt, act, cnt, bb, flag):
+        self._launch(advance_Tb_active_k, Tb.shape[0], act, cnt, Tb, qb, float(rho_b), float(c_b), float(dt), bb[0],
+                     bb[1], flag)
 
     def advance_T(self, T, q, rho, c, dt):
         self._launch(advance_T_k, T.shape[0], T, q, rho, float(c), float(dt))

@@ -26,7 +26,17 @@ Monaghan 1999). Both are the same when k is uniform. The validation ``heat_vs_fi
 
 Boundary (mountain) particles carry a temperature and are updated with the opposite pair fluxes
 (Algorithm 2: "for lava and mountain particles: transfer heat"), and conduct among themselves over
-their static neighbour lists. Explicit Euler in time, dt <= 0.1 rho c h^2 / k (``dt_limit``).
+their static neighbour lists.
+Active set (only the terrain near heat costs time): a boundary particle's heat rate is computed in
+a step only if it has fluid neighbours, or if its own temperature or a boundary neighbour's
+changed in the previous step (flags set by ``advance_Tb_active_i``). Every other particle has the
+same neighbourhood temperatures as when its rate last left its temperature unchanged, so it is
+skipped. Exactness: a skipped particle's rate is the one that last rounded to no change at that
+step's dt; with a larger dt it might change T by an ulp, which the skip omits (below 1e-12 K for
+T ~ 1e3 K). In rock (kappa ~ 1e-6 m^2/s) the increment falls by ~kappa dt / h^2 ~ 1e-7 per
+neighbour layer, so the active set reaches only a few layers past the heated rock (binomially
+growing with the step count: about 5 layers after 1e4 steps). The
+first step after start (or a resume without flags) computes every particle. Explicit Euler in time, dt <= 0.1 rho c h^2 / k (``dt_limit``).
 """
 import math
 
@@ -121,6 +131,19 @@ def boundary_heat_rate_i(b, xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T
     out[b] = q
 
 
+def advance_Tb_active_i(t, act, Tb, qb, rho_b, c_b, dt, bb_start, bb_idx, flag):
+    """Boundary temperature update [K] of the t-th active boundary particle b = act[t]; when T_b
+    changed (bitwise), b and its boundary neighbours are flagged for the next step's active set."""
+    b = act[t]
+    old = Tb[b]
+    new = old + dt * qb[b] / (rho_b * c_b)
+    Tb[b] = new
+    if new != old:
+        flag[b] = 1
+        for kk in range(bb_start[b], bb_start[b + 1]):
+            flag[bb_idx[kk]] = 1
+
+
 def advance_T_i(i, T, q, rho, c, dt):
     """T_i += dt Q_i / (rho_i c) [K] (explicit Euler); Q in W/m^3, rho in kg/m^3, c in J/kg/K."""
     T[i] += dt * q[i] / (rho[i] * c)
@@ -183,9 +206,16 @@ class Conduction:
         self.rho_b = params.boundary_density
         self.c_b = params.boundary_heat_capacity
         self.rho0 = scene.material.rest_density
+        self.active_set = params.active_set
+        self.diag_names = ("n_heat_boundary",) if self.active_set else ()
         from ..kernels import KERNELS
         W_py, F_py = KERNELS[scene.solver.kernel]
         self.lap_factor = lattice_laplacian_factor(scene.solver.particle_spacing, scene.h, F_py, W_py)
+
+    def diagnostics(self, solver):
+        if not (self.active_set and solver.n_boundary):
+            return {"n_heat_boundary": 0} if self.active_set else {}
+        return {"n_heat_boundary": int(solver.backend.to_host(solver.bnd["heat_cnt"])[0])}
 
     def dt_limit(self, solver):
         """dt <= 0.1 rho c h^2 / k for explicit diffusion (fluid and boundary) [s]."""
@@ -201,7 +231,15 @@ class Conduction:
         dt = solver.dt_next * self.lap_factor  # the calibration scales every pair term alike
         b.heat_rate(f["x"], f["m"], s["rho"], f["T"], f["k"], solver.nb, solver.bnd, solver.h, self.form, s["q"])
         if solver.n_boundary:
-            b.boundary_heat_rate(solver.bnd, solver.bb_heat, f["x"], f["m"], s["rho"], f["T"], f["k"], solver.bf,
-                                 solver.h, self.form, solver.bnd["q"])
-            b.advance_Tb(solver.bnd["T"], solver.bnd["q"], self.rho_b, self.c_b, dt)
+            bnd = solver.bnd
+            if self.active_set:
+                b.heat_active(bnd["heat_flag"], solver.bf, bnd["heat_act"], bnd["heat_cnt"])
+                b.boundary_heat_rate_active(bnd, solver.bb_heat, f["x"], f["m"], s["rho"], f["T"], f["k"], solver.bf,
+                                            solver.h, self.form, bnd["q"], bnd["heat_act"], bnd["heat_cnt"])
+                b.advance_Tb_active(bnd["T"], bnd["q"], self.rho_b, self.c_b, dt, bnd["heat_act"], bnd["heat_cnt"],
+                                    solver.bb_heat, bnd["heat_flag"])
+            else:
+                b.boundary_heat_rate(bnd, solver.bb_heat, f["x"], f["m"], s["rho"], f["T"], f["k"], solver.bf,
+                                     solver.h, self.form, bnd["q"])
+                b.advance_Tb(bnd["T"], bnd["q"], self.rho_b, self.c_b, dt)
         b.advance_T(f["T"], s["q"], s["rho"], self.c, dt)
