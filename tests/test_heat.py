@@ -43,7 +43,8 @@ def test_sph_laplacian_of_quadratics_on_a_lattice(r0):
     inner = np.all((x > 0.06) & (x < 0.14), axis=1)
     for T, lap in [(x[:, 0] ** 2, 2.0), ((x ** 2).sum(axis=1), 6.0)]:
         f["T"][:] = T
-        b.heat_rate(f["x"], f["m"], s.s["rho"], f["T"], f["k"], s.nb, s.bnd, s.h, 0, s.s["q"])
+        b.heat_rate(f["x"], f["m"], s.s["rho"], f["T"], f["k"], s.nb, s.bnd, s.h, 0, s.s["q"],
+                    np.zeros(max(s.nb[3].shape[0], 1)))
         est = s.s["q"][inner] / f["k"][inner]
         assert 0.005 < np.max(np.abs(est / lap - 1.0)) < 0.012  # the raw bias, as documented
         lam = s.effects[0].lap_factor

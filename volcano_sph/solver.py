@@ -244,7 +244,8 @@ class Solver:
         if self.need_bf:
             self.wall = {"sigma": b.asarray(sigma), "dunit": b.zeros(nbd, np.float64),
                          "rho": b.zeros(nbd, np.float64), "start": b.zeros(nbd + 1, np.int64),
-                         "idx": b.zeros(max(1, 10 * self.n_fluid), np.int64)}
+                         "idx": b.zeros(max(1, 10 * self.n_fluid), np.int64),
+                         "slot": b.zeros(max(1, 10 * self.n_fluid), np.int64)}
 
     # --------------------------------------------------------------------------- bookkeeping
     def diag_names(self):
@@ -326,8 +327,9 @@ class Solver:
                 w = self.wall
                 if btotal > w["idx"].shape[0]:
                     w["idx"] = b.zeros(int(btotal * 1.25) + 1, np.int64)
-                b.transpose(self.bnb_start, self.bnb_idx, w["start"], w["idx"])
-                self.bf = (w["start"], w["idx"])
+                    w["slot"] = b.zeros(w["idx"].shape[0], np.int64)
+                b.transpose(self.bnb_start, self.bnb_idx, w["start"], w["idx"], w["slot"])
+                self.bf = (w["start"], w["idx"], w["slot"])  # slot: the pair's place in the fluid's list
         self.nb = (self.nb_start, self.nb_idx, self.bnb_start, self.bnb_idx)
 
     def _emit(self):

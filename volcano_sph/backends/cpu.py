@@ -140,7 +140,7 @@ def fill_neighbours(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2
 
 
 @njit(cache=True)
-def transpose_csr(start, idx, tstart, tidx, fill):
+def transpose_csr(start, idx, tstart, tidx, tslot, fill):
     """Transpose the fluid->boundary lists into boundary->fluid lists (tstart has n_boundary+1
     entries); serial, so each boundary particle lists its fluid neighbours in ascending order."""
     tstart[:] = 0
@@ -155,6 +155,7 @@ def transpose_csr(start, idx, tstart, tidx, fill):
         for k in range(start[i], start[i + 1]):
             b = idx[k]
             tidx[fill[b]] = i
+            tslot[fill[b]] = k  # where the pair sits in i's list (pair terms kept per slot)
             fill[b] += 1
 
 
@@ -240,16 +241,15 @@ def integrate(x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, clamped):
 
 
 @njit(parallel=True, cache=True)
-def heat_rate(x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, F, form, q):
+def heat_rate(x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, F, form, q, pairq):
     for i in prange(x.shape[0]):
-        heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, F, form, q)
+        heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, F, form, q, pairq)
 
 
 @njit(parallel=True, cache=True)
-def boundary_heat_rate(xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx, h, F, form, qb):
-    for b in prange(xb.shape[0]):
-        boundary_heat_rate_i(b, xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx, h, F,
-                             form, qb)
+def boundary_heat_rate(Tb, kb, bb_start, bb_idx, bb_w, m, rho, bf_start, bf_idx, bf_slot, pairq, form, qb):
+    for b in prange(Tb.shape[0]):
+        boundary_heat_rate_i(b, Tb, kb, bb_start, bb_idx, bb_w, m, rho, bf_start, bf_idx, bf_slot, pairq, form, qb)
 
 
 @njit(cache=True)
@@ -266,11 +266,11 @@ def heat_active(flag, bf_start, act, cnt):
 
 
 @njit(parallel=True, cache=True)
-def boundary_heat_rate_active(act, n, xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx, h,
-                              F, form, qb):
+def boundary_heat_rate_active(act, n, Tb, kb, bb_start, bb_idx, bb_w, m, rho, bf_start, bf_idx, bf_slot, pairq, form,
+                              qb):
     for t in prange(n):
-        boundary_heat_rate_i(act[t], xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx, h, F,
-                             form, qb)
+        boundary_heat_rate_i(act[t], Tb, kb, bb_start, bb_idx, bb_w, m, rho, bf_start, bf_idx, bf_slot, pairq, form,
+                             qb)
 
 
 @njit(parallel=True, cache=True)
@@ -726,13 +726,12 @@ class CPUBackend:
         z = np.zeros(1)
         return z, z, z
 
-    def heat_rate(self, x, m, rho, T, k, nb, bnd, h, form, q):
+    def heat_rate(self, x, m, rho, T, k, nb, bnd, h, form, q, pairq):
         Vb, Tb, kb = self._tb(bnd)
-        heat_rate(x, m, rho, T, k, nb[0], nb[1], bnd["x"], Vb, Tb, kb, nb[2], nb[3], h, self.F, int(form), q)
+        heat_rate(x, m, rho, T, k, nb[0], nb[1], bnd["x"], Vb, Tb, kb, nb[2], nb[3], h, self.F, int(form), q, pairq)
 
-    def boundary_heat_rate(self, bnd, bb, x, m, rho, T, k, bf, h, form, qb):
-        boundary_heat_rate(bnd["x"], bnd["Vb"], bnd["T"], bnd["k"], bb[0], bb[1], bb[2], x, m, rho, T, k, bf[0],
-                           bf[1], h, self.F, int(form), qb)
+    def boundary_heat_rate(self, bnd, bb, m, rho, bf, pairq, form, qb):
+        boundary_heat_rate(bnd["T"], bnd["k"], bb[0], bb[1], bb[2], m, rho, bf[0], bf[1], bf[2], pairq, int(form), qb)
 
     def bb_weights(self, xb, Vb, bb_start, bb_idx, h, w):
         bb_weights(xb, Vb, bb_start, bb_idx, h, self.F, w)
@@ -740,9 +739,9 @@ class CPUBackend:
     def heat_active(self, flag, bf, act, cnt):
         heat_active(flag, bf[0], act, cnt)
 
-    def boundary_heat_rate_active(self, bnd, bb, x, m, rho, T, k, bf, h, form, qb, act, cnt):
-        boundary_heat_rate_active(act, int(cnt[0]), bnd["x"], bnd["Vb"], bnd["T"], bnd["k"], bb[0], bb[1], bb[2], x, m,
-                                  rho, T, k, bf[0], bf[1], h, self.F, int(form), qb)
+    def boundary_heat_rate_active(self, bnd, bb, m, rho, bf, pairq, form, qb, act, cnt):
+        boundary_heat_rate_active(act, int(cnt[0]), bnd["T"], bnd["k"], bb[0], bb[1], bb[2], m, rho, bf[0], bf[1],
+                                  bf[2], pairq, int(form), qb)
 
     def advance_Tb_active(self, Tb, qb, rho_b, c_b, dt, act, cnt, bb, flag):
         advance_Tb_active(act, int(cnt[0]), Tb, qb, float(rho_b), float(c_b), float(dt), bb[0], bb[1], flag)
@@ -760,10 +759,10 @@ class CPUBackend:
         return float(np.dot(np.asarray(a, np.float64), np.asarray(w, np.float64)))
 
     # -- wall constraint (boundary particles carry a pressure p_b, see physics/pressure_pcisph2009.py)
-    def transpose(self, start, idx, tstart, tidx):
+    def transpose(self, start, idx, tstart, tidx, tslot):
         if getattr(self, "_tfill", None) is None or self._tfill.shape[0] != tstart.shape[0]:
             self._tfill = np.empty(tstart.shape[0], np.int64)
-        transpose_csr(start, idx, tstart, tidx, self._tfill)
+        transpose_csr(start, idx, tstart, tidx, tslot, self._tfill)
 
     def wall_density(self, bnd, x, m, bf, h, rho_w):
         wall_density(bnd["x"], x, m, bf[0], bf[1], h, self.W, rho_w)

@@ -235,7 +235,7 @@ def count_targets_k(start, idx, tcounts):
 
 
 @cuda.jit
-def scatter_targets_k(start, idx, fill, tidx):
+def scatter_targets_k(start, idx, fill, tidx, tslot):
     """CSR transpose, pass 2: fluid i is appended to each listed boundary particle's list (atomics:
     the order inside a list is not fixed, so boundary sums are reassociated)."""
     i = cuda.grid(1)
@@ -243,6 +243,7 @@ def scatter_targets_k(start, idx, fill, tidx):
         for k in range(start[i], start[i + 1]):
             pos = cuda.atomic.add(fill, idx[k], 1)
             tidx[pos] = i
+            tslot[pos] = k
 
 
 @cuda.jit
@@ -603,26 +604,24 @@ def make_kernel_launchers(W, F):
                                  h, F, dt)
 
     @cuda.jit
-    def heat_rate_k(x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, form, q):
+    def heat_rate_k(x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, form, q, pairq):
         i = cuda.grid(1)
         if i < x.shape[0]:
-            heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, F, form, q)
+            heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, F, form, q, pairq)
 
     @cuda.jit
-    def boundary_heat_rate_k(xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx, h, form,
-                             qb):
+    def boundary_heat_rate_k(Tb, kb, bb_start, bb_idx, bb_w, m, rho, bf_start, bf_idx, bf_slot, pairq, form, qb):
         b = cuda.grid(1)
-        if b < xb.shape[0]:
-            boundary_heat_rate_i(b, xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx, h, F,
-                                 form, qb)
+        if b < Tb.shape[0]:
+            boundary_heat_rate_i(b, Tb, kb, bb_start, bb_idx, bb_w, m, rho, bf_start, bf_idx, bf_slot, pairq, form, qb)
 
     @cuda.jit
-    def boundary_heat_rate_active_k(act, cnt, xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx,
-                                    h, form, qb):
+    def boundary_heat_rate_active_k(act, cnt, Tb, kb, bb_start, bb_idx, bb_w, m, rho, bf_start, bf_idx, bf_slot, pairq,
+                                    form, qb):
         t = cuda.grid(1)
         if t < cnt[0]:
-            boundary_heat_rate_i(act[t], xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx, h,
-                                 F, form, qb)
+            boundary_heat_rate_i(act[t], Tb, kb, bb_start, bb_idx, bb_w, m, rho, bf_start, bf_idx, bf_slot, pairq, form,
+                                 qb)
 
     @cuda.jit
     def bb_weights_k(xb, Vb, bb_start, bb_idx, h, w):
@@ -826,7 +825,7 @@ class CUDABackend:
         self._launch(self.k["xsph_k"], x.shape[0], x, v, m, rho, nb[0], nb[1], h, float(coef), a_np)
 
     # -- heat transfer (physics/conduction_cleary1999.py)
-    def heat_rate(self, x, m, rho, T, k, nb, bnd, h, form, q):
+    def heat_rate(self, x, m, rho, T, k, nb, bnd, h, form, q, pairq):
         if "T" in bnd:
             Vb, Tb, kb = bnd["Vb"], bnd["T"], bnd["k"]
         else:
@@ -834,11 +833,11 @@ class CUDABackend:
                 self._z1 = self.zeros(1, np.float64)
             Vb = Tb = kb = self._z1
         self._launch(self.k["heat_rate_k"], x.shape[0], x, m, rho, T, k, nb[0], nb[1], bnd["x"], Vb, Tb, kb, nb[2],
-                     nb[3], h, int(form), q)
+                     nb[3], h, int(form), q, pairq)
 
-    def boundary_heat_rate(self, bnd, bb, x, m, rho, T, k, bf, h, form, qb):
-        self._launch(self.k["boundary_heat_rate_k"], qb.shape[0], bnd["x"], bnd["Vb"], bnd["T"], bnd["k"], bb[0],
-                     bb[1], bb[2], x, m, rho, T, k, bf[0], bf[1], h, int(form), qb)
+    def boundary_heat_rate(self, bnd, bb, m, rho, bf, pairq, form, qb):
+        self._launch(self.k["boundary_heat_rate_k"], qb.shape[0], bnd["T"], bnd["k"], bb[0], bb[1], bb[2], m, rho,
+                     bf[0], bf[1], bf[2], pairq, int(form), qb)
 
     def bb_weights(self, xb, Vb, bb_start, bb_idx, h, w):
         self._launch(self.k["bb_weights_k"], xb.shape[0], xb, Vb, bb_start, bb_idx, h, w)
@@ -847,9 +846,9 @@ class CUDABackend:
         self._launch(fill_int_k, 1, cnt, 0)
         self._launch(heat_active_k, flag.shape[0], flag, bf[0], act, cnt)
 
-    def boundary_heat_rate_active(self, bnd, bb, x, m, rho, T, k, bf, h, form, qb, act, cnt):
-        self._launch(self.k["boundary_heat_rate_active_k"], qb.shape[0], act, cnt, bnd["x"], bnd["Vb"], bnd["T"],
-                     bnd["k"], bb[0], bb[1], bb[2], x, m, rho, T, k, bf[0], bf[1], h, int(form), qb)
+    def boundary_heat_rate_active(self, bnd, bb, m, rho, bf, pairq, form, qb, act, cnt):
+        self._launch(self.k["boundary_heat_rate_active_k"], qb.shape[0], act, cnt, bnd["T"], bnd["k"], bb[0], bb[1],
+                     bb[2], m, rho, bf[0], bf[1], bf[2], pairq, int(form), qb)
 
     def advance_Tb_active(self, Tb, qb, rho_b, c_b, dt, act, cnt, bb, flag):
         self._launch(advance_Tb_active_k, Tb.shape[0], act, cnt, Tb, qb, float(rho_b), float(c_b), float(dt), bb[0],
@@ -866,7 +865,7 @@ class CUDABackend:
         self._launch(advance_Tb_k, Tb.shape[0], Tb, qb, float(rho_b), float(c_b), float(dt))
 
     # -- wall constraint (boundary particles carry a pressure p_b, see physics/pressure_pcisph2009.py)
-    def transpose(self, start, idx, tstart, tidx):
+    def transpose(self, start, idx, tstart, tidx, tslot):
         n = start.shape[0] - 1
         self._launch(fill_int_k, tstart.shape[0], tstart, 0)
         self._launch(count_targets_k, n, start, idx, tstart)
@@ -874,7 +873,7 @@ class CUDABackend:
         if not hasattr(self, "_tfill") or self._tfill.shape[0] != tstart.shape[0]:
             self._tfill = self.empty(tstart.shape[0], np.int64)
         self._launch(copy_int_k, tstart.shape[0], tstart, self._tfill)
-        self._launch(scatter_targets_k, n, start, idx, self._tfill, tidx)
+        self._launch(scatter_targets_k, n, start, idx, self._tfill, tidx, tslot)
 
     def wall_density(self, bnd, x, m, bf, h, rho_w):
         self._launch(self.k["wall_density_k"], rho_w.shape[0], bnd["x"], x, m, bf[0], bf[1], h, rho_w)

@@ -35,10 +35,15 @@ skipped. Exactness: a skipped particle's rate is the one that last rounded to no
 step's dt; with a larger dt it might change T by an ulp, which the skip omits (below 1e-12 K for
 T ~ 1e3 K). In rock (kappa ~ 1e-6 m^2/s) the increment falls by ~kappa dt / h^2 ~ 1e-7 per
 neighbour layer, so the active set reaches only a few layers past the heated rock (binomially
-growing with the step count: about 5 layers after 1e4 steps). The
-first step after start (or a resume without flags) computes every particle. Explicit Euler in time, dt <= 0.1 rho c h^2 / k (``dt_limit``).
+growing with the step count: about 5 layers after 1e4 steps). The first step after start (or a
+resume without flags) computes every particle.
+Fluid-boundary pairs are evaluated once: the fluid side keeps each pair's flux * kernel term per
+list slot and the boundary side reads it back through the transposed lists' slot index.
+Explicit Euler in time, dt <= 0.1 rho c h^2 / k (``dt_limit``).
 """
 import math
+
+import numpy as np
 
 
 def pair_flux(form, ki, kj, Ti, Tj):
@@ -50,9 +55,11 @@ def pair_flux(form, ki, kj, Ti, Tj):
 
 
 def heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, F, form,
-                out):
+                out, pairq):
     """out[i] = Q_i = sum_j V_j flux_ij K_ij (fluid and boundary pairs), the heat power per volume into
-    fluid particle i [W/m^3]; dT_i/dt = Q_i / (rho_i c_i)."""
+    fluid particle i [W/m^3]; dT_i/dt = Q_i / (rho_i c_i). Each boundary pair's flux_ib K_ib is kept
+    in pairq[slot] (slot = its place in i's boundary list) for the boundary side, which then needs
+    no second kernel evaluation (``boundary_heat_rate_i``)."""
     xi0 = x[i, 0]
     xi1 = x[i, 1]
     xi2 = x[i, 2]
@@ -81,6 +88,7 @@ def heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start,
         kj = kb[b]
         Tj = Tb[b]
         fl = (4.0 * ki * kj / (ki + kj) * (Ti - Tj) if ki + kj > 0.0 else 0.0) if form == 0 else -2.0 * (kj * Tj - ki * Ti)
+        pairq[kk] = fl * K
         q += Vb[b] * fl * K
     out[i] = q
 
@@ -98,30 +106,17 @@ def bb_weight_i(b, xb, Vb, bb_start, bb_idx, h, F, w):
         w[kk] = Vb[c] * F(math.sqrt(r2), h) * r2 / (r2 + h2)
 
 
-def boundary_heat_rate_i(b, xb, Vb, Tb, kb, bb_start, bb_idx, bb_w, x, m, rho, T, k, bf_start, bf_idx, h, F,
-                         form, out):
-    """Heat power per unit volume into boundary particle b [W/m^3] from the fluid particles listing it
-    (the opposite of their boundary pair terms) and from its boundary neighbours (static weights
-    bb_w of ``bb_weight_i``)."""
-    xb0 = xb[b, 0]
-    xb1 = xb[b, 1]
-    xb2 = xb[b, 2]
-    h2 = 0.01 * h * h
+def boundary_heat_rate_i(b, Tb, kb, bb_start, bb_idx, bb_w, m, rho, bf_start, bf_idx, bf_slot, pairq, form, out):
+    """Heat power per unit volume into boundary particle b [W/m^3]: the opposite of the fluid pair
+    terms that list it (their flux_fb K_fb, kept by ``heat_rate_i`` in pairq at the fluid's list
+    slot bf_slot, times the fluid volume m_f/rho_f), plus its boundary neighbours (static weights
+    bb_w of ``bb_weight_i``). Must run after ``heat_rate_i`` in the same step."""
     Ti = Tb[b]
     ki = kb[b]
     q = 0.0
     for kk in range(bf_start[b], bf_start[b + 1]):
         f = bf_idx[kk]
-        d0 = xb0 - x[f, 0]
-        d1 = xb1 - x[f, 1]
-        d2 = xb2 - x[f, 2]
-        r2 = d0 * d0 + d1 * d1 + d2 * d2
-        K = F(math.sqrt(r2), h) * r2 / (r2 + h2)
-        # the fluid side used pair_flux(form, k_f, k_b, T_f, T_b); the boundary receives its negative
-        kf = k[f]
-        Tf = T[f]
-        fl = (4.0 * kf * ki / (kf + ki) * (Tf - Ti) if kf + ki > 0.0 else 0.0) if form == 0 else -2.0 * (ki * Ti - kf * Tf)
-        q -= m[f] / rho[f] * fl * K
+        q -= m[f] / rho[f] * pairq[bf_slot[kk]]
     for kk in range(bb_start[b], bb_start[b + 1]):
         c = bb_idx[kk]
         kj = kb[c]
@@ -207,6 +202,7 @@ class Conduction:
         self.c_b = params.boundary_heat_capacity
         self.rho0 = scene.material.rest_density
         self.active_set = params.active_set
+        self._pairq = None  # per fluid-boundary pair flux * kernel term, shared by both sides
         self.diag_names = ("n_heat_boundary",) if self.active_set else ()
         from ..kernels import KERNELS
         W_py, F_py = KERNELS[scene.solver.kernel]
@@ -229,17 +225,20 @@ class Conduction:
     def apply(self, solver):
         b, f, s = solver.backend, solver.f, solver.s
         dt = solver.dt_next * self.lap_factor  # the calibration scales every pair term alike
-        b.heat_rate(f["x"], f["m"], s["rho"], f["T"], f["k"], solver.nb, solver.bnd, solver.h, self.form, s["q"])
+        nslots = solver.nb[3].shape[0]
+        if self._pairq is None or self._pairq.shape[0] < nslots:  # grows with the boundary lists
+            self._pairq = b.zeros(max(nslots, 1), np.float64)
+        b.heat_rate(f["x"], f["m"], s["rho"], f["T"], f["k"], solver.nb, solver.bnd, solver.h, self.form, s["q"],
+                    self._pairq)
         if solver.n_boundary:
             bnd = solver.bnd
             if self.active_set:
                 b.heat_active(bnd["heat_flag"], solver.bf, bnd["heat_act"], bnd["heat_cnt"])
-                b.boundary_heat_rate_active(bnd, solver.bb_heat, f["x"], f["m"], s["rho"], f["T"], f["k"], solver.bf,
-                                            solver.h, self.form, bnd["q"], bnd["heat_act"], bnd["heat_cnt"])
+                b.boundary_heat_rate_active(bnd, solver.bb_heat, f["m"], s["rho"], solver.bf, self._pairq, self.form,
+                                            bnd["q"], bnd["heat_act"], bnd["heat_cnt"])
                 b.advance_Tb_active(bnd["T"], bnd["q"], self.rho_b, self.c_b, dt, bnd["heat_act"], bnd["heat_cnt"],
                                     solver.bb_heat, bnd["heat_flag"])
             else:
-                b.boundary_heat_rate(bnd, solver.bb_heat, f["x"], f["m"], s["rho"], f["T"], f["k"], solver.bf,
-                                     solver.h, self.form, bnd["q"])
+                b.boundary_heat_rate(bnd, solver.bb_heat, f["m"], s["rho"], solver.bf, self._pairq, self.form, bnd["q"])
                 b.advance_Tb(bnd["T"], bnd["q"], self.rho_b, self.c_b, dt)
         b.advance_T(f["T"], s["q"], s["rho"], self.c, dt)
