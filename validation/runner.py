@@ -15,7 +15,6 @@ def main(cases=None, quick=False, out="reports", backend="cpu"):
     sys.path.insert(0, str(root))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    lines = ["| case | passed | criterion |", "|---|---|---|"]
     ok = True
     for name in cases or CASES:
         mod = importlib.import_module(f"validation.{name}")
@@ -25,15 +24,24 @@ def main(cases=None, quick=False, out="reports", backend="cpu"):
         mod.plot(ds, out / f"{name}.png")
         ok &= bool(ds.attrs["passed"])
         print(f"{name}: {'PASS' if ds.attrs['passed'] else 'FAIL'}", flush=True)
+    write_summary(out)
+    return 0 if ok else 1
+
+
+def write_summary(out="reports"):
+    """reports/summary.md: every case with a report on disk (not only the ones run now), pass/fail,
+    mode and commit, criterion, and its figure embedded below the table."""
+    out = Path(out)
+    lines = ["| case | passed | criterion | figure |", "|---|---|---|---|"]
     # the summary lists every case with a report on disk (not only the ones run now)
     import xarray as xr
-    lines[1:1] = []
     for name in CASES:
         f = out / f"{name}.nc"
         if f.exists():
             with xr.open_dataset(f) as d:
                 mode = "quick" if int(d.attrs.get("quick", 0)) else "full"
                 lines.append(f"| {name} | {'PASS' if d.attrs['passed'] else 'FAIL'} ({mode}, {d.attrs.get('git_rev', '?')})"
-                             f" | {d.attrs['criterion']} |")
-    (out / "summary.md").write_text("\n".join(lines) + "\n")
-    return 0 if ok else 1
+                             f" | {d.attrs['criterion']} | [{name}.png]({name}.png) |")
+    # the report embeds every case's figure below the table
+    figs = [f"### {name}\n\n![{name}]({name}.png)\n" for name in CASES if (out / f"{name}.png").exists()]
+    (out / "summary.md").write_text("\n".join(lines) + "\n\n## Figures\n\n" + "\n".join(figs))
