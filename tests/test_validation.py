@@ -58,3 +58,13 @@ def test_surface_accuracy_quick():
     from validation import surface_accuracy
     ds = surface_accuracy.run(quick=True)
     assert ds.attrs["passed"] == 1 and (ds.watertight == 1).all()
+
+
+def test_xsph_brings_the_tank_to_rest_without_spoiling_hydrostatics():
+    from validation import xsph_tank_rest
+    d = xsph_tank_rest.run(quick=True)
+    v = d.v_max_last_second
+    assert float(v.sel(eps=0.05)) < 0.03 and float(v.sel(eps=0.05)) < 0.5 * float(v.sel(eps=0.0))
+    assert (d.floor_pressure_error < 0.05).all() and (d.compression_max < 0.05).all()
+    assert (d.wall_time > 0).all() and d.wall_time.attrs["units"] == "s"
+    assert d.attrs["passed"] == 1

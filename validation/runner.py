@@ -5,7 +5,7 @@ from pathlib import Path
 
 CASES = ["pcisph_density_error", "heat_vs_fipy", "seeton_curves", "slope_viscosity", "surface_accuracy",
          "poiseuille_morris1997", "friction_slowdown",
-         "casa_friction"]
+         "casa_friction", "xsph_tank_rest"]
 
 
 def main(cases=None, quick=False, out="reports", backend="cpu"):
