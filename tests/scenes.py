@@ -102,3 +102,42 @@ duration = 0.1
 def tiny_vent(**overrides):
     """The tiny dam with a vent above the floor erupting at once (1 m/s, 5-particle disc)."""
     return sc.loads(TINY_DAM + VENT, overrides)
+
+
+# a layer of hot fluid on a floor, periodic in x and y (period 4h x 3h), flowing along x; jittered so
+# that pressure acts, with particles on the seams from the start
+TINY_PERIODIC = """
+name = "tiny_periodic"
+[domain]
+lower = [0.0, 0.0, -0.15]
+upper = [0.4, 0.3, 0.45]
+periodic = [true, true, false]
+[solver]
+particle_spacing = 0.05
+max_density_error = 0.01
+dt_max = 0.004
+end_time = 0.1
+jitter = 0.15
+[material]
+viscosity = 0.001
+boundary_viscosity = 0.001
+conductivity = 50.0
+[effects.viscosity]
+model = "morris1997"
+[effects.conduction]
+boundary_conductivity = 20.0
+[[fluid]]
+lower = [0.0, 0.0, 0.0]
+upper = [0.4, 0.3, 0.2]
+velocity = [1.0, 0.4, 0.0]
+temperature = 1400.0
+[[boundary]]
+type = "plane"
+point = [0.2, 0.15, 0.0]
+normal = [0.0, 0.0, 1.0]
+size = [0.3, 0.4]
+"""
+
+
+def tiny_periodic(**overrides):
+    return sc.loads(TINY_PERIODIC, overrides)

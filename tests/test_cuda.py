@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava, tiny_vent
+from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava, tiny_periodic, tiny_vent
 
 ROOT = Path(__file__).resolve().parents[1]
 PHASE = {"effects.phase": {"T_solidify": 1449.9, "T_melt": 1460.0}}  # near-wall lava solidifies at once
@@ -28,7 +28,8 @@ def test_every_cuda_kernel_compiles_to_ptx_for_sm90():
                                   tiny_dam(**CONTACT), tiny_lava(**PHASE, **CONTACT), tiny_vent(),
                                   tiny_hot_dam(**SMOKE, **CONTACT), tiny_dam(**{"effects.xsph": {"epsilon": 0.05}}),
                                   tiny_hot_dam(**{"effects.conduction": {"boundary_conductivity": 20.0,
-                                                                         "active_set": False}})])
+                                                                         "active_set": False}}),
+                                  tiny_periodic(**CONTACT)])
     assert not missing, f"kernels never launched by the solver, hence not checked: {missing}"
     assert len(sizes) >= 20 and all(v > 1000 for v in sizes.values())
 
@@ -36,10 +37,12 @@ def test_every_cuda_kernel_compiles_to_ptx_for_sm90():
 PARITY = r"""
 import numpy as np, sys
 sys.path.insert(0, {root!r})
-from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava, tiny_vent
+from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava, tiny_periodic, tiny_vent
 from volcano_sph.solver import Solver
 CONTACT = {{"effects.collision": {{"epsilon": 0.9}}, "effects.friction": {{"coefficient": 0.3}}}}
-for S, fields in [(tiny_dam(), ["x", "v", "p", "rho"]),
+for S, fields in [(tiny_periodic(**CONTACT, **{{"effects.xsph": {{"epsilon": 0.05}}}}),
+                   ["x", "v", "p", "rho", "T", "contact"]),
+                  (tiny_dam(), ["x", "v", "p", "rho"]),
                   (tiny_dam(**{{"effects.xsph": {{"epsilon": 0.05}}}}), ["x", "v", "p", "rho"]),
                   (tiny_dam(**CONTACT), ["x", "v", "p", "rho", "contact"]),
                   (tiny_vent(), ["x", "v", "p", "rho", "pid"]),

@@ -28,11 +28,18 @@ def _vec(default, unit, doc):
     return field(default_factory=lambda: list(default), metadata=dict(unit=unit, doc=doc, vec=3))
 
 
+def _bvec(default, doc):
+    return field(default_factory=lambda: list(default), metadata=dict(unit="-", doc=doc, bvec=3))
+
+
 @dataclass
 class Domain:
     lower: list = _vec([0.0, 0.0, 0.0], "m", "lower corner of the simulation domain")
     upper: list = _vec([1.0, 1.0, 1.0], "m", "upper corner of the simulation domain")
     gravity: list = _vec([0.0, 0.0, -9.81], "m/s^2", "gravitational acceleration")
+    periodic: list = _bvec([False, False, False], "per axis: the domain is periodic along x, y, z (positions wrap, "
+                           "neighbours are found across the opposite face by the minimum image; the period is "
+                           "upper - lower and must be >= 3 h)")
     gravity_ramp: float = _f(0.0, "s", "if > 0: gravity rises smoothly from 0 to its value over this time, "
                              "(1 - cos) profile, so a column starting at rest settles without a start-up shock",
                              lo=0.0, hi=1e3)
@@ -317,6 +324,11 @@ def _build(cls, data, path):
             if not isinstance(value, list) or len(value) != n:
                 raise SceneError(f"{p}: must be a list of {n} numbers in {meta['unit']} (got {value!r})")
             kwargs[key] = [_check_number(f"{p}[{k}]", v, float, {}) for k, v in enumerate(value)]
+        elif "bvec" in meta:
+            n = meta["bvec"]
+            if not isinstance(value, list) or len(value) != n or not all(isinstance(v, bool) for v in value):
+                raise SceneError(f"{p}: must be a list of {n} booleans, e.g. [true, false, false] (got {value!r})")
+            kwargs[key] = list(value)
         elif "items" in meta:
             if not isinstance(value, list) or any(v not in meta["items"] for v in value):
                 raise SceneError(f"{p}: must be a list drawn from {list(meta['items'])} (got {value!r})")
@@ -358,6 +370,20 @@ def validate(scene: Scene) -> Scene:
                          f" (got {s.particle_spacing})")
     if not scene.fluid and not scene.emitter:
         raise SceneError("fluid: at least one [[fluid]] block or [[emitter]] is required")
+    if any(d.periodic):
+        h = scene.h
+        for k in range(3):
+            if d.periodic[k] and d.upper[k] - d.lower[k] < 3 * h - 1e-12:
+                raise SceneError(f"domain.periodic[{k}]: the period domain.upper[{k}] - domain.lower[{k}] = "
+                                 f"{d.upper[k] - d.lower[k]} m must be >= 3 h = {3 * h} m")
+        from .neighbors import periodic_cell_size
+        try:
+            periodic_cell_size(d.lower, d.upper, h, d.periodic)
+        except ValueError as e:
+            raise SceneError(f"domain.periodic: {e}") from None
+        if scene.effects.smoke is not None:
+            raise SceneError("effects.smoke: not available with a periodic domain (domain.periodic = "
+                             f"{d.periodic}); smoke is simulated in the open domain only")
     for i, b in enumerate(scene.fluid):
         for k in range(3):
             if not b.upper[k] > b.lower[k]:

@@ -91,6 +91,13 @@ def initial_state(scene) -> ParticleState:
     # past the domain face, and fluid clamped to that face must still find ground under it); the grid
     # clamps their cells, and neighbour tests are by distance
     keep = np.all((xb >= lo - r0) & (xb <= hi + r0), axis=1)
+    per = np.asarray(scene.domain.periodic, bool)
+    if per.any():
+        # periodic axes: fluid is wrapped into [lower, upper) (jitter may push it across a face);
+        # boundary particles outside [lower, upper) are dropped, because a wall sampled over the
+        # whole period already holds their images
+        x[:, per] = lo[per] + np.mod(x[:, per] - lo[per], (hi - lo)[per])
+        keep &= np.all((xb[:, per] >= lo[per]) & (xb[:, per] < hi[per]), axis=1)
     m = lattice_mass(rho0, r0, h, W_py)
     fluid = {
         "x": np.ascontiguousarray(x),
@@ -131,7 +138,8 @@ class Solver:
         self.g = np.asarray(scene.domain.gravity, float)
         self.lo = [float(c) for c in scene.domain.lower]
         self.hi = [float(c) for c in scene.domain.upper]
-        self.grid = Grid(scene.domain.lower, scene.domain.upper, self.h)
+        self.grid = Grid(scene.domain.lower, scene.domain.upper, self.h, scene.domain.periodic)
+        b.per = self.grid.per  # periods [m] for the pair functions' minimum image (volcano_sph/neighbors.py)
         if self.grid.n_cells > MAX_GRID_CELLS:
             from .scene import SceneError
             raise SceneError(f"domain: {self.grid.n_cells} grid cells of {self.h} m exceed {MAX_GRID_CELLS};"

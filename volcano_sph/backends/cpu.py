@@ -117,11 +117,11 @@ def gather1(src, perm, dst):
 
 
 @njit(parallel=True, cache=True)
-def count_neighbours(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, counts, dummy):
+def count_neighbours(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, counts, dummy):
     for i in prange(xq.shape[0]):
         skip = i if same else -1
         counts[i + 1] = neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                                      ox, oy, oz, inv_cs, nx, ny, nz, h2, dummy, -1)
+                                      ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, dummy, -1)
 
 
 @njit(cache=True)
@@ -132,11 +132,11 @@ def exclusive_scan_inplace(a):
 
 
 @njit(parallel=True, cache=True)
-def fill_neighbours(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, start, idx):
+def fill_neighbours(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, start, idx):
     for i in prange(xq.shape[0]):
         skip = i if same else -1
         neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                      ox, oy, oz, inv_cs, nx, ny, nz, h2, idx, start[i])
+                      ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, idx, start[i])
 
 
 @njit(cache=True)
@@ -161,15 +161,15 @@ def transpose_csr(start, idx, tstart, tidx, tslot, fill):
 
 # ----------------------------------------------------------------------------------- physics
 @njit(parallel=True, cache=True)
-def wall_density(xb, x, m, bf_start, bf_idx, h, W, rho_w):
+def wall_density(xb, x, m, bf_start, bf_idx, h, per, W, rho_w):
     for b in prange(xb.shape[0]):
-        rho_w[b] = wall_density_i(b, xb, x, m, bf_start, bf_idx, h, W)
+        rho_w[b] = wall_density_i(b, xb, x, m, bf_start, bf_idx, h, per, W)
 
 
 @njit(parallel=True, cache=True)
-def wall_delta(xb, x, m, psi_b, rho0, bf_start, bf_idx, h, F, dunit_proto, dunitb):
+def wall_delta(xb, x, m, psi_b, rho0, bf_start, bf_idx, h, per, F, dunit_proto, dunitb):
     for b in prange(xb.shape[0]):
-        dunitb[b] = wall_delta_i(b, xb, x, m, psi_b, rho0, bf_start, bf_idx, h, F, dunit_proto)
+        dunitb[b] = wall_delta_i(b, xb, x, m, psi_b, rho0, bf_start, bf_idx, h, per, F, dunit_proto)
 
 
 @njit(parallel=True, cache=True)
@@ -178,15 +178,15 @@ def wall_pressure_update(rho_w, sigma, dunitb, inv_dt2, pb):
         wall_pressure_update_i(b, rho_w, sigma, dunitb, inv_dt2, pb)
 
 @njit(parallel=True, cache=True)
-def density(x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, W, rho):
+def density(x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, W, rho):
     for i in prange(x.shape[0]):
-        rho[i] = density_i(i, x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, W)
+        rho[i] = density_i(i, x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, W)
 
 
 @njit(parallel=True, cache=True)
-def kernel_sums(xb, nb_start, nb_idx, h, W, out):
+def kernel_sums(xb, nb_start, nb_idx, h, per, W, out):
     for i in prange(xb.shape[0]):
-        out[i] = kernel_sum_i(i, xb, nb_start, nb_idx, h, W)
+        out[i] = kernel_sum_i(i, xb, nb_start, nb_idx, h, per, W)
 
 
 @njit(parallel=True, cache=True)
@@ -216,9 +216,9 @@ def pressure_update(rho_pred, rho0, dunit, inv_dt2, p, err):
 
 
 @njit(parallel=True, cache=True)
-def local_delta(x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, dunit_proto, dunit):
+def local_delta(x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dunit_proto, dunit):
     for i in prange(x.shape[0]):
-        dunit[i] = delta_i(i, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F,
+        dunit[i] = delta_i(i, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F,
                            dunit_proto)
 
 
@@ -229,21 +229,21 @@ def compression(rho, rho0, err):
 
 
 @njit(parallel=True, cache=True)
-def pressure_accel(x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, F, a_p):
+def pressure_accel(x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, per, F, a_p):
     for i in prange(x.shape[0]):
-        pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, F, a_p)
+        pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, per, F, a_p)
 
 
 @njit(parallel=True, cache=True)
-def integrate(x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, clamped):
+def integrate(x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, per, clamped):
     for i in prange(x.shape[0]):
-        integrate_i(i, x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, clamped)
+        integrate_i(i, x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, per, clamped)
 
 
 @njit(parallel=True, cache=True)
-def heat_rate(x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, F, form, q, pairq):
+def heat_rate(x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, per, F, form, q, pairq):
     for i in prange(x.shape[0]):
-        heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, F, form, q, pairq)
+        heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, per, F, form, q, pairq)
 
 
 @njit(parallel=True, cache=True)
@@ -281,9 +281,9 @@ def advance_Tb_active(act, n, Tb, qb, rho_b, c_b, dt, bb_start, bb_idx, flag):
 
 
 @njit(parallel=True, cache=True)
-def bb_weights(xb, Vb, bb_start, bb_idx, h, F, w):
+def bb_weights(xb, Vb, bb_start, bb_idx, h, per, F, w):
     for b in prange(xb.shape[0]):
-        bb_weight_i(b, xb, Vb, bb_start, bb_idx, h, F, w)
+        bb_weight_i(b, xb, Vb, bb_start, bb_idx, h, per, F, w)
 
 
 @njit(parallel=True, cache=True)
@@ -311,16 +311,16 @@ def seeton_mu(T, q, y, gamma, rho0, mu_min, mu_max, mu):
 
 
 @njit(parallel=True, cache=True)
-def viscosity_var(x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, a_np):
+def viscosity_var(x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, a_np):
     for i in prange(x.shape[0]):
         viscosity_var_i(i, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx,
-                        h, F, a_np)
+                        h, per, F, a_np)
 
 
 @njit(parallel=True, cache=True)
-def xsph(x, v, m, rho, nb_start, nb_idx, h, W, coef, a_np):
+def xsph(x, v, m, rho, nb_start, nb_idx, h, per, W, coef, a_np):
     for i in prange(x.shape[0]):
-        xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, W, coef, a_np)
+        xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, per, W, coef, a_np)
 
 
 @njit(parallel=True, cache=True)
@@ -348,17 +348,17 @@ def mask_solid(phase, a):
 
 
 @njit(parallel=True, cache=True)
-def visc_apply(x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, dt, u, out):
+def visc_apply(x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dt, u, out):
     for i in prange(x.shape[0]):
-        visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, dt,
+        visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dt,
                      u, out)
 
 
 @njit(parallel=True, cache=True)
-def visc_diag(x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, dt, out):
+def visc_diag(x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dt, out):
     for i in prange(x.shape[0]):
         out[i] = visc_diag_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx,
-                             h, F, dt)
+                             h, per, F, dt)
 
 
 @njit(parallel=True, cache=True)
@@ -407,11 +407,11 @@ def cg_accel(v, u, dt, a_np):
 
 
 @njit(parallel=True, cache=True)
-def collide(x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, phase, use_phase, nb_start, nb_idx, r0,
-            eps, lam, g0, g1, g2, dt, contact):
+def collide(x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase, use_phase, nb_start,
+            nb_idx, r0, eps, lam, g0, g1, g2, dt, contact):
     for i in prange(x.shape[0]):
-        collide_i(i, x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, phase, use_phase, nb_start,
-                  nb_idx, r0, eps, lam, g0, g1, g2, dt, contact)
+        collide_i(i, x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase, use_phase,
+                  nb_start, nb_idx, r0, eps, lam, g0, g1, g2, dt, contact)
 
 
 @njit(parallel=True, cache=True)
@@ -523,6 +523,7 @@ class CPUBackend:
 
     def __init__(self, kernel="cubic_spline"):
         self.W, self.F = KERNELS[kernel]
+        self.per = (0.0, 0.0, 0.0)  # periods [m] of the domain, 0 = open axis (set by the solver)
         self.device = f"CPU ({numba.get_num_threads()} numba threads)"
 
     # -- arrays
@@ -552,20 +553,20 @@ class CPUBackend:
         (gather2 if src.ndim == 2 else gather1)(src, perm, dst)
 
     def neighbour_counts(self, xq, same, xs, cell_start, grid, h, counts):
-        count_neighbours(xq, same, xs, cell_start, *grid.args(), h * h, counts, counts)
+        count_neighbours(xq, same, xs, cell_start, *grid.nargs(), h * h, counts, counts)
         counts[0] = 0
         exclusive_scan_inplace(counts)
         return int(counts[-1])
 
     def neighbour_fill(self, xq, same, xs, cell_start, grid, h, start, idx):
-        fill_neighbours(xq, same, xs, cell_start, *grid.args(), h * h, start, idx)
+        fill_neighbours(xq, same, xs, cell_start, *grid.nargs(), h * h, start, idx)
 
     # -- physics
     def density(self, x, m, nb, bnd, h, rho):
-        density(x, m, nb[0], nb[1], bnd["x"], bnd["psi"], nb[2], nb[3], h, self.W, rho)
+        density(x, m, nb[0], nb[1], bnd["x"], bnd["psi"], nb[2], nb[3], h, self.per, self.W, rho)
 
     def kernel_sums(self, xb, nb_start, nb_idx, h, out):
-        kernel_sums(xb, nb_start, nb_idx, h, self.W, out)
+        kernel_sums(xb, nb_start, nb_idx, h, self.per, self.W, out)
 
     def fill_vec(self, a, g):
         fill_vec(a, float(g[0]), float(g[1]), float(g[2]))
@@ -580,14 +581,14 @@ class CPUBackend:
         pressure_update(rho_pred, rho0, dunit, float(inv_dt2), p, err)
 
     def local_delta(self, x, m, rho0, nb, bnd, h, dunit_proto, dunit):
-        local_delta(x, m, rho0, nb[0], nb[1], bnd["x"], bnd["psi"], nb[2], nb[3], h, self.F,
+        local_delta(x, m, rho0, nb[0], nb[1], bnd["x"], bnd["psi"], nb[2], nb[3], h, self.per, self.F,
                     float(dunit_proto), dunit)
 
     def compression(self, rho, rho0, err):
         compression(rho, rho0, err)
 
     def pressure_accel(self, x, m, p, rho0, nb, bnd, h, a_p):
-        pressure_accel(x, m, p, rho0, nb[0], nb[1], bnd["x"], bnd["psi"], bnd["pb"], nb[2], nb[3], h, self.F, a_p)
+        pressure_accel(x, m, p, rho0, nb[0], nb[1], bnd["x"], bnd["psi"], bnd["pb"], nb[2], nb[3], h, self.per, self.F, a_p)
 
     # -- temperature-dependent viscosity (physics/viscosity_seeton2006.py)
     def seeton_mu(self, T, q, y, gamma, rho0, mu_min, mu_max, mu):
@@ -595,19 +596,19 @@ class CPUBackend:
 
     def viscosity_var(self, x, v, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, a_np):
         viscosity_var(x, v, m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0], nb[1], bnd["xnd"], bnd["psi"],
-                      nb[2], nb[3], h, self.F, a_np)
+                      nb[2], nb[3], h, self.per, self.F, a_np)
 
     def xsph(self, x, v, m, rho, nb, h, coef, a_np):
-        xsph(x, v, m, rho, nb[0], nb[1], h, self.W, float(coef), a_np)
+        xsph(x, v, m, rho, nb[0], nb[1], h, self.per, self.W, float(coef), a_np)
 
     # -- implicit viscosity (physics/viscosity_implicit.py)
     def visc_apply(self, x, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, dt, u, out):
         visc_apply(x, m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0], nb[1], bnd["xnd"], bnd["psi"], nb[2],
-                   nb[3], h, self.F, float(dt), u, out)
+                   nb[3], h, self.per, self.F, float(dt), u, out)
 
     def visc_diag(self, x, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, dt, out):
         visc_diag(x, m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0], nb[1], bnd["xnd"], bnd["psi"], nb[2],
-                  nb[3], h, self.F, float(dt), out)
+                  nb[3], h, self.per, self.F, float(dt), out)
 
     def mdot(self, m, a, b, w):
         mdot_terms(m, a, b, w)
@@ -702,7 +703,7 @@ class CPUBackend:
 
     # -- collision and friction (physics/collision_ihmsen2010.py)
     def collide(self, x, x_pred, v_pred, v, bnd, bcell_start, grid, nb, phase, use_phase, r0, eps, lam, g, dt, contact):
-        collide(x, x_pred, v_pred, v, bnd["xnd"], bcell_start, *grid.args(), phase, int(use_phase), nb[0], nb[1],
+        collide(x, x_pred, v_pred, v, bnd["xnd"], bcell_start, *grid.nargs(), phase, int(use_phase), nb[0], nb[1],
                 float(r0), float(eps), float(lam), float(g[0]), float(g[1]), float(g[2]), float(dt), contact)
 
     # -- state transition (physics/phase_solenthaler2007.py)
@@ -728,13 +729,13 @@ class CPUBackend:
 
     def heat_rate(self, x, m, rho, T, k, nb, bnd, h, form, q, pairq):
         Vb, Tb, kb = self._tb(bnd)
-        heat_rate(x, m, rho, T, k, nb[0], nb[1], bnd["x"], Vb, Tb, kb, nb[2], nb[3], h, self.F, int(form), q, pairq)
+        heat_rate(x, m, rho, T, k, nb[0], nb[1], bnd["x"], Vb, Tb, kb, nb[2], nb[3], h, self.per, self.F, int(form), q, pairq)
 
     def boundary_heat_rate(self, bnd, bb, m, rho, bf, pairq, form, qb):
         boundary_heat_rate(bnd["T"], bnd["k"], bb[0], bb[1], bb[2], m, rho, bf[0], bf[1], bf[2], pairq, int(form), qb)
 
     def bb_weights(self, xb, Vb, bb_start, bb_idx, h, w):
-        bb_weights(xb, Vb, bb_start, bb_idx, h, self.F, w)
+        bb_weights(xb, Vb, bb_start, bb_idx, h, self.per, self.F, w)
 
     def heat_active(self, flag, bf, act, cnt):
         heat_active(flag, bf[0], act, cnt)
@@ -765,16 +766,16 @@ class CPUBackend:
         transpose_csr(start, idx, tstart, tidx, tslot, self._tfill)
 
     def wall_density(self, bnd, x, m, bf, h, rho_w):
-        wall_density(bnd["x"], x, m, bf[0], bf[1], h, self.W, rho_w)
+        wall_density(bnd["x"], x, m, bf[0], bf[1], h, self.per, self.W, rho_w)
 
     def wall_delta(self, bnd, x, m, rho0, bf, h, dunit_proto, dunitb):
-        wall_delta(bnd["x"], x, m, bnd["psi"], rho0, bf[0], bf[1], h, self.F, float(dunit_proto), dunitb)
+        wall_delta(bnd["x"], x, m, bnd["psi"], rho0, bf[0], bf[1], h, self.per, self.F, float(dunit_proto), dunitb)
 
     def wall_pressure_update(self, rho_w, sigma, dunitb, inv_dt2, pb):
         wall_pressure_update(rho_w, sigma, dunitb, float(inv_dt2), pb)
 
     def integrate(self, x, v, x_pred, v_pred, lo, hi, clamped):
-        integrate(x, v, x_pred, v_pred, lo[0], lo[1], lo[2], hi[0], hi[1], hi[2], clamped)
+        integrate(x, v, x_pred, v_pred, lo[0], lo[1], lo[2], hi[0], hi[1], hi[2], self.per, clamped)
 
     def mean_max(self, a):
         m, x = mean_max(a)

@@ -176,23 +176,23 @@ def gather1i_k(src, perm, dst):
 
 
 @cuda.jit
-def count_neighbours_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, counts):
+def count_neighbours_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, counts):
     i = cuda.grid(1)
     if i < xq.shape[0]:
         skip = i if same else -1
         counts[i + 1] = neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                                      ox, oy, oz, inv_cs, nx, ny, nz, h2, counts, -1)
+                                      ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, counts, -1)
     if i == 0:
         counts[0] = 0
 
 
 @cuda.jit
-def fill_neighbours_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, start, idx):
+def fill_neighbours_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, start, idx):
     i = cuda.grid(1)
     if i < xq.shape[0]:
         skip = i if same else -1
         neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                      ox, oy, oz, inv_cs, nx, ny, nz, h2, idx, start[i])
+                      ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, idx, start[i])
 
 
 @cuda.jit
@@ -307,10 +307,10 @@ def compression_k(rho, rho0, err):
 
 
 @cuda.jit
-def integrate_k(x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, clamped):
+def integrate_k(x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, per, clamped):
     i = cuda.grid(1)
     if i < x.shape[0]:
-        integrate_i(i, x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, clamped)
+        integrate_i(i, x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, per, clamped)
 
 
 @cuda.jit
@@ -459,12 +459,12 @@ def cg_accel_k(v, u, dt, a_np):
 
 # ---------------------------------------------------------------- kernels that take W or F
 @cuda.jit
-def collide_k(x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, phase, use_phase, nb_start, nb_idx,
-              r0, eps, lam, g0, g1, g2, dt, contact):
+def collide_k(x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase, use_phase,
+              nb_start, nb_idx, r0, eps, lam, g0, g1, g2, dt, contact):
     i = cuda.grid(1)
     if i < x.shape[0]:
-        collide_i(i, x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, phase, use_phase, nb_start,
-                  nb_idx, r0, eps, lam, g0, g1, g2, dt, contact)
+        collide_i(i, x, x_pred, v_pred, v, xnd, bcs, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase, use_phase,
+                  nb_start, nb_idx, r0, eps, lam, g0, g1, g2, dt, contact)
 
 
 @cuda.jit
@@ -564,50 +564,50 @@ def make_kernel_launchers(W, F):
     """CUDA kernels specialised for one smoothing kernel (W, F device functions)."""
 
     @cuda.jit
-    def density_k(x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, rho):
+    def density_k(x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, rho):
         i = cuda.grid(1)
         if i < x.shape[0]:
-            rho[i] = density_i(i, x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, W)
+            rho[i] = density_i(i, x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, W)
 
     @cuda.jit
-    def kernel_sums_k(xb, nb_start, nb_idx, h, out):
+    def kernel_sums_k(xb, nb_start, nb_idx, h, per, out):
         i = cuda.grid(1)
         if i < xb.shape[0]:
-            out[i] = kernel_sum_i(i, xb, nb_start, nb_idx, h, W)
+            out[i] = kernel_sum_i(i, xb, nb_start, nb_idx, h, per, W)
 
     @cuda.jit
-    def pressure_accel_k(x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, a_p):
+    def pressure_accel_k(x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, per, a_p):
         i = cuda.grid(1)
         if i < x.shape[0]:
-            pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, F, a_p)
+            pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, per, F, a_p)
 
     @cuda.jit
-    def viscosity_var_k(x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h,
+    def viscosity_var_k(x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per,
                         a_np):
         i = cuda.grid(1)
         if i < x.shape[0]:
             viscosity_var_i(i, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx,
-                            h, F, a_np)
+                            h, per, F, a_np)
 
     @cuda.jit
-    def visc_apply_k(x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, dt, u, out):
+    def visc_apply_k(x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, dt, u, out):
         i = cuda.grid(1)
         if i < x.shape[0]:
-            visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F,
+            visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F,
                          dt, u, out)
 
     @cuda.jit
-    def visc_diag_k(x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, dt, out):
+    def visc_diag_k(x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, dt, out):
         i = cuda.grid(1)
         if i < x.shape[0]:
             out[i] = visc_diag_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx,
-                                 h, F, dt)
+                                 h, per, F, dt)
 
     @cuda.jit
-    def heat_rate_k(x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, form, q, pairq):
+    def heat_rate_k(x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, per, form, q, pairq):
         i = cuda.grid(1)
         if i < x.shape[0]:
-            heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, F, form, q, pairq)
+            heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, per, F, form, q, pairq)
 
     @cuda.jit
     def boundary_heat_rate_k(Tb, kb, bb_start, bb_idx, bb_w, m, rho, bf_start, bf_idx, bf_slot, pairq, form, qb):
@@ -624,28 +624,28 @@ def make_kernel_launchers(W, F):
                                  qb)
 
     @cuda.jit
-    def bb_weights_k(xb, Vb, bb_start, bb_idx, h, w):
+    def bb_weights_k(xb, Vb, bb_start, bb_idx, h, per, w):
         b = cuda.grid(1)
         if b < xb.shape[0]:
-            bb_weight_i(b, xb, Vb, bb_start, bb_idx, h, F, w)
+            bb_weight_i(b, xb, Vb, bb_start, bb_idx, h, per, F, w)
 
     @cuda.jit
-    def wall_density_k(xb, x, m, bf_start, bf_idx, h, rho_w):
+    def wall_density_k(xb, x, m, bf_start, bf_idx, h, per, rho_w):
         b = cuda.grid(1)
         if b < xb.shape[0]:
-            rho_w[b] = wall_density_i(b, xb, x, m, bf_start, bf_idx, h, W)
+            rho_w[b] = wall_density_i(b, xb, x, m, bf_start, bf_idx, h, per, W)
 
     @cuda.jit
-    def wall_delta_k(xb, x, m, psi_b, rho0, bf_start, bf_idx, h, dunit_proto, dunitb):
+    def wall_delta_k(xb, x, m, psi_b, rho0, bf_start, bf_idx, h, per, dunit_proto, dunitb):
         b = cuda.grid(1)
         if b < xb.shape[0]:
-            dunitb[b] = wall_delta_i(b, xb, x, m, psi_b, rho0, bf_start, bf_idx, h, F, dunit_proto)
+            dunitb[b] = wall_delta_i(b, xb, x, m, psi_b, rho0, bf_start, bf_idx, h, per, F, dunit_proto)
 
     @cuda.jit
-    def local_delta_k(x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, dunit_proto, dunit):
+    def local_delta_k(x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, dunit_proto, dunit):
         i = cuda.grid(1)
         if i < x.shape[0]:
-            dunit[i] = delta_i(i, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, dunit_proto)
+            dunit[i] = delta_i(i, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dunit_proto)
 
     @cuda.jit
     def smoke_density_k(xs, m, nb_start, nb_idx, h, rho):
@@ -666,10 +666,10 @@ def make_kernel_launchers(W, F):
             smoke_accel_i(i, xs, vs, rho, om, m, rho0, c2, vc, drag, ab0, ab1, ab2, nb_start, nb_idx, h, F, a)
 
     @cuda.jit
-    def xsph_k(x, v, m, rho, nb_start, nb_idx, h, coef, a_np):
+    def xsph_k(x, v, m, rho, nb_start, nb_idx, h, per, coef, a_np):
         i = cuda.grid(1)
         if i < x.shape[0]:
-            xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, W, coef, a_np)
+            xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, per, W, coef, a_np)
 
     @cuda.jit
     def surface_field_k(ox, oy, oz, dx, nx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, with_T,
@@ -704,6 +704,7 @@ class CUDABackend:
 
     def __init__(self, kernel="cubic_spline"):
         self.kernel = kernel
+        self.per = (0.0, 0.0, 0.0)  # periods [m] of the domain, 0 = open axis (set by the solver)
         self.k = launchers(kernel)
         self.device = self._device_name()
         self._red = self.zeros(2, np.float64)
@@ -774,20 +775,20 @@ class CUDABackend:
         self._launch(k, perm.shape[0], src, perm, dst)
 
     def neighbour_counts(self, xq, same, xs, cell_start, grid, h, counts):
-        self._launch(count_neighbours_k, xq.shape[0], xq, same, xs, cell_start, *grid.args(), h * h, counts)
+        self._launch(count_neighbours_k, xq.shape[0], xq, same, xs, cell_start, *grid.nargs(), h * h, counts)
         self._scan(counts)
         return int(counts[counts.shape[0] - 1])
 
     def neighbour_fill(self, xq, same, xs, cell_start, grid, h, start, idx):
-        self._launch(fill_neighbours_k, xq.shape[0], xq, same, xs, cell_start, *grid.args(), h * h, start, idx)
+        self._launch(fill_neighbours_k, xq.shape[0], xq, same, xs, cell_start, *grid.nargs(), h * h, start, idx)
 
     # -- physics
     def density(self, x, m, nb, bnd, h, rho):
         self._launch(self.k["density_k"], x.shape[0], x, m, nb[0], nb[1], bnd["x"], bnd["psi"], nb[2], nb[3],
-                     h, rho)
+                     h, self.per, rho)
 
     def kernel_sums(self, xb, nb_start, nb_idx, h, out):
-        self._launch(self.k["kernel_sums_k"], xb.shape[0], xb, nb_start, nb_idx, h, out)
+        self._launch(self.k["kernel_sums_k"], xb.shape[0], xb, nb_start, nb_idx, h, self.per, out)
 
     def fill_vec(self, a, g):
         self._launch(fill_vec_k, a.shape[0], a, float(g[0]), float(g[1]), float(g[2]))
@@ -803,14 +804,14 @@ class CUDABackend:
 
     def local_delta(self, x, m, rho0, nb, bnd, h, dunit_proto, dunit):
         self._launch(self.k["local_delta_k"], x.shape[0], x, m, rho0, nb[0], nb[1], bnd["x"], bnd["psi"], nb[2],
-                     nb[3], h, float(dunit_proto), dunit)
+                     nb[3], h, self.per, float(dunit_proto), dunit)
 
     def compression(self, rho, rho0, err):
         self._launch(compression_k, rho.shape[0], rho, rho0, err)
 
     def pressure_accel(self, x, m, p, rho0, nb, bnd, h, a_p):
         self._launch(self.k["pressure_accel_k"], x.shape[0], x, m, p, rho0, nb[0], nb[1], bnd["x"], bnd["psi"],
-                     bnd["pb"], nb[2], nb[3], h, a_p)
+                     bnd["pb"], nb[2], nb[3], h, self.per, a_p)
 
     # -- temperature-dependent viscosity (physics/viscosity_seeton2006.py)
     def seeton_mu(self, T, q, y, gamma, rho0, mu_min, mu_max, mu):
@@ -819,10 +820,10 @@ class CUDABackend:
 
     def viscosity_var(self, x, v, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, a_np):
         self._launch(self.k["viscosity_var_k"], x.shape[0], x, v, m, rho, mu, float(mu_b), int(wall), float(rho0),
-                     nb[0], nb[1], bnd["xnd"], bnd["psi"], nb[2], nb[3], h, a_np)
+                     nb[0], nb[1], bnd["xnd"], bnd["psi"], nb[2], nb[3], h, self.per, a_np)
 
     def xsph(self, x, v, m, rho, nb, h, coef, a_np):
-        self._launch(self.k["xsph_k"], x.shape[0], x, v, m, rho, nb[0], nb[1], h, float(coef), a_np)
+        self._launch(self.k["xsph_k"], x.shape[0], x, v, m, rho, nb[0], nb[1], h, self.per, float(coef), a_np)
 
     # -- heat transfer (physics/conduction_cleary1999.py)
     def heat_rate(self, x, m, rho, T, k, nb, bnd, h, form, q, pairq):
@@ -833,14 +834,14 @@ class CUDABackend:
                 self._z1 = self.zeros(1, np.float64)
             Vb = Tb = kb = self._z1
         self._launch(self.k["heat_rate_k"], x.shape[0], x, m, rho, T, k, nb[0], nb[1], bnd["x"], Vb, Tb, kb, nb[2],
-                     nb[3], h, int(form), q, pairq)
+                     nb[3], h, self.per, int(form), q, pairq)
 
     def boundary_heat_rate(self, bnd, bb, m, rho, bf, pairq, form, qb):
         self._launch(self.k["boundary_heat_rate_k"], qb.shape[0], bnd["T"], bnd["k"], bb[0], bb[1], bb[2], m, rho,
                      bf[0], bf[1], bf[2], pairq, int(form), qb)
 
     def bb_weights(self, xb, Vb, bb_start, bb_idx, h, w):
-        self._launch(self.k["bb_weights_k"], xb.shape[0], xb, Vb, bb_start, bb_idx, h, w)
+        self._launch(self.k["bb_weights_k"], xb.shape[0], xb, Vb, bb_start, bb_idx, h, self.per, w)
 
     def heat_active(self, flag, bf, act, cnt):
         self._launch(fill_int_k, 1, cnt, 0)
@@ -876,10 +877,10 @@ class CUDABackend:
         self._launch(scatter_targets_k, n, start, idx, self._tfill, tidx, tslot)
 
     def wall_density(self, bnd, x, m, bf, h, rho_w):
-        self._launch(self.k["wall_density_k"], rho_w.shape[0], bnd["x"], x, m, bf[0], bf[1], h, rho_w)
+        self._launch(self.k["wall_density_k"], rho_w.shape[0], bnd["x"], x, m, bf[0], bf[1], h, self.per, rho_w)
 
     def wall_delta(self, bnd, x, m, rho0, bf, h, dunit_proto, dunitb):
-        self._launch(self.k["wall_delta_k"], dunitb.shape[0], bnd["x"], x, m, bnd["psi"], rho0, bf[0], bf[1], h,
+        self._launch(self.k["wall_delta_k"], dunitb.shape[0], bnd["x"], x, m, bnd["psi"], rho0, bf[0], bf[1], h, self.per,
                      float(dunit_proto), dunitb)
 
     def wall_pressure_update(self, rho_w, sigma, dunitb, inv_dt2, pb):
@@ -960,13 +961,13 @@ class CUDABackend:
                      hi[0], hi[1], hi[2])
 
     def collide(self, x, x_pred, v_pred, v, bnd, bcell_start, grid, nb, phase, use_phase, r0, eps, lam, g, dt, contact):
-        self._launch(collide_k, x.shape[0], x, x_pred, v_pred, v, bnd["xnd"], bcell_start, *grid.args(), phase,
+        self._launch(collide_k, x.shape[0], x, x_pred, v_pred, v, bnd["xnd"], bcell_start, *grid.nargs(), phase,
                      int(use_phase), nb[0], nb[1], float(r0), float(eps), float(lam), float(g[0]), float(g[1]),
                      float(g[2]), float(dt), contact)
 
     def integrate(self, x, v, x_pred, v_pred, lo, hi, clamped):
         self._launch(integrate_k, x.shape[0], x, v, x_pred, v_pred, lo[0], lo[1], lo[2], hi[0], hi[1], hi[2],
-                     clamped)
+                     self.per, clamped)
 
     def _readback(self, a):
         return a.copy_to_host()
@@ -987,11 +988,11 @@ class CUDABackend:
     # -- implicit viscosity (physics/viscosity_implicit.py)
     def visc_apply(self, x, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, dt, u, out):
         self._launch(self.k["visc_apply_k"], x.shape[0], x, m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0],
-                     nb[1], bnd["xnd"], bnd["psi"], nb[2], nb[3], h, float(dt), u, out)
+                     nb[1], bnd["xnd"], bnd["psi"], nb[2], nb[3], h, self.per, float(dt), u, out)
 
     def visc_diag(self, x, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, dt, out):
         self._launch(self.k["visc_diag_k"], x.shape[0], x, m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0],
-                     nb[1], bnd["xnd"], bnd["psi"], nb[2], nb[3], h, float(dt), out)
+                     nb[1], bnd["xnd"], bnd["psi"], nb[2], nb[3], h, self.per, float(dt), out)
 
     def mdot(self, m, a, b, w):
         self._launch(mdot_k, m.shape[0], m, a, b, w)

@@ -38,6 +38,8 @@ import math
 
 import numba
 
+from ..neighbors import min_image
+
 SOLID = 1
 
 
@@ -52,8 +54,8 @@ def exit_along(d0, d1, d2, n0, n1, n2, r2):
     return -dn + math.sqrt(dn * dn + r2 - dd)
 
 
-def collide_i(i, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx, ny, nz, phase, use_phase,
-              nb_start, nb_idx, r0, eps, lam, g0, g1, g2, dt, contact):
+def collide_i(i, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase,
+              use_phase, nb_start, nb_idx, r0, eps, lam, g0, g1, g2, dt, contact):
     """Collision (eq 6) and friction (eq 8-9) for fluid particle i; writes x_pred, v_pred in place.
 
     ``xnd``: boundary rows (x, y, z, nx, ny, nz, depth) sorted into the static grid
@@ -91,30 +93,40 @@ def collide_i(i, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx,
         cz = min(max(int(math.floor((q2 - oz) * inv_cs)), 0), nz - 1)
         for dz in range(-1, 2):
             zc = cz + dz
-            if zc < 0 or zc >= nz:
+            if p2 > 0.0:
+                zc = (zc + nz) % nz
+            elif zc < 0 or zc >= nz:
                 continue
             for dy in range(-1, 2):
                 yc = cy + dy
-                if yc < 0 or yc >= ny:
+                if p1 > 0.0:
+                    yc = (yc + ny) % ny
+                elif yc < 0 or yc >= ny:
                     continue
                 row = (zc * ny + yc) * nx
-                for b in range(bcell_start[row + max(cx - 1, 0)], bcell_start[row + min(cx + 1, nx - 1) + 1]):
-                    d0 = q0 - xnd[b, 0]
-                    d1 = q1 - xnd[b, 1]
-                    d2 = q2 - xnd[b, 2]
-                    if d0 * d0 + d1 * d1 + d2 * d2 < r2:
-                        n0 += xnd[b, 3]
-                        n1 += xnd[b, 4]
-                        n2 += xnd[b, 5]
-                        cnt += 1
+                for dx in range(-1, 2):
+                    xc = cx + dx
+                    if p0 > 0.0:
+                        xc = (xc + nx) % nx
+                    elif xc < 0 or xc >= nx:
+                        continue
+                    for b in range(bcell_start[row + xc], bcell_start[row + xc + 1]):
+                        d0 = min_image(q0 - xnd[b, 0], p0)
+                        d1 = min_image(q1 - xnd[b, 1], p1)
+                        d2 = min_image(q2 - xnd[b, 2], p2)
+                        if d0 * d0 + d1 * d1 + d2 * d2 < r2:
+                            n0 += xnd[b, 3]
+                            n1 += xnd[b, 4]
+                            n2 += xnd[b, 5]
+                            cnt += 1
         if use_phase != 0:
             for k in range(nb_start[i], nb_start[i + 1]):
                 j = nb_idx[k]
                 if phase[j] != SOLID:
                     continue
-                d0 = q0 - x[j, 0]
-                d1 = q1 - x[j, 1]
-                d2 = q2 - x[j, 2]
+                d0 = min_image(q0 - x[j, 0], p0)
+                d1 = min_image(q1 - x[j, 1], p1)
+                d2 = min_image(q2 - x[j, 2], p2)
                 dd = d0 * d0 + d1 * d1 + d2 * d2
                 if dd < r2 and dd > 1e-24 * r2:
                     dn = math.sqrt(dd)
@@ -160,41 +172,52 @@ def collide_i(i, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx,
     w2 = t2 + keep_n * n2
     # position consistent with the new velocity (x = x(t) + dt v), then out of every rigid particle
     # within r0 along n by the least distance
-    p0 = x[i, 0] + dt * w0
-    p1 = x[i, 1] + dt * w1
-    p2 = x[i, 2] + dt * w2
+    e0 = x[i, 0] + dt * w0
+    e1 = x[i, 1] + dt * w1
+    e2 = x[i, 2] + dt * w2
     depth = 0.0
-    cx = min(max(int(math.floor((p0 - ox) * inv_cs)), 0), nx - 1)
-    cy = min(max(int(math.floor((p1 - oy) * inv_cs)), 0), ny - 1)
-    cz = min(max(int(math.floor((p2 - oz) * inv_cs)), 0), nz - 1)
+    cx = min(max(int(math.floor((e0 - ox) * inv_cs)), 0), nx - 1)
+    cy = min(max(int(math.floor((e1 - oy) * inv_cs)), 0), ny - 1)
+    cz = min(max(int(math.floor((e2 - oz) * inv_cs)), 0), nz - 1)
     for dz in range(-1, 2):
         zc = cz + dz
-        if zc < 0 or zc >= nz:
+        if p2 > 0.0:
+            zc = (zc + nz) % nz
+        elif zc < 0 or zc >= nz:
             continue
         for dy in range(-1, 2):
             yc = cy + dy
-            if yc < 0 or yc >= ny:
+            if p1 > 0.0:
+                yc = (yc + ny) % ny
+            elif yc < 0 or yc >= ny:
                 continue
             row = (zc * ny + yc) * nx
-            for b in range(bcell_start[row + max(cx - 1, 0)], bcell_start[row + min(cx + 1, nx - 1) + 1]):
-                sb = exit_along(p0 - xnd[b, 0], p1 - xnd[b, 1], p2 - xnd[b, 2], n0, n1, n2, r2)
-                if sb > depth:
-                    depth = sb
+            for dx in range(-1, 2):
+                xc = cx + dx
+                if p0 > 0.0:
+                    xc = (xc + nx) % nx
+                elif xc < 0 or xc >= nx:
+                    continue
+                for b in range(bcell_start[row + xc], bcell_start[row + xc + 1]):
+                    sb = exit_along(min_image(e0 - xnd[b, 0], p0), min_image(e1 - xnd[b, 1], p1),
+                                    min_image(e2 - xnd[b, 2], p2), n0, n1, n2, r2)
+                    if sb > depth:
+                        depth = sb
     if use_phase != 0:
         for k in range(nb_start[i], nb_start[i + 1]):
             j = nb_idx[k]
             if phase[j] != SOLID:
                 continue
-            d0 = p0 - x[j, 0]
-            d1 = p1 - x[j, 1]
-            d2 = p2 - x[j, 2]
+            d0 = min_image(e0 - x[j, 0], p0)
+            d1 = min_image(e1 - x[j, 1], p1)
+            d2 = min_image(e2 - x[j, 2], p2)
             if d0 * d0 + d1 * d1 + d2 * d2 > 1e-24 * r2:
                 sb = exit_along(d0, d1, d2, n0, n1, n2, r2)
                 if sb > depth:
                     depth = sb
-    x_pred[i, 0] = p0 + depth * n0
-    x_pred[i, 1] = p1 + depth * n1
-    x_pred[i, 2] = p2 + depth * n2
+    x_pred[i, 0] = e0 + depth * n0
+    x_pred[i, 1] = e1 + depth * n1
+    x_pred[i, 2] = e2 + depth * n2
     v_pred[i, 0] = w0
     v_pred[i, 1] = w1
     v_pred[i, 2] = w2

@@ -43,6 +43,8 @@ Explicit Euler in time, dt <= 0.1 rho c h^2 / k (``dt_limit``).
 """
 import math
 
+from ..neighbors import min_image
+
 import numpy as np
 
 
@@ -54,7 +56,7 @@ def pair_flux(form, ki, kj, Ti, Tj):
     return -2.0 * (kj * Tj - ki * Ti)
 
 
-def heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, F, form,
+def heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, per, F, form,
                 out, pairq):
     """out[i] = Q_i = sum_j V_j flux_ij K_ij (fluid and boundary pairs), the heat power per volume into
     fluid particle i [W/m^3]; dT_i/dt = Q_i / (rho_i c_i). Each boundary pair's flux_ib K_ib is kept
@@ -69,9 +71,9 @@ def heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start,
     q = 0.0
     for kk in range(nb_start[i], nb_start[i + 1]):
         j = nb_idx[kk]
-        d0 = xi0 - x[j, 0]
-        d1 = xi1 - x[j, 1]
-        d2 = xi2 - x[j, 2]
+        d0 = min_image(xi0 - x[j, 0], per[0])
+        d1 = min_image(xi1 - x[j, 1], per[1])
+        d2 = min_image(xi2 - x[j, 2], per[2])
         r2 = d0 * d0 + d1 * d1 + d2 * d2
         K = F(math.sqrt(r2), h) * r2 / (r2 + h2)
         kj = k[j]
@@ -80,9 +82,9 @@ def heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start,
         q += m[j] / rho[j] * fl * K
     for kk in range(bnb_start[i], bnb_start[i + 1]):
         b = bnb_idx[kk]
-        d0 = xi0 - xb[b, 0]
-        d1 = xi1 - xb[b, 1]
-        d2 = xi2 - xb[b, 2]
+        d0 = min_image(xi0 - xb[b, 0], per[0])
+        d1 = min_image(xi1 - xb[b, 1], per[1])
+        d2 = min_image(xi2 - xb[b, 2], per[2])
         r2 = d0 * d0 + d1 * d1 + d2 * d2
         K = F(math.sqrt(r2), h) * r2 / (r2 + h2)
         kj = kb[b]
@@ -93,15 +95,15 @@ def heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start,
     out[i] = q
 
 
-def bb_weight_i(b, xb, Vb, bb_start, bb_idx, h, F, w):
+def bb_weight_i(b, xb, Vb, bb_start, bb_idx, h, per, F, w):
     """Static pair weights w_k = V_c K_bc [1/m^2] of boundary particle b's boundary neighbours
     (positions never change: computed once, so the per-step sum needs no kernel evaluations)."""
     h2 = 0.01 * h * h
     for kk in range(bb_start[b], bb_start[b + 1]):
         c = bb_idx[kk]
-        d0 = xb[b, 0] - xb[c, 0]
-        d1 = xb[b, 1] - xb[c, 1]
-        d2 = xb[b, 2] - xb[c, 2]
+        d0 = min_image(xb[b, 0] - xb[c, 0], per[0])
+        d1 = min_image(xb[b, 1] - xb[c, 1], per[1])
+        d2 = min_image(xb[b, 2] - xb[c, 2], per[2])
         r2 = d0 * d0 + d1 * d1 + d2 * d2
         w[kk] = Vb[c] * F(math.sqrt(r2), h) * r2 / (r2 + h2)
 

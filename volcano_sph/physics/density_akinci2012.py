@@ -16,8 +16,10 @@ Band et al. 2018 (MLS pressure boundaries), computed here instead of tuned.
 """
 import math
 
+from ..neighbors import min_image
 
-def density_i(i, x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, W):
+
+def density_i(i, x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, W):
     """Density of fluid particle i at positions ``x`` [kg/m^3] (eq 7)."""
     xi0 = x[i, 0]
     xi1 = x[i, 1]
@@ -25,27 +27,27 @@ def density_i(i, x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, W):
     rho = m[i] * W(0.0, h)
     for k in range(nb_start[i], nb_start[i + 1]):
         j = nb_idx[k]
-        d0 = xi0 - x[j, 0]
-        d1 = xi1 - x[j, 1]
-        d2 = xi2 - x[j, 2]
+        d0 = min_image(xi0 - x[j, 0], per[0])
+        d1 = min_image(xi1 - x[j, 1], per[1])
+        d2 = min_image(xi2 - x[j, 2], per[2])
         rho += m[j] * W(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)  # eq (7), fluid term
     for k in range(bnb_start[i], bnb_start[i + 1]):
         b = bnb_idx[k]
-        d0 = xi0 - xb[b, 0]
-        d1 = xi1 - xb[b, 1]
-        d2 = xi2 - xb[b, 2]
+        d0 = min_image(xi0 - xb[b, 0], per[0])
+        d1 = min_image(xi1 - xb[b, 1], per[1])
+        d2 = min_image(xi2 - xb[b, 2], per[2])
         rho += psi_b[b] * W(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)  # eq (7), boundary term
     return rho
 
 
-def kernel_sum_i(i, xb, nb_start, nb_idx, h, W):
+def kernel_sum_i(i, xb, nb_start, nb_idx, h, per, W):
     """sum_k W(x_i - x_k) over the listed neighbours k plus self [1/m^3] (for Akinci volumes)."""
     s = W(0.0, h)
     for k in range(nb_start[i], nb_start[i + 1]):
         j = nb_idx[k]
-        d0 = xb[i, 0] - xb[j, 0]
-        d1 = xb[i, 1] - xb[j, 1]
-        d2 = xb[i, 2] - xb[j, 2]
+        d0 = min_image(xb[i, 0] - xb[j, 0], per[0])
+        d1 = min_image(xb[i, 1] - xb[j, 1], per[1])
+        d2 = min_image(xb[i, 2] - xb[j, 2], per[2])
         s += W(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
     return s
 

@@ -32,6 +32,8 @@ Units: p [Pa], rho [kg/m^3], a [m/s^2], delta [m^2/s^2 per kg/m^3 = Pa m^3/kg].
 """
 import math
 
+from ..neighbors import min_image
+
 import numpy as np
 
 
@@ -63,7 +65,7 @@ def predict_i(i, x, v, a_np, a_p, dt, x_pred, v_pred):
         x_pred[i, d] = x[i, d] + dt * vp
 
 
-def delta_i(i, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, dunit_proto):
+def delta_i(i, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dunit_proto):
     """Per-particle PCISPH factor times dt^2, delta_i dt^2 [Pa m^3 s^2/kg], never above the prototype's.
 
     The density response of particle i to its own pressure p_i is (dt/rho0)^2 (|G|^2 + sum_j
@@ -86,9 +88,9 @@ def delta_i(i, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F
     s2 = 0.0
     for k in range(nb_start[i], nb_start[i + 1]):
         j = nb_idx[k]
-        d0 = xi0 - x[j, 0]
-        d1 = xi1 - x[j, 1]
-        d2 = xi2 - x[j, 2]
+        d0 = min_image(xi0 - x[j, 0], per[0])
+        d1 = min_image(xi1 - x[j, 1], per[1])
+        d2 = min_image(xi2 - x[j, 2], per[2])
         c = m[j] * F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
         f0 += c * d0
         f1 += c * d1
@@ -99,9 +101,9 @@ def delta_i(i, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F
     b2 = 0.0
     for k in range(bnb_start[i], bnb_start[i + 1]):
         b = bnb_idx[k]
-        d0 = xi0 - xb[b, 0]
-        d1 = xi1 - xb[b, 1]
-        d2 = xi2 - xb[b, 2]
+        d0 = min_image(xi0 - xb[b, 0], per[0])
+        d1 = min_image(xi1 - xb[b, 1], per[1])
+        d2 = min_image(xi2 - xb[b, 2], per[2])
         c = psi_b[b] * F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
         b0 += c * d0
         b1 += c * d1
@@ -129,7 +131,7 @@ def compression_i(i, rho, rho0, err):
     err[i] = drho / rho0 if drho > 0.0 else 0.0
 
 
-def wall_density_i(b, xb, x, m, bf_start, bf_idx, h, W):
+def wall_density_i(b, xb, x, m, bf_start, bf_idx, h, per, W):
     """Fluid part of the density at boundary particle b, sum_f m_f W_bf [kg/m^3] (positions ``x``)."""
     xb0 = xb[b, 0]
     xb1 = xb[b, 1]
@@ -137,14 +139,14 @@ def wall_density_i(b, xb, x, m, bf_start, bf_idx, h, W):
     s = 0.0
     for k in range(bf_start[b], bf_start[b + 1]):
         f = bf_idx[k]
-        d0 = xb0 - x[f, 0]
-        d1 = xb1 - x[f, 1]
-        d2 = xb2 - x[f, 2]
+        d0 = min_image(xb0 - x[f, 0], per[0])
+        d1 = min_image(xb1 - x[f, 1], per[1])
+        d2 = min_image(xb2 - x[f, 2], per[2])
         s += m[f] * W(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
     return s
 
 
-def wall_delta_i(b, xb, x, m, psi_b, rho0, bf_start, bf_idx, h, F, dunit_proto):
+def wall_delta_i(b, xb, x, m, psi_b, rho0, bf_start, bf_idx, h, per, F, dunit_proto):
     """PCISPH factor times dt^2 for the wall constraint of boundary particle b [Pa m^3 s^2/kg].
 
     The fluid part of rho_b responds to p_b by -(dt/rho0)^2 psi_b sum_f m_f |grad W_bf|^2 per Pa;
@@ -156,9 +158,9 @@ def wall_delta_i(b, xb, x, m, psi_b, rho0, bf_start, bf_idx, h, F, dunit_proto):
     s2 = 0.0
     for k in range(bf_start[b], bf_start[b + 1]):
         f = bf_idx[k]
-        d0 = xb0 - x[f, 0]
-        d1 = xb1 - x[f, 1]
-        d2 = xb2 - x[f, 2]
+        d0 = min_image(xb0 - x[f, 0], per[0])
+        d1 = min_image(xb1 - x[f, 1], per[1])
+        d2 = min_image(xb2 - x[f, 2], per[2])
         c = F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
         s2 += m[f] * c * c * (d0 * d0 + d1 * d1 + d2 * d2)
     den = 2.0 * psi_b[b] * s2
@@ -175,7 +177,7 @@ def wall_pressure_update_i(b, rho_w, sigma, dunitb, inv_dt2, pb):
     pb[b] = v if v > 0.0 else 0.0
 
 
-def pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, F, a_p):
+def pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, per, F, a_p):
     """Pressure acceleration [m/s^2] at positions ``x``.
 
     Fluid pairs: -sum_j m_j (p_i + p_j) / rho0^2 grad W_ij (symmetric, momentum conserving; rho0 in
@@ -200,9 +202,9 @@ def pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_star
     a2 = 0.0
     for k in range(nb_start[i], nb_start[i + 1]):
         j = nb_idx[k]
-        d0 = xi0 - x[j, 0]
-        d1 = xi1 - x[j, 1]
-        d2 = xi2 - x[j, 2]
+        d0 = min_image(xi0 - x[j, 0], per[0])
+        d1 = min_image(xi1 - x[j, 1], per[1])
+        d2 = min_image(xi2 - x[j, 2], per[2])
         f = -m[j] * (pi + p[j]) * inv_r02 * F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
         a0 += f * d0
         a1 += f * d1
@@ -211,9 +213,9 @@ def pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_star
         b = bnb_idx[k]
         pp = pi + pb[b]
         if pp > 0.0:
-            d0 = xi0 - xb[b, 0]
-            d1 = xi1 - xb[b, 1]
-            d2 = xi2 - xb[b, 2]
+            d0 = min_image(xi0 - xb[b, 0], per[0])
+            d1 = min_image(xi1 - xb[b, 1], per[1])
+            d2 = min_image(xi2 - xb[b, 2], per[2])
             f = -psi_b[b] * pp * inv_r02 * F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
             a0 += f * d0
             a1 += f * d1
@@ -223,10 +225,12 @@ def pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_star
     a_p[i, 2] = a2
 
 
-def integrate_i(i, x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, clamped):
+def integrate_i(i, x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, per, clamped):
     """Commit the accepted prediction; clamp into the domain box [m], zeroing the outward velocity.
 
-    ``clamped[i]`` is set to 1 when particle i had to be clamped (reported, never silent).
+    ``clamped[i]`` is set to 1 when particle i had to be clamped (reported, never silent). Along a
+    periodic axis (``per[d]`` > 0, the period [m]) the position is wrapped into [lo, hi) instead,
+    and the velocity is kept.
     """
     c = 0
     for d in range(3):
@@ -234,7 +238,15 @@ def integrate_i(i, x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, clamped):
         vd = v_pred[i, d]
         lo = lo0 if d == 0 else (lo1 if d == 1 else lo2)
         hi = hi0 if d == 0 else (hi1 if d == 1 else hi2)
-        if xd < lo:
+        p = per[d]
+        if p > 0.0:
+            if xd < lo or xd >= hi:
+                t = xd - lo
+                t -= p * math.floor(t / p)
+                if t >= p:  # round-off of the floor at t = -tiny
+                    t = 0.0
+                xd = lo + t
+        elif xd < lo:
             xd = lo
             if vd < 0.0:
                 vd = 0.0

@@ -13,8 +13,10 @@ Units: u, v [m/s], a [m/s^2], mu [Pa s], dt [s].
 """
 import math
 
+from ..neighbors import min_image
 
-def visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, dt,
+
+def visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dt,
                  u, out):
     """out_i = (A u)_i = u_i - dt (L u)_i [m/s]."""
     xi0 = x[i, 0]
@@ -28,9 +30,9 @@ def visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b
     a2 = 0.0
     for k in range(nb_start[i], nb_start[i + 1]):
         j = nb_idx[k]
-        d0 = xi0 - x[j, 0]
-        d1 = xi1 - x[j, 1]
-        d2 = xi2 - x[j, 2]
+        d0 = min_image(xi0 - x[j, 0], per[0])
+        d1 = min_image(xi1 - x[j, 1], per[1])
+        d2 = min_image(xi2 - x[j, 2], per[2])
         r2 = d0 * d0 + d1 * d1 + d2 * d2
         c = m[j] * (mui + mu[j]) / (rho_i * rho[j]) * F(math.sqrt(r2), h) * r2 / (r2 + 0.01 * h2)
         a0 += c * (u[i, 0] - u[j, 0])
@@ -39,9 +41,9 @@ def visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b
     if wall != 0:
         for k in range(bnb_start[i], bnb_start[i + 1]):
             b = bnb_idx[k]
-            d0 = xi0 - xb[b, 0]
-            d1 = xi1 - xb[b, 1]
-            d2 = xi2 - xb[b, 2]
+            d0 = min_image(xi0 - xb[b, 0], per[0])
+            d1 = min_image(xi1 - xb[b, 1], per[1])
+            d2 = min_image(xi2 - xb[b, 2], per[2])
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             dn = d0 * xb[b, 3] + d1 * xb[b, 4] + d2 * xb[b, 5] - xb[b, 6]  # fluid distance to the wall face
             beta = 2.0  # cap, see viscosity_morris1997.py
@@ -58,7 +60,7 @@ def visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b
     out[i, 2] = u[i, 2] - dt * a2
 
 
-def visc_diag_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, F, dt):
+def visc_diag_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dt):
     """Diagonal of A at particle i [-] (>= 1): the Jacobi preconditioner."""
     xi0 = x[i, 0]
     xi1 = x[i, 1]
@@ -69,17 +71,17 @@ def visc_diag_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b,
     s = 0.0
     for k in range(nb_start[i], nb_start[i + 1]):
         j = nb_idx[k]
-        d0 = xi0 - x[j, 0]
-        d1 = xi1 - x[j, 1]
-        d2 = xi2 - x[j, 2]
+        d0 = min_image(xi0 - x[j, 0], per[0])
+        d1 = min_image(xi1 - x[j, 1], per[1])
+        d2 = min_image(xi2 - x[j, 2], per[2])
         r2 = d0 * d0 + d1 * d1 + d2 * d2
         s += m[j] * (mui + mu[j]) / (rho_i * rho[j]) * F(math.sqrt(r2), h) * r2 / (r2 + 0.01 * h2)
     if wall != 0:
         for k in range(bnb_start[i], bnb_start[i + 1]):
             b = bnb_idx[k]
-            d0 = xi0 - xb[b, 0]
-            d1 = xi1 - xb[b, 1]
-            d2 = xi2 - xb[b, 2]
+            d0 = min_image(xi0 - xb[b, 0], per[0])
+            d1 = min_image(xi1 - xb[b, 1], per[1])
+            d2 = min_image(xi2 - xb[b, 2], per[2])
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             dn = d0 * xb[b, 3] + d1 * xb[b, 4] + d2 * xb[b, 5] - xb[b, 6]  # fluid distance to the wall face
             beta = 2.0  # cap, see viscosity_morris1997.py

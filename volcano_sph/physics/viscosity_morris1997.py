@@ -18,9 +18,11 @@ our h is the support radius, l = h / 2. Enforced by the solver.
 """
 import math
 
+from ..neighbors import min_image
+
 
 def viscosity_i(i, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx,
-                    h, F, a_np):
+                    h, per, F, a_np):
     """Adds the Morris viscous acceleration with per-particle mu [Pa s] to a_np[i] [m/s^2];
     ``wall`` != 0 adds the no-slip wall term with (mu_i + mu_b). The one pair force of every viscosity
     model: constant mu (this module) passes a filled array, Seeton passes mu(T)."""
@@ -35,9 +37,9 @@ def viscosity_i(i, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi
     a2 = 0.0
     for k in range(nb_start[i], nb_start[i + 1]):
         j = nb_idx[k]
-        d0 = xi0 - x[j, 0]
-        d1 = xi1 - x[j, 1]
-        d2 = xi2 - x[j, 2]
+        d0 = min_image(xi0 - x[j, 0], per[0])
+        d1 = min_image(xi1 - x[j, 1], per[1])
+        d2 = min_image(xi2 - x[j, 2], per[2])
         r2 = d0 * d0 + d1 * d1 + d2 * d2
         xgw = F(math.sqrt(r2), h) * r2
         c = m[j] * (mui + mu[j]) / (rho_i * rho[j]) * xgw / (r2 + 0.01 * h2)
@@ -47,9 +49,9 @@ def viscosity_i(i, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi
     if wall != 0:
         for k in range(bnb_start[i], bnb_start[i + 1]):
             b = bnb_idx[k]
-            d0 = xi0 - xb[b, 0]
-            d1 = xi1 - xb[b, 1]
-            d2 = xi2 - xb[b, 2]
+            d0 = min_image(xi0 - xb[b, 0], per[0])
+            d1 = min_image(xi1 - xb[b, 1], per[1])
+            d2 = min_image(xi2 - xb[b, 2], per[2])
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             xgw = F(math.sqrt(r2), h) * r2
             dn = d0 * xb[b, 3] + d1 * xb[b, 4] + d2 * xb[b, 5] - xb[b, 6]  # fluid distance to the wall face

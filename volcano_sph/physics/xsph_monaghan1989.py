@@ -15,8 +15,10 @@ scene that uses it says so. eps in [0, 1); with eps = 0.05 the 0.3 m tank is bel
 """
 import math
 
+from ..neighbors import min_image
 
-def xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, W, coef, a_np):
+
+def xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, per, W, coef, a_np):
     """Adds coef * sum_j (m_j/rho_j) (v_j - v_i) W_ij to a_np[i] [m/s^2]; coef = eps / dt [1/s]."""
     xi0 = x[i, 0]
     xi1 = x[i, 1]
@@ -26,9 +28,9 @@ def xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, W, coef, a_np):
     a2 = 0.0
     for k in range(nb_start[i], nb_start[i + 1]):
         j = nb_idx[k]
-        d0 = xi0 - x[j, 0]
-        d1 = xi1 - x[j, 1]
-        d2 = xi2 - x[j, 2]
+        d0 = min_image(xi0 - x[j, 0], per[0])
+        d1 = min_image(xi1 - x[j, 1], per[1])
+        d2 = min_image(xi2 - x[j, 2], per[2])
         w = m[j] / rho[j] * W(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
         a0 += w * (v[j, 0] - v[i, 0])
         a1 += w * (v[j, 1] - v[i, 1])
