@@ -73,3 +73,11 @@ def test_solid_lava_melts_again_under_new_lava():
     assert leaks == 0
     assert s.diag["n_solid"][0] == 800 and sum(s.diag["n_melted"]) > 50
     assert max(s.diag["pred_err_max"]) < 0.1
+
+
+def test_eruption_vent_pipe_holds_the_lava():
+    """cases/eruption.toml erupts from the bottom of a 0.2 m vent pipe. Before the cliff normals were
+    fixed (volcano_sph/terrain.py) the first particle went > 0.5 r0 into the pipe floor at 0.84 s and
+    45 were > r0 deep at 1.6 s (second eruption); now none, to 1.7 s."""
+    s, leaks = _run("eruption", 1.7, _terrain_leaks)
+    assert leaks == 0 and s.n_fluid > 600

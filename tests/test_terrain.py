@@ -63,6 +63,30 @@ def test_volcano_has_cone_crater_and_vent():
     assert H[0, 0] == 0.0  # outside the cone base
 
 
+def test_vent_pipe_wall_is_two_layers_thick_with_outward_normals():
+    """The eruption volcano's vent pipe (a cliff of 0.2 m = 5 r0 in the heightfield): every probe
+    point in the rock within 1.5 r0 of the pipe face has a boundary particle within 0.9 sqrt(3) r0
+    (no hole), and no boundary normal points down (a heightfield has no overhang; downward normals
+    at the foot of the wall once steered collision through the pipe floor)."""
+    r0 = 0.04
+    H, (cx, cy), floor = volcano_heightfield([2.0, 2.0], 0.02, 1.5, 2.5, 0.35, 0.15, 0.15, 0.2)
+    x, n, d = sample_terrain(H, 0.02, (0.0, 0.0, 0.0), r0, 2, -0.5)
+    assert n[:, 2].min() >= 0.0
+    assert np.allclose(np.linalg.norm(n, axis=1), 1.0)
+    rng = np.random.default_rng(3)
+    phi = rng.uniform(0, 2 * np.pi, 3000)
+    rr = 0.15 + rng.uniform(0.0, 1.5 * r0, 3000)  # inside the wall, up to 1.5 r0 from the face
+    zz = rng.uniform(floor - 0.2 + 0.5 * r0, floor - 0.5 * r0, 3000)  # between pipe bottom and crater floor
+    q = np.stack([cx + rr * np.cos(phi), cy + rr * np.sin(phi), zz], axis=1)
+    dist, _ = cKDTree(x).query(q)
+    assert dist.max() < 0.9 * r0 * math.sqrt(3), dist.max() / r0
+    # the wall particles' normals point into the pipe (towards the axis; off-radial by the r0/4 probing)
+    rb = np.hypot(x[:, 0] - cx, x[:, 1] - cy)
+    wall = (rb > 0.15) & (rb < 0.15 + r0) & (x[:, 2] > floor - 0.2 + r0) & (x[:, 2] < floor - r0)
+    radial = ((x[wall, 0] - cx) * n[wall, 0] + (x[wall, 1] - cy) * n[wall, 1]) / rb[wall]
+    assert wall.sum() > 50 and radial.max() < 0.0, radial.max()  # none points into the rock
+
+
 SCENE = """
 [domain]
 lower = [-0.1, -0.1, -0.2]

@@ -13,7 +13,9 @@ where vertical columns of ``layers`` particles would leave gaps). Normals come f
 the bilinearly interpolated heightfield, n = (-dH/dx, -dH/dy, 1)/|.|, not from the lattice.
 Cliffs (steps of the heightfield such as a vent pipe wall) are sampled by the true distance to the
 surface instead (see sample_terrain): a local-plane depth there leaves the wall one column thick,
-and lava went through the pipe wall of the eruption volcano (measured, before this rule).
+and lava went through the pipe wall of the eruption volcano (measured, before this rule). Their
+normals point from the particle to the nearest surface point (probed every r0/4), with the
+vertical component clipped at 0 (a heightfield has no overhang).
 """
 from __future__ import annotations
 
@@ -151,7 +153,15 @@ def sample_terrain(H, cell, origin, r0, layers, z_lattice0, clip_lo=None, clip_h
         px, py, pz = X[col[ext]], Y[col[ext]], z[ext]
         best = np.full(len(ext), np.inf)
         near = np.zeros((len(ext), 3))
-        for a, b in st:
+        # a finer stencil (r0/4) than for zlow: the bilinear cliff face spans one heightfield cell,
+        # and with r0/2 probes a wall particle just above the foot of a cliff found its nearest
+        # probe on the lower floor, beside and below it, instead of on the face (measured on the
+        # eruption volcano's vent pipe: normals pointing down into the pipe floor, and collision
+        # pushed lava through the floor along them)
+        q = 4 * layers
+        st_fine = [(a * 0.25 * r0, b * 0.25 * r0) for a in range(-q, q + 1) for b in range(-q, q + 1)
+                   if a * a + b * b <= q * q]
+        for a, b in st_fine:
             sz = oz + bilinear(H, cell, px + a - ox, py + b - oy)[0]
             d = np.sqrt(a * a + b * b + (sz - pz) ** 2)
             better = d < best
@@ -161,6 +171,9 @@ def sample_terrain(H, cell, origin, r0, layers, z_lattice0, clip_lo=None, clip_h
         idx = ext[okx]
         depth[idx] = best[okx]
         v = near[okx] - np.stack([px[okx], py[okx], pz[okx]], axis=1)
+        # a heightfield has no overhang, so the outward normal never points down: a downward
+        # direction to the nearest probe is the sampling of a lower floor past the cliff
+        v[:, 2] = np.maximum(v[:, 2], 0.0)
         n[idx] = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-30)
         plane_ok[idx] = True
     col, z, depth, n = col[plane_ok], z[plane_ok], depth[plane_ok], n[plane_ok]
