@@ -32,6 +32,7 @@ def leaf(f):
 
 KERNELS = {name: (leaf(w), leaf(f)) for name, (w, f) in _k.KERNELS.items()}
 neighbours_of = leaf(_nb.neighbours_of)
+neighbours_of_periodic = leaf(_nb.neighbours_of_periodic)
 cell_of = leaf(_nb.cell_of)
 density_i = leaf(_dens.density_i)
 kernel_sum_i = leaf(_dens.kernel_sum_i)
@@ -117,11 +118,20 @@ def gather1(src, perm, dst):
 
 
 @njit(parallel=True, cache=True)
-def count_neighbours(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, counts, dummy):
+def count_neighbours(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, counts, dummy):
     for i in prange(xq.shape[0]):
         skip = i if same else -1
         counts[i + 1] = neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                                      ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, dummy, -1)
+                                      ox, oy, oz, inv_cs, nx, ny, nz, h2, dummy, -1)
+
+
+@njit(parallel=True, cache=True)
+def count_neighbours_periodic(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, counts,
+                              dummy):
+    for i in prange(xq.shape[0]):
+        skip = i if same else -1
+        counts[i + 1] = neighbours_of_periodic(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
+                                               ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, dummy, -1)
 
 
 @njit(cache=True)
@@ -132,11 +142,19 @@ def exclusive_scan_inplace(a):
 
 
 @njit(parallel=True, cache=True)
-def fill_neighbours(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, start, idx):
+def fill_neighbours(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, start, idx):
     for i in prange(xq.shape[0]):
         skip = i if same else -1
         neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                      ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, idx, start[i])
+                      ox, oy, oz, inv_cs, nx, ny, nz, h2, idx, start[i])
+
+
+@njit(parallel=True, cache=True)
+def fill_neighbours_periodic(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, start, idx):
+    for i in prange(xq.shape[0]):
+        skip = i if same else -1
+        neighbours_of_periodic(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
+                               ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, idx, start[i])
 
 
 @njit(cache=True)
@@ -553,13 +571,19 @@ class CPUBackend:
         (gather2 if src.ndim == 2 else gather1)(src, perm, dst)
 
     def neighbour_counts(self, xq, same, xs, cell_start, grid, h, counts):
-        count_neighbours(xq, same, xs, cell_start, *grid.nargs(), h * h, counts, counts)
+        if any(grid.per):
+            count_neighbours_periodic(xq, same, xs, cell_start, *grid.nargs(), h * h, counts, counts)
+        else:
+            count_neighbours(xq, same, xs, cell_start, *grid.args(), h * h, counts, counts)
         counts[0] = 0
         exclusive_scan_inplace(counts)
         return int(counts[-1])
 
     def neighbour_fill(self, xq, same, xs, cell_start, grid, h, start, idx):
-        fill_neighbours(xq, same, xs, cell_start, *grid.nargs(), h * h, start, idx)
+        if any(grid.per):
+            fill_neighbours_periodic(xq, same, xs, cell_start, *grid.nargs(), h * h, start, idx)
+        else:
+            fill_neighbours(xq, same, xs, cell_start, *grid.args(), h * h, start, idx)
 
     # -- physics
     def density(self, x, m, nb, bnd, h, rho):

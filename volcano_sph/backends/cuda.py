@@ -39,6 +39,7 @@ def dev(f):
 
 DEV_KERNELS = {name: (dev(w), dev(f)) for name, (w, f) in _k.KERNELS.items()}
 neighbours_of = dev(_nb.neighbours_of)
+neighbours_of_periodic = dev(_nb.neighbours_of_periodic)
 cell_of = dev(_nb.cell_of)
 density_i = dev(_dens.density_i)
 kernel_sum_i = dev(_dens.kernel_sum_i)
@@ -176,23 +177,43 @@ def gather1i_k(src, perm, dst):
 
 
 @cuda.jit
-def count_neighbours_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, counts):
+def count_neighbours_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, counts):
     i = cuda.grid(1)
     if i < xq.shape[0]:
         skip = i if same else -1
         counts[i + 1] = neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                                      ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, counts, -1)
+                                      ox, oy, oz, inv_cs, nx, ny, nz, h2, counts, -1)
     if i == 0:
         counts[0] = 0
 
 
 @cuda.jit
-def fill_neighbours_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, start, idx):
+def count_neighbours_periodic_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, counts):
+    i = cuda.grid(1)
+    if i < xq.shape[0]:
+        skip = i if same else -1
+        counts[i + 1] = neighbours_of_periodic(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
+                                               ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, counts, -1)
+    if i == 0:
+        counts[0] = 0
+
+
+@cuda.jit
+def fill_neighbours_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, start, idx):
     i = cuda.grid(1)
     if i < xq.shape[0]:
         skip = i if same else -1
         neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                      ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, idx, start[i])
+                      ox, oy, oz, inv_cs, nx, ny, nz, h2, idx, start[i])
+
+
+@cuda.jit
+def fill_neighbours_periodic_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, start, idx):
+    i = cuda.grid(1)
+    if i < xq.shape[0]:
+        skip = i if same else -1
+        neighbours_of_periodic(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
+                               ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, idx, start[i])
 
 
 @cuda.jit
@@ -775,12 +796,20 @@ class CUDABackend:
         self._launch(k, perm.shape[0], src, perm, dst)
 
     def neighbour_counts(self, xq, same, xs, cell_start, grid, h, counts):
-        self._launch(count_neighbours_k, xq.shape[0], xq, same, xs, cell_start, *grid.nargs(), h * h, counts)
+        if any(grid.per):
+            self._launch(count_neighbours_periodic_k, xq.shape[0], xq, same, xs, cell_start, *grid.nargs(), h * h,
+                         counts)
+        else:
+            self._launch(count_neighbours_k, xq.shape[0], xq, same, xs, cell_start, *grid.args(), h * h, counts)
         self._scan(counts)
         return int(counts[counts.shape[0] - 1])
 
     def neighbour_fill(self, xq, same, xs, cell_start, grid, h, start, idx):
-        self._launch(fill_neighbours_k, xq.shape[0], xq, same, xs, cell_start, *grid.nargs(), h * h, start, idx)
+        if any(grid.per):
+            self._launch(fill_neighbours_periodic_k, xq.shape[0], xq, same, xs, cell_start, *grid.nargs(), h * h,
+                         start, idx)
+        else:
+            self._launch(fill_neighbours_k, xq.shape[0], xq, same, xs, cell_start, *grid.args(), h * h, start, idx)
 
     # -- physics
     def density(self, x, m, nb, bnd, h, rho):
