@@ -33,14 +33,20 @@ THERMAL = {"effects.conduction": {"boundary_conductivity": 2.0}, "material.condu
            "effects.phase": {"T_solidify": 250.0, "T_melt": 260.0}, "fluid[0].temperature": 1400.0}
 
 
-def bench(n, backend="cpu", steps=20, warm=3, thermal=False, active_set=True):
+def bench(n, backend="cpu", steps=20, warm=3, thermal=False, active_set=True, t_spread=0.0):
     scene = dam_break_with(n)
     if thermal:  # heat transfer + state transition on top (the paper's Table 2 reports their share)
         th = dict(THERMAL)
         th["effects.conduction"] = {**th["effects.conduction"], "active_set": active_set}
         scene = sc.load(ROOT / "cases/dam_break.toml", {"solver.particle_spacing": scene.solver.particle_spacing,
                                                        "domain.lower": [-0.1, -0.1, -0.1], **th})
-    s = Solver(scene, backend)
+    state = None
+    if thermal and t_spread > 0:  # every fluid pair at a different temperature: no pair is skipped
+        from volcano_sph.solver import initial_state
+        state = initial_state(scene)
+        rng = np.random.default_rng(1)
+        state.fluid["T"] = state.fluid["T"] + rng.uniform(-t_spread, t_spread, len(state.fluid["T"]))
+    s = Solver(scene, backend, state=state)
     for _ in range(warm):  # JIT compile and first-touch outside the timer
         s.step()
     for k in s.timers:
@@ -63,10 +69,13 @@ def main(argv=None):
     p.add_argument("--thermal", action="store_true", help="add heat transfer and state transition")
     p.add_argument("--no-active-set", action="store_true",
                    help="with --thermal: update every boundary particle's temperature every step")
+    p.add_argument("--t-spread", type=float, default=0.0,
+                   help="with --thermal: fluid starts at 1400 K +- this [K] (uniform random), so every pair "
+                        "carries heat (the equal-temperature skip of the heat term never applies)")
     a = p.parse_args(argv)
     rows = []
     for n in a.counts:
-        r = bench(n, a.backend, a.steps, thermal=a.thermal, active_set=not a.no_active_set)
+        r = bench(n, a.backend, a.steps, thermal=a.thermal, active_set=not a.no_active_set, t_spread=a.t_spread)
         rows.append(r)
         print(f"{r['n_fluid']:>8d} fluid {r['n_boundary']:>8d} boundary  {r['us_per_particle_step']:7.3f} us/particle/step"
               f"  {r['iterations']:.1f} it/step  " + " ".join(f"{k}={v:.3f}" for k, v in r["stages_us"].items())
@@ -87,7 +96,9 @@ def main(argv=None):
     out = ROOT / "benchmarks" / "results"
     out.mkdir(exist_ok=True)
     ds.attrs["heat_active_set"] = int(not a.no_active_set)
-    ds.to_netcdf(out / f"bench_{a.backend}{'_thermal' if a.thermal else ''}{'_full_heat' if a.no_active_set else ''}.nc")
+    ds.attrs["t_spread_K"] = a.t_spread
+    ds.to_netcdf(out / f"bench_{a.backend}{'_thermal' if a.thermal else ''}{'_full_heat' if a.no_active_set else ''}"
+                       f"{'_tspread' if a.t_spread > 0 else ''}.nc")
     return 0
 
 

@@ -76,8 +76,17 @@ def test_solid_lava_melts_again_under_new_lava():
 
 
 def test_eruption_vent_pipe_holds_the_lava():
-    """cases/eruption.toml erupts from the bottom of a 0.2 m vent pipe. Before the cliff normals were
-    fixed (volcano_sph/terrain.py) the first particle went > 0.5 r0 into the pipe floor at 0.84 s and
-    45 were > r0 deep at 1.6 s (second eruption); now none, to 1.7 s."""
-    s, leaks = _run("eruption", 1.7, _terrain_leaks)
-    assert leaks == 0 and s.n_fluid > 600
+    """cases/eruption.toml with a 0.2 m vent pipe, erupting from its bottom. Before the cliff normals
+    were fixed (volcano_sph/terrain.py) the first particle went > 0.5 r0 into the pipe floor at 0.84 s
+    and 45 were > r0 deep at 1.6 s (second eruption); now none, to 1.7 s."""
+    S = sc.load(CASES / "eruption.toml", {"solver.end_time": 1.7})
+    b = next(b for b in S.boundary if b.type == "terrain")
+    b.vent_depth = 0.2
+    S.emitter[0].position[2] = 0.906  # 1.5 r0 above the pipe bottom
+    s = Solver(S)
+    worst = 0
+    while s.t < 1.7 - 1e-12:
+        s.step()
+        if s.step_count % 10 == 0:
+            worst = max(worst, _terrain_leaks(s))
+    assert worst == 0 and s.n_fluid > 600

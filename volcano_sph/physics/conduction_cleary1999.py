@@ -38,7 +38,10 @@ neighbour layer, so the active set reaches only a few layers past the heated roc
 growing with the step count: about 5 layers after 1e4 steps). The first step after start (or a
 resume without flags) computes every particle.
 Fluid-boundary pairs are evaluated once: the fluid side keeps each pair's flux * kernel term per
-list slot and the boundary side reads it back through the transposed lists' slot index.
+list slot and the boundary side reads it back through the transposed lists' slot index. In the
+Cleary form a pair at equal temperatures carries exactly no heat, so its kernel is not evaluated
+(the sum is bit-identical; it saves the work inside uniformly hot or cold regions, e.g. fresh vent
+lava; the paper's form has a flux at equal T where k differs, so it evaluates every pair).
 Explicit Euler in time, dt <= 0.1 rho c h^2 / k (``dt_limit``).
 """
 import math
@@ -71,24 +74,29 @@ def heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start,
     q = 0.0
     for kk in range(nb_start[i], nb_start[i + 1]):
         j = nb_idx[kk]
+        Tj = T[j]
+        if form == 0 and Tj == Ti:  # the harmonic-mean flux is exactly 0: skip the kernel (same sum)
+            continue
         d0 = min_image(xi0 - x[j, 0], per[0])
         d1 = min_image(xi1 - x[j, 1], per[1])
         d2 = min_image(xi2 - x[j, 2], per[2])
         r2 = d0 * d0 + d1 * d1 + d2 * d2
         K = F(math.sqrt(r2), h) * r2 / (r2 + h2)
         kj = k[j]
-        Tj = T[j]
         fl = (4.0 * ki * kj / (ki + kj) * (Ti - Tj) if ki + kj > 0.0 else 0.0) if form == 0 else -2.0 * (kj * Tj - ki * Ti)
         q += m[j] / rho[j] * fl * K
     for kk in range(bnb_start[i], bnb_start[i + 1]):
         b = bnb_idx[kk]
+        Tj = Tb[b]
+        if form == 0 and Tj == Ti:
+            pairq[kk] = 0.0
+            continue
         d0 = min_image(xi0 - xb[b, 0], per[0])
         d1 = min_image(xi1 - xb[b, 1], per[1])
         d2 = min_image(xi2 - xb[b, 2], per[2])
         r2 = d0 * d0 + d1 * d1 + d2 * d2
         K = F(math.sqrt(r2), h) * r2 / (r2 + h2)
         kj = kb[b]
-        Tj = Tb[b]
         fl = (4.0 * ki * kj / (ki + kj) * (Ti - Tj) if ki + kj > 0.0 else 0.0) if form == 0 else -2.0 * (kj * Tj - ki * Ti)
         pairq[kk] = fl * K
         q += Vb[b] * fl * K
