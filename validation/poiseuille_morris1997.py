@@ -117,9 +117,12 @@ def _run(r0, dt, t_end, form, times):
     mu = np.full(s.n_fluid, MU)
     f["v"][:] = 0.0
     s.dt_next = dt  # the step the implicit solve integrates over
-    # JIT warm-up outside the timer
-    b.fill_vec(s.s["a_np"], (0.0, 0.0, 0.0))
+    # JIT warm-up outside the timer (both forms), then from rest again
+    b.fill_vec(s.s["a_np"], (F, 0.0, 0.0))
     b.viscosity_var(f["x"], f["v"], f["m"], s.s["rho"], mu, MU, 1, RHO, s.nb, s.bnd, s.h, s.s["a_np"])
+    if form == "implicit":
+        solve(s, mu, MU, 1, 1e-8, 500)
+    f["v"][:] = 0.0
     t0 = time.perf_counter()
     for k in range(1, n + 1):
         b.fill_vec(s.s["a_np"], (F, 0.0, 0.0))
