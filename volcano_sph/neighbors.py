@@ -47,6 +47,17 @@ def periodic_cell_size(lower, upper, h, periodic):
                      f"[h, 1.5 h] (h = {h} m); make them whole multiples of one length >= h")
 
 
+@numba.njit(cache=True)  # called from the cell scans; numba-cuda retargets njit functions to the GPU
+def wrap_cell(c, n, p):
+    """Cell index c on an axis of n cells: wrapped around when the axis is periodic (period p > 0),
+    -1 when it lies outside an open axis (p = 0)."""
+    if p > 0.0:
+        return (c + n) % n
+    if c < 0 or c >= n:
+        return -1
+    return c
+
+
 @numba.njit(cache=True)  # called from the pair functions; numba-cuda retargets njit functions to the GPU
 def min_image(d, p):
     """Minimum-image difference [m] along an axis of period p [m] (p = 0: open axis, d unchanged)."""
@@ -107,16 +118,12 @@ def neighbours_of_periodic(x0, x1, x2, skip, xs, cell_start, ox, oy, oz, inv_cs,
     cz = min(max(int(math.floor((x2 - oz) * inv_cs)), 0), nz - 1)
     count = 0
     for dz in range(-1, 2):
-        z = cz + dz
-        if p2 > 0.0:
-            z = (z + nz) % nz
-        elif z < 0 or z >= nz:
+        z = wrap_cell(cz + dz, nz, p2)
+        if z < 0:
             continue
         for dy in range(-1, 2):
-            y = cy + dy
-            if p1 > 0.0:
-                y = (y + ny) % ny
-            elif y < 0 or y >= ny:
+            y = wrap_cell(cy + dy, ny, p1)
+            if y < 0:
                 continue
             row = (z * ny + y) * nx
             # cells x_lo..x_hi of one row are contiguous in the sorted arrays; a periodic row that

@@ -38,7 +38,7 @@ import math
 
 import numba
 
-from ..neighbors import min_image
+from ..neighbors import min_image, wrap_cell
 
 SOLID = 1
 
@@ -92,23 +92,17 @@ def collide_i(i, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx,
         cy = min(max(int(math.floor((q1 - oy) * inv_cs)), 0), ny - 1)
         cz = min(max(int(math.floor((q2 - oz) * inv_cs)), 0), nz - 1)
         for dz in range(-1, 2):
-            zc = cz + dz
-            if p2 > 0.0:
-                zc = (zc + nz) % nz
-            elif zc < 0 or zc >= nz:
+            zc = wrap_cell(cz + dz, nz, p2)
+            if zc < 0:
                 continue
             for dy in range(-1, 2):
-                yc = cy + dy
-                if p1 > 0.0:
-                    yc = (yc + ny) % ny
-                elif yc < 0 or yc >= ny:
+                yc = wrap_cell(cy + dy, ny, p1)
+                if yc < 0:
                     continue
                 row = (zc * ny + yc) * nx
                 for dx in range(-1, 2):
-                    xc = cx + dx
-                    if p0 > 0.0:
-                        xc = (xc + nx) % nx
-                    elif xc < 0 or xc >= nx:
+                    xc = wrap_cell(cx + dx, nx, p0)
+                    if xc < 0:
                         continue
                     for b in range(bcell_start[row + xc], bcell_start[row + xc + 1]):
                         d0 = min_image(q0 - xnd[b, 0], p0)
@@ -180,23 +174,17 @@ def collide_i(i, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx,
     cy = min(max(int(math.floor((e1 - oy) * inv_cs)), 0), ny - 1)
     cz = min(max(int(math.floor((e2 - oz) * inv_cs)), 0), nz - 1)
     for dz in range(-1, 2):
-        zc = cz + dz
-        if p2 > 0.0:
-            zc = (zc + nz) % nz
-        elif zc < 0 or zc >= nz:
+        zc = wrap_cell(cz + dz, nz, p2)
+        if zc < 0:
             continue
         for dy in range(-1, 2):
-            yc = cy + dy
-            if p1 > 0.0:
-                yc = (yc + ny) % ny
-            elif yc < 0 or yc >= ny:
+            yc = wrap_cell(cy + dy, ny, p1)
+            if yc < 0:
                 continue
             row = (zc * ny + yc) * nx
             for dx in range(-1, 2):
-                xc = cx + dx
-                if p0 > 0.0:
-                    xc = (xc + nx) % nx
-                elif xc < 0 or xc >= nx:
+                xc = wrap_cell(cx + dx, nx, p0)
+                if xc < 0:
                     continue
                 for b in range(bcell_start[row + xc], bcell_start[row + xc + 1]):
                     sb = exit_along(min_image(e0 - xnd[b, 0], p0), min_image(e1 - xnd[b, 1], p1),
