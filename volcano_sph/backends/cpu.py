@@ -59,6 +59,7 @@ phase_update_i = leaf(_ph.phase_update_i)
 freeze_i = leaf(_ph.freeze_i)
 count_phase_i = leaf(_ph.count_phase_i)
 mask_solid_i = leaf(_ph.mask_solid_i)
+visc_lap_i = leaf(_vi.visc_lap_i)
 visc_apply_i = leaf(_vi.visc_apply_i)
 visc_diag_i = leaf(_vi.visc_diag_i)
 mdot_i = leaf(_vi.mdot_i)
@@ -366,17 +367,23 @@ def mask_solid(phase, a):
 
 
 @njit(parallel=True, cache=True)
-def visc_apply(x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dt, u, out):
+def visc_lap(x, nb_start, nb_idx, xb, bnb_start, bnb_idx, h, per, F, wall, lapf, lapb):
     for i in prange(x.shape[0]):
-        visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dt,
-                     u, out)
+        visc_lap_i(i, x, nb_start, nb_idx, xb, bnb_start, bnb_idx, h, per, F, wall, lapf, lapb)
 
 
 @njit(parallel=True, cache=True)
-def visc_diag(x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dt, out):
-    for i in prange(x.shape[0]):
-        out[i] = visc_diag_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx,
-                             h, per, F, dt)
+def visc_apply(m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, psi_b, bnb_start, bnb_idx, lapf, lapb, dt, u, out):
+    for i in prange(m.shape[0]):
+        visc_apply_i(i, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, psi_b, bnb_start, bnb_idx, lapf, lapb, dt, u,
+                     out)
+
+
+@njit(parallel=True, cache=True)
+def visc_diag(m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, psi_b, bnb_start, bnb_idx, lapf, lapb, dt, out):
+    for i in prange(m.shape[0]):
+        out[i] = visc_diag_i(i, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, psi_b, bnb_start, bnb_idx, lapf, lapb,
+                             dt)
 
 
 @njit(parallel=True, cache=True)
@@ -626,13 +633,16 @@ class CPUBackend:
         xsph(x, v, m, rho, nb[0], nb[1], h, self.per, self.W, float(coef), a_np)
 
     # -- implicit viscosity (physics/viscosity_implicit.py)
-    def visc_apply(self, x, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, dt, u, out):
-        visc_apply(x, m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0], nb[1], bnd["xnd"], bnd["psi"], nb[2],
-                   nb[3], h, self.per, self.F, float(dt), u, out)
+    def visc_lap(self, x, nb, bnd, h, wall, lap):
+        visc_lap(x, nb[0], nb[1], bnd["xnd"], nb[2], nb[3], h, self.per, self.F, int(wall), lap[0], lap[1])
 
-    def visc_diag(self, x, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, dt, out):
-        visc_diag(x, m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0], nb[1], bnd["xnd"], bnd["psi"], nb[2],
-                  nb[3], h, self.per, self.F, float(dt), out)
+    def visc_apply(self, m, rho, mu, mu_b, wall, rho0, nb, bnd, lap, dt, u, out):
+        visc_apply(m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0], nb[1], bnd["psi"], nb[2], nb[3], lap[0],
+                   lap[1], float(dt), u, out)
+
+    def visc_diag(self, m, rho, mu, mu_b, wall, rho0, nb, bnd, lap, dt, out):
+        visc_diag(m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0], nb[1], bnd["psi"], nb[2], nb[3], lap[0],
+                  lap[1], float(dt), out)
 
     def mdot(self, m, a, b, w):
         mdot_terms(m, a, b, w)

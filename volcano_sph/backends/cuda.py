@@ -66,6 +66,7 @@ phase_update_i = dev(_ph.phase_update_i)
 freeze_i = dev(_ph.freeze_i)
 count_phase_i = dev(_ph.count_phase_i)
 mask_solid_i = dev(_ph.mask_solid_i)
+visc_lap_i = dev(_vi.visc_lap_i)
 visc_apply_i = dev(_vi.visc_apply_i)
 visc_diag_i = dev(_vi.visc_diag_i)
 mdot_i = dev(_vi.mdot_i)
@@ -611,18 +612,24 @@ def make_kernel_launchers(W, F):
                             h, per, F, a_np)
 
     @cuda.jit
-    def visc_apply_k(x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, dt, u, out):
+    def visc_lap_k(x, nb_start, nb_idx, xb, bnb_start, bnb_idx, h, per, wall, lapf, lapb):
         i = cuda.grid(1)
         if i < x.shape[0]:
-            visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F,
-                         dt, u, out)
+            visc_lap_i(i, x, nb_start, nb_idx, xb, bnb_start, bnb_idx, h, per, F, wall, lapf, lapb)
 
     @cuda.jit
-    def visc_diag_k(x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, dt, out):
+    def visc_apply_k(m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, psi_b, bnb_start, bnb_idx, lapf, lapb, dt, u, out):
         i = cuda.grid(1)
-        if i < x.shape[0]:
-            out[i] = visc_diag_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx,
-                                 h, per, F, dt)
+        if i < m.shape[0]:
+            visc_apply_i(i, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, psi_b, bnb_start, bnb_idx, lapf, lapb, dt,
+                         u, out)
+
+    @cuda.jit
+    def visc_diag_k(m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, psi_b, bnb_start, bnb_idx, lapf, lapb, dt, out):
+        i = cuda.grid(1)
+        if i < m.shape[0]:
+            out[i] = visc_diag_i(i, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, psi_b, bnb_start, bnb_idx, lapf,
+                                 lapb, dt)
 
     @cuda.jit
     def heat_rate_k(x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, per, form, q, pairq):
@@ -705,7 +712,7 @@ def make_kernel_launchers(W, F):
                 local_delta_k=local_delta_k,
                 wall_density_k=wall_density_k, wall_delta_k=wall_delta_k, heat_rate_k=heat_rate_k,
                 boundary_heat_rate_k=boundary_heat_rate_k, viscosity_var_k=viscosity_var_k,
-                visc_apply_k=visc_apply_k, visc_diag_k=visc_diag_k, bb_weights_k=bb_weights_k,
+                visc_lap_k=visc_lap_k, visc_apply_k=visc_apply_k, visc_diag_k=visc_diag_k, bb_weights_k=bb_weights_k,
                 smoke_density_k=smoke_density_k, smoke_vorticity_k=smoke_vorticity_k, smoke_accel_k=smoke_accel_k)
 
 
@@ -1015,13 +1022,17 @@ class CUDABackend:
         return float("nan") if bad > 0 else math.sqrt(float(m2))
 
     # -- implicit viscosity (physics/viscosity_implicit.py)
-    def visc_apply(self, x, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, dt, u, out):
-        self._launch(self.k["visc_apply_k"], x.shape[0], x, m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0],
-                     nb[1], bnd["xnd"], bnd["psi"], nb[2], nb[3], h, self.per, float(dt), u, out)
+    def visc_lap(self, x, nb, bnd, h, wall, lap):
+        self._launch(self.k["visc_lap_k"], x.shape[0], x, nb[0], nb[1], bnd["xnd"], nb[2], nb[3], h, self.per,
+                     int(wall), lap[0], lap[1])
 
-    def visc_diag(self, x, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, dt, out):
-        self._launch(self.k["visc_diag_k"], x.shape[0], x, m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0],
-                     nb[1], bnd["xnd"], bnd["psi"], nb[2], nb[3], h, self.per, float(dt), out)
+    def visc_apply(self, m, rho, mu, mu_b, wall, rho0, nb, bnd, lap, dt, u, out):
+        self._launch(self.k["visc_apply_k"], m.shape[0], m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0], nb[1],
+                     bnd["psi"], nb[2], nb[3], lap[0], lap[1], float(dt), u, out)
+
+    def visc_diag(self, m, rho, mu, mu_b, wall, rho0, nb, bnd, lap, dt, out):
+        self._launch(self.k["visc_diag_k"], m.shape[0], m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0], nb[1],
+                     bnd["psi"], nb[2], nb[3], lap[0], lap[1], float(dt), out)
 
     def mdot(self, m, a, b, w):
         self._launch(mdot_k, m.shape[0], m, a, b, w)

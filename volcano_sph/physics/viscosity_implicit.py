@@ -9,35 +9,35 @@ m_i c_ij is symmetric, so A = I - dt L is self-adjoint and positive definite in 
 inner product <a, b>_M = sum_i m_i a_i . b_i; CG runs in that inner product with the Jacobi
 preconditioner diag(A). Unconditionally stable: mu may vary by many orders of magnitude in one
 scene without shrinking dt (the explicit form needs dt <= 0.125 rho (h/2)^2 / mu_max).
+The geometric part of every pair coefficient (x_ij . grad W_ij / (|x_ij|^2 + 0.01 h^2), times the
+wall factor beta for boundary pairs, see viscosity_morris1997.py) does not change during a solve,
+so ``visc_lap_i`` computes it once per step into one value per neighbour-list slot and every CG
+iteration reads it back: no kernel evaluation or position load inside the iterations (measured on
+cases/stress_viscosity_contrast.toml, 52 CG iterations per step: see the commit).
 Units: u, v [m/s], a [m/s^2], mu [Pa s], dt [s].
 """
 import math
 
+import numpy as np
+
 from ..neighbors import min_image
 
 
-def visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dt,
-                 u, out):
-    """out_i = (A u)_i = u_i - dt (L u)_i [m/s]."""
+def visc_lap_i(i, x, nb_start, nb_idx, xb, bnb_start, bnb_idx, h, per, F, wall, lapf, lapb):
+    """Per-slot geometric factors of particle i's pairs [1/m^5]: lapf[k] = x_ij . grad W_ij /
+    (|x_ij|^2 + 0.01 h^2) for fluid slot k, lapb[k] = beta_ib times the same for boundary slot k
+    (``wall`` != 0 only); beta as in viscosity_morris1997.py."""
     xi0 = x[i, 0]
     xi1 = x[i, 1]
     xi2 = x[i, 2]
     h2 = h * h
-    rho_i = rho[i]
-    mui = mu[i]
-    a0 = 0.0
-    a1 = 0.0
-    a2 = 0.0
     for k in range(nb_start[i], nb_start[i + 1]):
         j = nb_idx[k]
         d0 = min_image(xi0 - x[j, 0], per[0])
         d1 = min_image(xi1 - x[j, 1], per[1])
         d2 = min_image(xi2 - x[j, 2], per[2])
         r2 = d0 * d0 + d1 * d1 + d2 * d2
-        c = m[j] * (mui + mu[j]) / (rho_i * rho[j]) * F(math.sqrt(r2), h) * r2 / (r2 + 0.01 * h2)
-        a0 += c * (u[i, 0] - u[j, 0])
-        a1 += c * (u[i, 1] - u[j, 1])
-        a2 += c * (u[i, 2] - u[j, 2])
+        lapf[k] = F(math.sqrt(r2), h) * r2 / (r2 + 0.01 * h2)
     if wall != 0:
         for k in range(bnb_start[i], bnb_start[i + 1]):
             b = bnb_idx[k]
@@ -51,7 +51,26 @@ def visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b
                 beta = 1.0 + xb[b, 6] / dn
                 if beta > 2.0:
                     beta = 2.0
-            c = beta * psi_b[b] * (mui + mu_b) / (rho_i * rho0) * F(math.sqrt(r2), h) * r2 / (r2 + 0.01 * h2)
+            lapb[k] = beta * F(math.sqrt(r2), h) * r2 / (r2 + 0.01 * h2)
+
+
+def visc_apply_i(i, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, psi_b, bnb_start, bnb_idx, lapf, lapb, dt, u,
+                 out):
+    """out_i = (A u)_i = u_i - dt (L u)_i [m/s], with the slot factors of ``visc_lap_i``."""
+    rho_i = rho[i]
+    mui = mu[i]
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for k in range(nb_start[i], nb_start[i + 1]):
+        j = nb_idx[k]
+        c = m[j] * (mui + mu[j]) / (rho_i * rho[j]) * lapf[k]
+        a0 += c * (u[i, 0] - u[j, 0])
+        a1 += c * (u[i, 1] - u[j, 1])
+        a2 += c * (u[i, 2] - u[j, 2])
+    if wall != 0:
+        for k in range(bnb_start[i], bnb_start[i + 1]):
+            c = psi_b[bnb_idx[k]] * (mui + mu_b) / (rho_i * rho0) * lapb[k]
             a0 += c * u[i, 0]
             a1 += c * u[i, 1]
             a2 += c * u[i, 2]
@@ -60,36 +79,17 @@ def visc_apply_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b
     out[i, 2] = u[i, 2] - dt * a2
 
 
-def visc_diag_i(i, x, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dt):
+def visc_diag_i(i, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, psi_b, bnb_start, bnb_idx, lapf, lapb, dt):
     """Diagonal of A at particle i [-] (>= 1): the Jacobi preconditioner."""
-    xi0 = x[i, 0]
-    xi1 = x[i, 1]
-    xi2 = x[i, 2]
-    h2 = h * h
     rho_i = rho[i]
     mui = mu[i]
     s = 0.0
     for k in range(nb_start[i], nb_start[i + 1]):
         j = nb_idx[k]
-        d0 = min_image(xi0 - x[j, 0], per[0])
-        d1 = min_image(xi1 - x[j, 1], per[1])
-        d2 = min_image(xi2 - x[j, 2], per[2])
-        r2 = d0 * d0 + d1 * d1 + d2 * d2
-        s += m[j] * (mui + mu[j]) / (rho_i * rho[j]) * F(math.sqrt(r2), h) * r2 / (r2 + 0.01 * h2)
+        s += m[j] * (mui + mu[j]) / (rho_i * rho[j]) * lapf[k]
     if wall != 0:
         for k in range(bnb_start[i], bnb_start[i + 1]):
-            b = bnb_idx[k]
-            d0 = min_image(xi0 - xb[b, 0], per[0])
-            d1 = min_image(xi1 - xb[b, 1], per[1])
-            d2 = min_image(xi2 - xb[b, 2], per[2])
-            r2 = d0 * d0 + d1 * d1 + d2 * d2
-            dn = d0 * xb[b, 3] + d1 * xb[b, 4] + d2 * xb[b, 5] - xb[b, 6]  # fluid distance to the wall face
-            beta = 2.0  # cap, see viscosity_morris1997.py
-            if dn > 0.0:
-                beta = 1.0 + xb[b, 6] / dn
-                if beta > 2.0:
-                    beta = 2.0
-            s += beta * psi_b[b] * (mui + mu_b) / (rho_i * rho0) * F(math.sqrt(r2), h) * r2 / (r2 + 0.01 * h2)
+            s += psi_b[bnb_idx[k]] * (mui + mu_b) / (rho_i * rho0) * lapb[k]
     return 1.0 - dt * s
 
 
@@ -133,7 +133,13 @@ def solve(solver, mu, mu_b, wall, tol, max_iter):
     Returns (CG iterations, relative M-norm residual)."""
     b, f, s = solver.backend, solver.f, solver.s
     dt = solver.dt_next
-    args = (f["x"], f["m"], s["rho"], mu, mu_b, wall, solver.rho0, solver.nb, solver.bnd, solver.h, dt)
+    nf, nbd = solver.nb[1].shape[0], solver.nb[3].shape[0]
+    lap = getattr(solver, "_visc_lap", None)  # slot factors, grown with the neighbour lists
+    if lap is None or lap[0].shape[0] < nf or lap[1].shape[0] < nbd:
+        lap = (b.zeros(max(nf, 1), np.float64), b.zeros(max(nbd, 1), np.float64))
+        solver._visc_lap = lap
+    b.visc_lap(f["x"], solver.nb, solver.bnd, solver.h, wall, lap)
+    args = (f["m"], s["rho"], mu, mu_b, wall, solver.rho0, solver.nb, solver.bnd, lap, dt)
     u, r, z, p, Ap, diag, w = (s["cg_u"], s["cg_r"], s["cg_z"], s["cg_p"], s["cg_Ap"], s["cg_diag"], s["cg_w"])
     b.cg_rhs(f["v"], s["a_np"], dt, u)  # u = v + dt a_np, the first guess
     b.cg_copy(u, r)  # r = b - A u, with b = rhs = u0
