@@ -19,7 +19,9 @@ neighbours, a weak-compressible repulsive pressure p = max(0, c^2 (rho - rho0)) 
 never pulls together; capped, see smoke_accel_i), no viscosity (as the paper), buoyancy a_buo = buoyancy * |g| upwards, a
 drag towards still air -drag v [1/s], and, as the turbulence driving force, vorticity confinement
 (Fedkiw et al. 2001, the force Macklin et al. 2014 use for their smoke):
-omega_i = sum_j m/rho_j (v_j - v_i) x grad_i W_ij, N = grad|omega| / |grad|omega||,
+omega_i = sum_j m/rho_j grad_i W_ij x (v_j - v_i) (the SPH curl of v: +2 Omega for a rigid rotation
+with angular velocity Omega; the order of the cross product matters, v_ij x grad W is -curl v and
+turns the confinement into a brake), N = grad|omega| / |grad|omega||,
 a_vc = vorticity (N x omega_i), ``vorticity`` [m/s] (Macklin et al.'s form). A form scaled by the
 particle speed, vorticity |v_i| (N x omega_i), feeds back on itself: measured on a 4 x 10^4-particle
 burst, the largest acceleration grew from 10^2 to 10^4 m/s^2 in 50 steps; this one stays bounded. Smoke collides with the mountain by eq 6 (no friction). Smoke does not push the lava
@@ -138,7 +140,11 @@ def smoke_density_i(i, xs, m, nb_start, nb_idx, h, W):
 
 
 def smoke_vorticity_i(i, xs, vs, rho, m, nb_start, nb_idx, h, F, om):
-    """omega_i = sum_j m/rho_j (v_j - v_i) x grad_i W_ij [1/s]."""
+    """omega_i = sum_j m/rho_j grad_i W_ij x (v_j - v_i) = (curl v)_i [1/s].
+
+    From the difference form of the SPH gradient, d v_c / d x_b ~ sum_j V_j (v_j - v_i)_c d_b W_ij, so
+    (curl v)_a = eps_abc d_b v_c ~ sum_j V_j (grad_i W_ij x (v_j - v_i))_a. A rigid rotation
+    v = Omega x x gives omega = 2 Omega (tests/test_smoke_vorticity.py)."""
     w0 = 0.0
     w1 = 0.0
     w2 = 0.0
@@ -154,9 +160,9 @@ def smoke_vorticity_i(i, xs, vs, rho, m, nb_start, nb_idx, h, F, om):
         u0 = vs[j, 0] - vs[i, 0]
         u1 = vs[j, 1] - vs[i, 1]
         u2 = vs[j, 2] - vs[i, 2]
-        w0 += u1 * g2 - u2 * g1
-        w1 += u2 * g0 - u0 * g2
-        w2 += u0 * g1 - u1 * g0
+        w0 += g1 * u2 - g2 * u1
+        w1 += g2 * u0 - g0 * u2
+        w2 += g0 * u1 - g1 * u0
     om[i, 0] = w0
     om[i, 1] = w1
     om[i, 2] = w2
