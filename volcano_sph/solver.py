@@ -413,7 +413,11 @@ class Solver:
         if gmag > 0:
             dt = min(dt, 0.25 * math.sqrt(self.h / gmag))  # force criterion (Monaghan 1992)
         for e in self.effects:
-            dt = min(dt, e.dt_limit(self))
+            lim = e.dt_limit(self)
+            if not lim > 0.0:  # NaN (a field of the effect blew up) or a non-positive limit
+                raise SimulationError(f"effects.{e.key}: time-step limit {lim} s at t = {self.t:.6g} s "
+                                      f"(step {self.step_count}): a field of this effect is not finite")
+            dt = min(dt, lim)
         if self.dt > 0:
             dt = min(dt, 1.25 * self.dt)  # grow gently after a cut
             if cap_hit_last:
@@ -490,6 +494,10 @@ class Solver:
         with self.timer("integrate", rec):
             b.integrate(f["x"], f["v"], s["x_pred"], s["v_pred"], self.lo, self.hi, s["clamped"])
             n_cl = b.count_nonzero(s["clamped"])
+        v_end = b.max_norm(f["v"])
+        if not math.isfinite(v_end):
+            raise SimulationError(f"non-finite velocity after the step at t = {self.t + dt:.6g} s "
+                                  f"(step {self.step_count + 1})")
         self.n_clamped_total += n_cl
         self.cap_hit_last = e > sv.max_density_error
         self.t += dt

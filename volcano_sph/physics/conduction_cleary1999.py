@@ -42,7 +42,21 @@ list slot and the boundary side reads it back through the transposed lists' slot
 Cleary form a pair at equal temperatures carries exactly no heat, so its kernel is not evaluated
 (the sum is bit-identical; it saves the work inside uniformly hot or cold regions, e.g. fresh vent
 lava; the paper's form has a flux at equal T where k differs, so it evaluates every pair).
-Explicit Euler in time, dt <= 0.1 rho c h^2 / k (``dt_limit``).
+Explicit Euler in time. Time-step limit (``dt_limit``), from the discrete operator itself: per
+particle, dT_i/dt = sum_j a_ij (T_j - T_i) with a_ij = lambda V_j 4 k_i k_j / (k_i + k_j) |K_ij| /
+(rho_i c_i) >= 0, so Euler's T_i + dt sum_j a_ij (T_j - T_i) is a convex combination of the old
+temperatures (no growth of any mode, and no new extremum) while dt d_i <= 1 with the Gershgorin row
+sum d_i = sum_j a_ij. We bound d_i by its value on the rest lattice (``gershgorin_row_sum``) with the
+largest conductivity present (fluid, both phases, boundary: 4 k_i k_j / (k_i + k_j) <= 2 k_max), the
+smallest rho c (fluid, boundary) and the volume max(m / rho0, r0^3), times DISORDER = 1.5 for
+disordered neighbourhoods (measured on periodic lattices jittered by up to 0.3 r0: the largest row
+sum is 1.29x (cubic spline) and 1.39x (Wendland C2) the lattice value; an isolated pair stays below
+it, 0.84x / 0.81x). The old rule dt <= 0.1 rho c h^2 / k = 0.4 rho c r0^2 / k exceeded even the
+stability limit of the rest lattice's checkerboard mode, 0.34 rho c r0^2 / k (cubic spline, h = 2
+r0): a 1 mK perturbation grew to 1e7 K in 60 steps. The new limit is 0.155 rho c r0^2 / k (cubic
+spline), 0.147 (Wendland C2); tests/test_dt_limits.py runs perturbed one- and two-material lattices
+at it. A run whose temperature leaves the range it started with by more than that range stops with
+a SimulationError (``check_bounds``).
 """
 import math
 
@@ -187,6 +201,43 @@ def lattice_laplacian_factor(r0, h, F_py, W_py):
     return -1.0 / float(np.sum(V * X[keep] ** 2 * K))
 
 
+#: measured bound on (largest row sum in a disordered neighbourhood) / (rest-lattice row sum), see above
+DISORDER = 1.5
+
+
+def gershgorin_row_sum(r0, h, F_py, W_py, lap_factor):
+    """S [1/m^2] with d_i <= 2 k_max S / (rho c) on the rest lattice of spacing r0 [m] (see the module
+    docstring): S = lambda V sum_j |K_0j|, V = max(1 / sum_j W_0j, r0^3) (fluid and boundary volumes)."""
+    n = int(np.ceil(h / r0)) + 1
+    g = np.arange(-n, n + 1) * r0
+    X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
+    r2 = (X ** 2 + Y ** 2 + Z ** 2).ravel()
+    V = max(1.0 / sum(W_py(math.sqrt(q), h) for q in r2 if q < h * h), r0 ** 3)
+    K = sum(abs(F_py(math.sqrt(q), h)) * q / (q + 0.01 * h * h) for q in r2 if 0 < q < h * h)
+    return lap_factor * V * K
+
+
+def heat_dt_limit(scene, n_boundary=1):
+    """Largest stable explicit heat step [s] of a scene: 1 / (DISORDER * 2 k_max S / (rho c)_min)."""
+    from ..kernels import KERNELS
+    W_py, F_py = KERNELS[scene.solver.kernel]
+    r0, h = scene.solver.particle_spacing, scene.h
+    cond = scene.effects.conduction
+    ks = [scene.material.conductivity]
+    rc = [scene.material.rest_density * scene.material.heat_capacity]
+    ph = scene.effects.phase
+    if ph is not None:
+        ks += [ph.k_solid, ph.k_liquid]
+    if n_boundary:
+        ks.append(cond.boundary_conductivity)
+        rc.append(cond.boundary_density * cond.boundary_heat_capacity)
+    k_max = max(ks)
+    if k_max <= 0:
+        return float("inf")
+    S = gershgorin_row_sum(r0, h, F_py, W_py, lattice_laplacian_factor(r0, h, F_py, W_py))
+    return min(rc) / (DISORDER * 2.0 * k_max * S)
+
+
 class Conduction:
     """Effect ``[effects.conduction]``: heat transfer between fluid and boundary particles.
 
@@ -213,6 +264,8 @@ class Conduction:
         self.rho0 = scene.material.rest_density
         self.active_set = params.active_set
         self._pairq = None  # per fluid-boundary pair flux * kernel term, shared by both sides
+        self._dt_lim = None
+        self._T_range = None  # (lowest, highest) temperature of the scene's sources [K], set at the first step
         self.diag_names = ("n_heat_boundary",) if self.active_set else ()
         from ..kernels import KERNELS
         W_py, F_py = KERNELS[scene.solver.kernel]
@@ -224,16 +277,46 @@ class Conduction:
         return {"n_heat_boundary": int(solver.backend.to_host(solver.bnd["heat_cnt"])[0])}
 
     def dt_limit(self, solver):
-        """dt <= 0.1 rho c h^2 / k for explicit diffusion (fluid and boundary) [s]."""
-        lim = float("inf")
-        if self.k_fluid > 0:
-            lim = 0.1 * self.rho0 * self.c * solver.h ** 2 / self.k_fluid
-        if self.kb > 0 and solver.n_boundary:
-            lim = min(lim, 0.1 * self.rho_b * self.c_b * solver.h ** 2 / self.kb)
-        return lim
+        """The Gershgorin bound of the explicit heat operator [s] (module docstring, ``heat_dt_limit``)."""
+        if self._dt_lim is None or self._dt_lim[0] != bool(solver.n_boundary):
+            self._dt_lim = (bool(solver.n_boundary), heat_dt_limit(solver.scene, solver.n_boundary))
+        return self._dt_lim[1]
+
+    def _bounds(self, solver):
+        """(lowest, highest) temperature [K] any source of the scene holds: the initial fluid and
+        boundary temperatures, the vents' and the air's."""
+        b = solver.backend
+        vals = [float(e.temperature) for e in solver.scene.emitter]
+        if solver.scene.effects.cooling is not None:
+            vals.append(float(solver.scene.effects.cooling.T_air))
+        for a in ([solver.f["T"]] if solver.n_fluid else []) + ([solver.bnd["T"]] if "T" in solver.bnd else []):
+            h = b.to_host(a)
+            vals += [float(h.min()), float(h.max())]
+        return (min(vals), max(vals)) if vals else (0.0, 0.0)
+
+    def check_bounds(self, solver):
+        """SimulationError when a temperature is non-finite or above the scene's range by more than
+        that range (an explicit-update blow-up: the max principle keeps a stable step inside it)."""
+        if self._T_range is None:
+            return
+        lo, hi = self._T_range
+        lim = hi + (hi - lo) + 1.0
+        b = solver.backend
+        for name, a in (("fluid", solver.f["T"] if solver.n_fluid else None),
+                        ("boundary", solver.bnd.get("T") if solver.n_boundary else None)):
+            if a is None:
+                continue
+            mean, mx = b.mean_max(a)
+            if not (math.isfinite(mean) and math.isfinite(mx)) or mx > lim:
+                from ..solver import SimulationError
+                raise SimulationError(f"{name} temperature left its range [{lo:.6g}, {hi:.6g}] K (max {mx:.6g} K, "
+                                      f"mean {mean:.6g} K) at t = {solver.t:.6g} s (step {solver.step_count}): "
+                                      "the explicit heat update is unstable")
 
     def apply(self, solver):
         b, f, s = solver.backend, solver.f, solver.s
+        if self._T_range is None:
+            self._T_range = self._bounds(solver)
         dt = solver.dt_next * self.lap_factor  # the calibration scales every pair term alike
         nslots = solver.nb[3].shape[0]
         if self._pairq is None or self._pairq.shape[0] < nslots:  # grows with the boundary lists
@@ -252,3 +335,4 @@ class Conduction:
                 b.boundary_heat_rate(bnd, solver.bb_heat, f["m"], s["rho"], solver.bf, self._pairq, self.form, bnd["q"])
                 b.advance_Tb(bnd["T"], bnd["q"], self.rho_b, self.c_b, dt)
         b.advance_T(f["T"], s["q"], s["rho"], self.c, dt)
+        self.check_bounds(solver)

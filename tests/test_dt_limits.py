@@ -1,0 +1,122 @@
+"""Every time-step limit the solver enforces holds at the enforced value on an adversarial scene.
+
+Each test runs a scene where that limit binds (it is the smallest of all limits), starts it with the
+perturbation that limit is there to keep bounded, and checks that nothing grows; where it helps, the
+same scene at the old or a larger step shows that the scene can tell (the perturbation does grow).
+"""
+import math
+
+import numpy as np
+import pytest
+
+from volcano_sph import scene as sc
+from volcano_sph.physics.conduction_cleary1999 import heat_dt_limit
+from volcano_sph.solver import SimulationError, Solver
+
+HOT_BOX = """
+name = "heat_limit_box"
+[domain]
+lower = [0.0, 0.0, 0.0]
+upper = [0.4, 0.4, 0.4]
+periodic = [true, true, true]
+gravity = [0.0, 0.0, 0.0]
+[solver]
+particle_spacing = 0.05
+dt_max = 0.002
+jitter = 0.2
+seed = 3
+[material]
+conductivity = 1e4             # W/m/K and
+heat_capacity = 1.0            # J/kg/K: the heat limit (~4e-5 s) is far below every other one
+[effects.conduction]
+[[fluid]]
+lower = [0.0, 0.0, 0.0]
+upper = [0.4, 0.4, 0.4]
+temperature = 1000.0
+"""
+
+# a periodic layer of fluid (k = 1e3) on a floor of rock (k = 1e4, lower rho c): two materials
+LAYER = """
+name = "heat_limit_layer"
+[domain]
+lower = [0.0, 0.0, -0.2]
+upper = [0.4, 0.4, 0.3]
+periodic = [true, true, false]
+gravity = [0.0, 0.0, 0.0]
+[solver]
+particle_spacing = 0.05
+dt_max = 0.002
+[material]
+conductivity = 1e3
+heat_capacity = 2.0
+[effects.conduction]
+boundary_conductivity = 1e4
+boundary_density = 500.0
+boundary_heat_capacity = 1.0
+[[fluid]]
+lower = [0.0, 0.0, 0.0]
+upper = [0.4, 0.4, 0.2]
+temperature = 1000.0
+[[boundary]]
+type = "plane"
+point = [0.2, 0.2, 0.0]
+normal = [0.0, 0.0, 1.0]
+size = [0.4, 0.4]
+layers = 3
+temperature = 1000.0
+"""
+
+
+def _perturb(s, amp=1e-3, seed=0):
+    """Checkerboard (the operator's most unstable mode on a lattice) plus noise, amp [K]."""
+    rng = np.random.default_rng(seed)
+    for a, x in ((s.f["T"], s.f["x"]), (s.bnd.get("T"), s.bnd["x"] if s.n_boundary else None)):
+        if a is None or x is None:
+            continue
+        c = np.floor(np.asarray(x) / s.r0 + 1e-6).astype(np.int64).sum(axis=1) % 2 * 2 - 1
+        a[:] = a + amp * (0.5 * c + 0.5 * rng.uniform(-1, 1, len(c)))
+
+
+def _spread(s):
+    T = np.concatenate([s.backend.to_host(s.f["T"])] + ([s.backend.to_host(s.bnd["T"])] if "T" in s.bnd else []))
+    return float(T.min()), float(T.max())
+
+
+@pytest.mark.parametrize("text", [HOT_BOX, LAYER], ids=["one_material_jittered", "two_materials"])
+def test_heat_limit_keeps_a_checkerboard_inside_its_range(text):
+    scene = sc.loads(text)
+    s = Solver(scene)
+    _perturb(s)
+    lo, hi = _spread(s)
+    lim = heat_dt_limit(scene, s.n_boundary)
+    for _ in range(100):
+        rec = s.step()
+        assert rec["dt"] <= lim * (1 + 1e-12)
+        a, b = _spread(s)
+        assert a >= lo - 1e-9 and b <= hi + 1e-9  # maximum principle: no mode grows
+    assert math.isclose(rec["dt"], lim, rel_tol=1e-12)  # the heat limit is the one that binds
+    # the perturbation decays
+    a, b = _spread(s)
+    assert b - a < 0.5 * (hi - lo)
+
+
+@pytest.mark.parametrize("text", [HOT_BOX, LAYER], ids=["one_material_jittered", "two_materials"])
+def test_old_heat_limit_lets_the_checkerboard_explode_and_the_run_stops(text):
+    """The old rule dt = 0.1 rho c h^2 / k with h the support radius (0.4 rho c r0^2 / k) is above the
+    lattice's checkerboard limit (0.34): the same scenes blow up, and the solver says so."""
+    scene = sc.loads(text)
+    k = max(scene.material.conductivity, scene.effects.conduction.boundary_conductivity if scene.boundary else 0)
+    rc = min([scene.material.rest_density * scene.material.heat_capacity] + (
+        [scene.effects.conduction.boundary_density * scene.effects.conduction.boundary_heat_capacity]
+        if scene.boundary else []))
+    old = 0.1 * rc * scene.h ** 2 / k
+    assert old > 2.0 * heat_dt_limit(scene, len(scene.boundary))
+    s = Solver(sc.loads(text, {"solver.dt_fixed": old}))
+    _perturb(s)
+    lo, hi = _spread(s)
+    with pytest.raises(SimulationError, match="temperature left its range"):
+        for _ in range(300):
+            s.step()
+    # it did not end quietly with absurd temperatures: it stopped as soon as they left the range
+    a, b = _spread(s)
+    assert b < hi + 3 * (hi - lo) + 10.0
