@@ -9,8 +9,8 @@ Three problems, each at three particle spacings (error and wall time side by sid
   pulse      3D Gaussian temperature pulse; reference: the exact heat-kernel solution
              T = T0 + A (s0^2 / (s0^2 + 2 a t))^(3/2) exp(-r^2 / (2 (s0^2 + 2 a t))).
 The particles do not move (zero gravity, no pressure): the case measures the heat operator itself,
-so the wall time is the heat stage's (explicit Euler, dt = 0.01 rho c h^2 / k, a fifth of what
-the solver allows, so that the O(dt) time error stays below the spatial error being measured). Compared: particles
+so the wall time is the heat stage's (explicit Euler, dt = a quarter of the solver's stable step,
+about 0.04 rho c r0^2 / k, so that the O(dt) time error stays below the spatial error being measured). Compared: particles
 of the central column (slab, two_media: within r0 of the block's mid-line in y and z, so the free
 side faces, > 5 diffusion lengths away, do not reach them) and all particles within 2 sigma(t)
 (pulse). Error: RMS and max of T_sph - T_ref over the compared particles, divided by the initial
@@ -75,7 +75,7 @@ def _run_heat(scene, state, t_end, T0_fluid, T0_bnd=None):
     if T0_bnd is not None:
         s.bnd["T"][:] = b.asarray(T0_bnd(s.bnd_host["x"]))
     eff = next(e for e in s.effects if e.key == "conduction")
-    lim = eff.dt_limit(s) * 0.1  # 0.01 rho c h^2 / k: time error well below the spatial one
+    lim = eff.dt_limit(s) * 0.25  # ~0.04 rho c r0^2 / k (as before the Gershgorin limit): time error well below the spatial one
     n = max(1, math.ceil(t_end / lim))
     s.dt_next = 0.0
     eff.apply(s)  # JIT warm-up outside the timer (dt = 0: no change)
