@@ -16,6 +16,7 @@ output_interval = 0.02
 viscosity = 0.001
 [effects.viscosity]
 model = "morris1997"
+wall = "free_slip"
 [[fluid]]
 lower = [0.0, 0.0, 0.0]
 upper = [0.2, 0.2, 0.3]
@@ -42,6 +43,7 @@ viscosity = 0.01
 boundary_viscosity = 0.01
 [effects.viscosity]
 model = "morris1997"
+wall = "no_slip"
 [[fluid]]
 lower = [0.0, 0.0, 0.0]
 upper = [0.2, 0.2, 0.3]
@@ -71,7 +73,8 @@ def tiny_lava(**overrides):
     """The tiny hot dam as basaltic lava: Seeton viscosity (Fuji 1707 basalt preset) on 1450 K lava
     over 300 K walls, so mu rises as the lava loses heat to the walls."""
     ov = {"material.rest_density": 2700.0,
-          "effects.viscosity": {"model": "seeton2006", "preset": "basalt_fuji1707", "mu_max": 1e5}}
+          "effects.viscosity": {"model": "seeton2006", "preset": "basalt_fuji1707", "mu_max": 1e5,
+                                "wall": "no_slip"}}
     ov.update(overrides)
     sc_ = tiny_hot_dam(**ov)
     sc_.fluid[0].temperature = 1450.0
@@ -124,6 +127,7 @@ boundary_viscosity = 0.001
 conductivity = 50.0
 [effects.viscosity]
 model = "morris1997"
+wall = "no_slip"
 [effects.conduction]
 boundary_conductivity = 20.0
 [[fluid]]

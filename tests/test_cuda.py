@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PHASE = {"effects.phase": {"T_solidify": 1449.9, "T_melt": 1460.0}}  # near-wall lava solidifies at once
 CONTACT = {"effects.collision": {"epsilon": 0.9}, "effects.friction": {"coefficient": 0.3}}
 SMOKE = {"effects.smoke": {"T_smoke": 1300.0, "rate": 50.0, "vorticity": 0.5}}
-IMPLICIT = {"effects.viscosity": {"model": "seeton2006", "preset": "basalt_fuji1707", "integration": "implicit"},
+IMPLICIT = {"effects.viscosity": {"model": "seeton2006", "preset": "basalt_fuji1707", "integration": "implicit",
+                                  "wall": "no_slip"},
             "effects.phase": {"T_solidify": 1449.9, "T_melt": 1460.0}}
 
 
@@ -56,7 +57,7 @@ for S, fields in [(tiny_periodic(**CONTACT, **{{"effects.xsph": {{"epsilon": 0.0
                    ["x", "v", "p", "rho", "T", "mu", "phase"]),
                   (tiny_lava(**{{"effects.phase": {{"T_solidify": 1449.9, "T_melt": 1460.0}},
                                 "effects.viscosity": {{"model": "seeton2006", "preset": "basalt_fuji1707",
-                                                      "integration": "implicit"}}}}),
+                                                      "integration": "implicit", "wall": "no_slip"}}}}),
                    ["x", "v", "p", "rho", "T", "mu", "phase"])]:
     a, b = Solver(S, "cpu"), Solver(S, "cuda")
     assert "simulator" in b.backend.device

@@ -27,6 +27,7 @@ dt_max = 0.002
 viscosity = 0.01
 [effects.viscosity]
 model = "morris1997"
+wall = "free_slip"
 [[fluid]]
 lower = [0.0, 0.0, 0.0]
 upper = [0.4, 0.4, 0.4]

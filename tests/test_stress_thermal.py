@@ -53,7 +53,8 @@ def test_viscosity_contrast_1e8_keeps_dt():
 
 def test_three_melt_solidify_cycles():
     s = Solver(tank_with_phase(**{"effects.viscosity": {"model": "seeton2006", "preset": "basalt_fuji1707",
-                                                        "mu_max": 1e8, "integration": "implicit"}}))
+                                                        "mu_max": 1e8, "integration": "implicit",
+                                                        "wall": "no_slip"}}))
     for cycle in range(3):
         s.f["T"][:] = 1300.0  # below T_solidify: all solid
         for _ in range(15):

@@ -5,8 +5,9 @@ lambda = 0 (collision only, eq 6). Recorded per 0.1 s: the front extent (98th pe
 horizontal distance from the volcano axis) [m], the front speed [m/s], the largest lava speed [m/s],
 leaks (lava particles more than r0 below the terrain surface), and each run's wall time.
 Criterion (the paper's claim, Fig 7): ground friction slows the lava down: the friction run's
-extent is smaller at the end, its lava comes to rest (v_max < 0.5 m/s at the end), and neither run
-leaks through the mountain. No reference solution exists for this scene: the direction is checked
+extent is smaller at the end, its lava comes to rest (v_max < 0.5 m/s at the end), neither run
+leaks through the mountain, and neither reaches the domain's side faces (the domain is 24 m wide so
+the frictionless front, ~9 m from the axis at 2 s, is measured free and not against a clamp). No reference solution exists for this scene: the direction is checked
 and the size reported.
 """
 import math
@@ -21,12 +22,13 @@ from volcano_sph.solver import Solver
 from volcano_sph.terrain import bilinear, terrain_of
 
 CASE = "casa_friction"
+SOURCES = ["cases/casa.toml"]  # files besides volcano_sph/ this report depends on (provenance)
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _run(lam, quick, backend):
     ov = {"effects.friction.coefficient": lam, "solver.backend": backend}
-    t_end = 2.0 if quick else 3.0
+    t_end = 2.0  # the friction run is at rest by ~1.5 s; the frictionless one is ~9 m out at 2 s
     ov["solver.end_time"] = t_end
     if quick:
         ov["solver.particle_spacing"] = 0.06
@@ -46,7 +48,10 @@ def _run(lam, quick, backend):
             hz, _, _ = bilinear(H, cell, x[:, 0] - origin[0], x[:, 1] - origin[1])
             leaks = int(np.sum(x[:, 2] < origin[2] + hz - r0))
             v = s.fluid_host(["v"])["v"]
-            rows.append((s.t, float(np.percentile(rad, 98)), float(np.linalg.norm(v, axis=1).max()), leaks))
+            lo, hi = np.asarray(scene.domain.lower), np.asarray(scene.domain.upper)
+            face = float(min((x[:, :2] - lo[:2]).min(), (hi[:2] - x[:, :2]).min()))  # nearest side face [m]
+            rows.append((s.t, float(np.percentile(rad, 98)), float(np.linalg.norm(v, axis=1).max()), leaks, face,
+                         s.n_clamped_total))
             next_t += 0.1
         if s.t >= t_end - 1e-12:
             break
@@ -65,19 +70,29 @@ def run(quick=False, backend="cpu") -> xr.Dataset:
     speed = np.gradient(ext, t, axis=1)
     vmax = np.stack([fr[:, 2], nf[:, 2]])
     leaks = np.stack([fr[:, 3], nf[:, 3]]).astype(int)
-    passed = int(ext[0, -1] < ext[1, -1] and vmax[0, -1] < 0.5 and leaks.max() == 0)
+    face = np.stack([fr[:, 4], nf[:, 4]])
+    clamped = np.stack([fr[:, 5], nf[:, 5]]).astype(int)
+    h = s_fr.h
+    # neither run may touch the domain: otherwise "friction shortens the flow" compares with a clamp
+    free = bool(face.min() > h and clamped.max() == 0)
+    passed = int(ext[0, -1] < ext[1, -1] and vmax[0, -1] < 0.5 and leaks.max() == 0 and free)
     ds = xr.Dataset(
         {"extent": (("run", "time"), ext, {"units": "m", "long_name": "front extent from the volcano axis (98th pct)"}),
          "front_speed": (("run", "time"), speed, {"units": "m s-1", "long_name": "d extent / dt"}),
          "v_max": (("run", "time"), vmax, {"units": "m s-1", "long_name": "largest lava speed"}),
          "leaks": (("run", "time"), leaks, {"units": "1", "long_name": "lava particles > r0 below the terrain"}),
+         "face_distance": (("run", "time"), face, {"units": "m", "long_name": "nearest lava particle's distance "
+                                                   "to a side face of the domain"}),
+         "n_clamped": (("run", "time"), clamped, {"units": "1", "long_name": "clamps at the domain faces so far"}),
          "wall_time": ("run", [w_fr, w_nf], {"units": "s"}),
          "steps": ("run", [s_fr.step_count, s_nf.step_count], {"units": "1"}),
          "lambda": ("run", [lam, 0.0], {"units": "1", "long_name": "friction factor of eq 9"})},
         coords={"run": ["friction", "no_friction"], "time": ("time", t, {"units": "s"})},
         attrs={"case": CASE, "reference": "none (qualitative claim of the paper's Fig 7)",
                "criterion": "with friction the final extent is smaller, the lava comes to rest (v_max < 0.5 m/s), "
-                            "no leaks through the mountain in either run",
+                            "no leaks through the mountain in either run, and neither run comes within h of a "
+                            "side face of the domain or is clamped there",
+               "domain_free": int(free),
                "passed": passed, "backend": backend, "quick": int(quick),
                "n_fluid": s_fr.n_fluid, "n_mountain": s_fr.n_boundary,
                "particle_spacing_m": s_fr.r0})
@@ -101,3 +116,12 @@ def plot(ds, path):
     fig.suptitle(f"{CASE}: final extent {float(ds.extent[0, -1]):.2f} m with friction vs "
                  f"{float(ds.extent[1, -1]):.2f} m without, passed={ds.attrs['passed']}")
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
+
+
+def summary(ds):
+    """README result cell (validation/readme.py)."""
+    ext = ds.extent.isel(time=-1)
+    lam = float(ds["lambda"].sel(run="friction"))
+    return (f"final extent {float(ext.sel(run='friction')):.2f} m with lambda = {lam:g} vs "
+            f"{float(ext.sel(run='no_friction')):.2f} m without at t = {float(ds.time[-1]):.1f} s; v_max at the end "
+            f"{float(ds.v_max.sel(run='friction').isel(time=-1)):.2f} m/s with friction; {int(ds.leaks.max())} leaks")

@@ -67,6 +67,7 @@ viscosity = {MU}
 boundary_viscosity = {MU}
 [effects.viscosity]
 model = "morris1997"
+wall = "no_slip"
 [[fluid]]
 lower = [0.0, 0.0, 0.0]
 upper = [{box}, {box}, {L}]
@@ -203,3 +204,22 @@ def plot(ds, path):
     ax[2].set_xlabel("wall time [s]"); ax[2].set_ylabel("RMS / u_max"); ax[2].legend()
     fig.suptitle(f"{CASE}: passed={ds.attrs['passed']}")
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
+
+
+def summary(ds):
+    """README result cell (validation/readme.py)."""
+    e = ds.rms_error_r0.sel(time=0.5)
+    forms = [str(f) for f in ds.form.values]
+    falls = bool((e.diff("r0") < 0).all()) if "r0" in e.dims and ds.sizes["r0"] > 1 else False
+    cells = "; ".join(" / ".join(f"{100 * float(e.sel(form=f, r0=r)):.2f}" for f in forms) + f" % at L/{L / r:.0f}"
+                      for r in ds.r0.values[-2:])
+    dt = ds.rms_error_dt.sel(time=0.5)
+    imp = dt.sel(form="implicit").isel(dt_factor=-1)
+    fac = int(ds.dt_factor[-1])
+    ex = dt.sel(form="explicit").values
+    blow = [int(f) for f, v in zip(ds.dt_factor.values, ex) if not np.isfinite(v)]
+    return (f"RMS at t = 0.5 s {'falls' if falls else 'does NOT fall'} with r0 for all three forms "
+            f"({' / '.join(forms)}): {cells}; implicit "
+            + (f"stable at {fac}x the explicit step ({100 * float(imp):.2f} %)" if np.isfinite(imp) else
+               f"unstable at {fac}x the explicit step")
+            + (f", explicit blows up from {blow[0]}x" if blow else ", explicit stable at every step"))

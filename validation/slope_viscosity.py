@@ -22,6 +22,7 @@ from volcano_sph import scene as sc
 from volcano_sph.solver import Solver
 
 CASE = "slope_viscosity"
+SOURCES = ["cases/slope.toml"]  # files besides volcano_sph/ this report depends on (provenance)
 ROOT = Path(__file__).resolve().parents[1]
 THETA = math.radians(25.0)
 
@@ -49,7 +50,7 @@ def run(quick=False, backend="cpu") -> xr.Dataset:
     every = 0.05
     dyn, w_dyn, n_dyn = _run({"solver.end_time": t_end, "solver.backend": backend}, t_end, every)
     const, w_const, n_const = _run({"solver.end_time": t_end, "solver.backend": backend,
-                                    "effects.viscosity": {"model": "morris1997"}}, t_end, every)
+                                    "effects.viscosity": {"model": "morris1997", "wall": "no_slip"}}, t_end, every)
     n = min(len(dyn), len(const))
     dyn, const = dyn[:n], const[:n]
     t = dyn[:, 0]
@@ -92,3 +93,12 @@ def plot(ds, path):
         a.set_xlabel("t [s]"); a.legend(fontsize=7)
     fig.suptitle(f"{CASE}: slow-down {float(ds.slowdown):.0%}, passed={ds.attrs['passed']}")
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
+
+
+def summary(ds):
+    """README result cell (validation/readme.py)."""
+    v = ds.front_speed_last_third.sel(run=["dynamic", "constant"]).values
+    fr = ds.front.sel(run=["dynamic", "constant"]).isel(time=-1).values
+    mode = "quick" if int(ds.attrs.get("quick", 0)) else "full"
+    return (f"dynamic front {100 * float(ds.slowdown):.0f} % slower over the last third of the {mode} "
+            f"{float(ds.time[-1]):.1f} s run ({v[0]:.3f} vs {v[1]:.3f} m/s; front at {fr[0]:.3f} vs {fr[1]:.3f} m)")

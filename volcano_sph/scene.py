@@ -159,7 +159,9 @@ class ViscosityEffect:
                       lo=0.6, hi=0.9)
     mu_min: float = _f(1e-6, "Pa s", "seeton2006: lower clamp of mu", lo=0.0, lo_open=True, hi=1e12)
     mu_max: float = _f(1e8, "Pa s", "seeton2006: upper clamp of mu (cold lava)", lo=0.0, lo_open=True, hi=1e12)
-    wall_friction: bool = _f(True, "-", "seeton2006: no-slip wall term with mu_i + material.boundary_viscosity")
+    wall: str = _f("", "-", "viscous wall term, required for every model: no_slip (fluid-boundary pairs with "
+                   "mu_i + material.boundary_viscosity, Morris 1997) or free_slip (none: the ground then acts only "
+                   "through collision and friction, where the scene has them)", choices=("no_slip", "free_slip"))
     integration: str = _f("explicit", "-", "seeton2006: explicit (dt <= 0.125 rho (h/2)^2 / mu_max) or implicit "
                           "(backward Euler, conjugate gradients; no viscous dt limit)", choices=("explicit", "implicit"))
     cg_tol: float = _f(1e-6, "-", "implicit viscosity: relative residual (mass-weighted norm) to stop at",
@@ -407,6 +409,9 @@ def validate(scene: Scene) -> Scene:
             raise SceneError(f"effects.phase.T_melt: must be > effects.phase.T_solidify ({ph.T_solidify} K) "
                              f"(got {ph.T_melt} K)")
     v = scene.effects.viscosity
+    if v is not None and not v.wall:
+        raise SceneError('effects.viscosity.wall: required (allowed "no_slip": viscous wall term with mu_i + '
+                         'material.boundary_viscosity, or "free_slip": none)')
     if v is not None and v.model == "seeton2006":
         if scene.effects.conduction is None:
             raise SceneError("effects.viscosity.model: 'seeton2006' needs the temperature field; add "

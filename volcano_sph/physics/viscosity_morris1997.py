@@ -2,7 +2,9 @@
 
 a_i = sum_j m_j (mu_i + mu_j) / (rho_i rho_j) * (x_ij . grad W_ij) / (|x_ij|^2 + 0.01 h^2) * v_ij
 Boundary particles (at rest, mu_b given) enter with m_b -> psi_b = rho0 V_b and rho_b -> rho0,
-giving a no-slip wall when mu_b > 0 and a free-slip wall when mu_b = 0. No-slip is imposed at the
+in pairs with mu_i + mu_b when the scene sets ``[effects.viscosity] wall = "no_slip"`` (for every viscosity
+model; "free_slip" leaves the wall term out, so no viscous drag acts on the ground: the scene then
+says what does, e.g. collision and friction). No-slip is imposed at the
 wall *face*, not at the boundary particles (which sit d_b = (k + 1/2) r0 inside the wall): as in
 Morris 1997 (sec 3.3) the boundary particle takes the extrapolated velocity v_b = -(d_b / d_i) v_i,
 so the pair sees v_i - v_b = beta v_i with beta = min(beta_max, 1 + d_b / d_i), d_i the fluid
@@ -87,10 +89,11 @@ class Morris1997Viscosity:
         self.mu = scene.material.viscosity
         self.mu_b = scene.material.boundary_viscosity
         self.rho0 = scene.material.rest_density
+        self.wall = 1 if params.wall == "no_slip" else 0  # an explicit scene choice (effects.viscosity.wall)
         self._filled = -1
 
     def dt_limit(self, solver):
-        mu = max(self.mu, self.mu_b)
+        mu = max(self.mu, self.mu_b) if self.wall else self.mu
         return 0.125 * (0.5 * solver.h) ** 2 * self.rho0 / mu if mu > 0 else float("inf")
 
     def apply(self, solver):
@@ -99,5 +102,5 @@ class Morris1997Viscosity:
             solver.backend.fill_scalar(s["mu_const"], self.mu)
             self._filled = solver.n_fluid
         solver.backend.viscosity_var(f["x"], f["v"], f["m"], s["rho"], s["mu_const"], self.mu_b,
-                                     1 if self.mu_b > 0.0 else 0, self.rho0, solver.nb, solver.bnd, solver.h,
+                                     self.wall, self.rho0, solver.nb, solver.bnd, solver.h,
                                      s["a_np"])

@@ -134,7 +134,8 @@ class Seeton2006Viscosity:
     variable-mu Morris force. Needs ``[effects.conduction]`` (the temperature field).
 
     Parameters: ``preset`` (a name in PRESETS) or ``q``, ``y`` [-]; ``gamma`` [-]; ``mu_min``,
-    ``mu_max`` [Pa s] (clamp); ``wall_friction`` (no-slip wall term with material.boundary_viscosity);
+    ``mu_max`` [Pa s] (clamp); ``wall`` ("no_slip": wall term with mu_i + material.boundary_viscosity,
+    "free_slip": none);
     ``integration`` "explicit" (dt <= 0.125 rho0 (h/2)^2 / max mu) or "implicit" (backward Euler by
     CG, physics/viscosity_implicit.py: no viscous dt limit) with ``cg_tol``, ``cg_max_iterations``.
     Fields: mu [Pa s].
@@ -154,7 +155,7 @@ class Seeton2006Viscosity:
             self.q, self.y = params.q, params.y
         self.mu_min, self.mu_max = params.mu_min, params.mu_max
         self.mu_b = scene.material.boundary_viscosity
-        self.wall = 1 if params.wall_friction else 0
+        self.wall = 1 if params.wall == "no_slip" else 0
         self._mu_max_now = params.mu_max
         self.implicit = params.integration == "implicit"
         self.cg_tol, self.cg_max = params.cg_tol, params.cg_max_iterations

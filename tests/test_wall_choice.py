@@ -1,0 +1,70 @@
+"""The viscous wall term is an explicit scene choice for every viscosity model (issue 12).
+
+A fluid layer sliding uniformly over a floor in a periodic channel, without gravity: fluid-fluid
+viscous pairs carry nothing (uniform velocity), so any loss of momentum comes from the wall term.
+"free_slip" keeps the speed (up to the wall pressure lattice); "no_slip" drags the layer; a scene without the key is refused.
+"""
+import numpy as np
+import pytest
+
+from volcano_sph import scene as sc
+from volcano_sph.solver import Solver
+
+LAYER = """
+name = "sliding_layer"
+[domain]
+lower = [0.0, 0.0, -0.2]
+upper = [0.4, 0.4, 0.3]
+periodic = [true, true, false]
+gravity = [0.0, 0.0, 0.0]
+[solver]
+particle_spacing = 0.05
+dt_max = 0.001
+[material]
+viscosity = 1.0
+boundary_viscosity = 1.0
+[effects.conduction]
+[effects.viscosity]
+model = "{model}"
+{wall}
+[[fluid]]
+lower = [0.0, 0.0, 0.0]
+upper = [0.4, 0.4, 0.15]
+velocity = [1.0, 0.0, 0.0]
+temperature = 1450.0
+[[boundary]]
+type = "plane"
+point = [0.2, 0.2, 0.0]
+normal = [0.0, 0.0, 1.0]
+size = [0.4, 0.4]
+layers = 2
+temperature = 1450.0
+"""
+
+EXTRA = {"morris1997": "", "seeton2006": 'preset = "basalt_fuji1707"\n'}
+
+
+def _mean_vx(model, wall, steps=20):
+    text = LAYER.format(model=model, wall=EXTRA[model] + (f'wall = "{wall}"' if wall else ""))
+    s = Solver(sc.loads(text))
+    for _ in range(steps):
+        s.step()
+    return float(np.mean(s.fluid_host(["v"])["v"][:, 0]))
+
+
+@pytest.mark.parametrize("model", ["morris1997", "seeton2006"])
+def test_free_slip_has_no_wall_drag_and_no_slip_has(model):
+    free = _mean_vx(model, "free_slip")
+    stuck = _mean_vx(model, "no_slip")
+    # free slip: only the wall's pressure lattice acts tangentially (measured 8e-6 in 20 steps);
+    # no slip: 5e-3 (Morris, mu = 1 Pa s) and 0.22 (Seeton, mu(1450 K) ~ 100 Pa s)
+    assert abs(free - 1.0) < 1e-4
+    assert stuck < 1.0 - 2e-3
+
+
+@pytest.mark.parametrize("model", ["morris1997", "seeton2006"])
+def test_scene_without_a_wall_choice_is_refused(model):
+    with pytest.raises(sc.SceneError, match=r'effects.viscosity.wall: required \(allowed "no_slip"'):
+        sc.loads(LAYER.format(model=model, wall=EXTRA[model]))
+    with pytest.raises(sc.SceneError, match=r"effects.viscosity.wall: unknown value 'sticky'"):
+        sc.loads(LAYER.format(model=model, wall=EXTRA[model] + 'wall = "sticky"'))
