@@ -120,3 +120,86 @@ def test_old_heat_limit_lets_the_checkerboard_explode_and_the_run_stops(text):
     # it did not end quietly with absurd temperatures: it stopped as soon as they left the range
     a, b = _spread(s)
     assert b < hi + 3 * (hi - lo) + 10.0
+
+
+# --- explicit viscosity --------------------------------------------------------------------------
+SEETON_FLASH = {"material.conductivity": 1e4, "material.heat_capacity": 1.0,
+                "effects.conduction": {"boundary_conductivity": 1e4, "boundary_heat_capacity": 1.0},
+                "effects.viscosity": {"model": "seeton2006", "preset": "basalt_fuji1707", "mu_max": 1e5,
+                                      "wall": "no_slip"},
+                "fluid[0].velocity": [0.5, 0.0, 0.0]}
+
+
+def _flash(steps):
+    """1450 K lava sliding at 0.5 m/s into 300 K walls with a heat capacity so small that the first
+    heat stage cools the wall layer by hundreds of K: mu jumps from ~440 Pa s to the 1e5 clamp
+    within the step, 12x past the explicit limit of the dt chosen before it."""
+    from tests.scenes import tiny_lava
+    s = Solver(tiny_lava(**SEETON_FLASH))
+    recs = [s.step() for _ in range(steps)]
+    return s, recs
+
+
+def test_seeton_explicit_limit_holds_with_the_mu_the_step_applies():
+    s, recs = _flash(4)
+    assert recs[0]["visc_substeps"] > 5  # the jump happened inside the first step, and was caught
+    # viscosity and walls only take energy out: the speed never exceeds its start (plus g t)
+    for r in recs[1:]:
+        assert r["v_max"] <= 0.5 + 9.81 * r["t"] + 1e-9
+
+
+def test_seeton_step_at_the_pre_heat_mu_is_unstable(monkeypatch):
+    """The same scene without the check (one viscous update at the pre-heat limit) gains speed:
+    the scene tells a violated limit from a kept one."""
+    import volcano_sph.physics.viscosity_seeton2006 as vs
+
+    class OneStep:
+        ceil = staticmethod(lambda x: 1)
+    monkeypatch.setattr(vs, "math", OneStep)
+    s, recs = _flash(3)
+    assert max(r["v_max"] for r in recs) > 1.0
+
+
+MORRIS_BOX = """
+name = "viscous_limit_box"
+[domain]
+lower = [0.0, 0.0, 0.0]
+upper = [0.4, 0.4, 0.4]
+periodic = [true, true, true]
+gravity = [0.0, 0.0, 0.0]
+[solver]
+particle_spacing = 0.05
+dt_max = 0.01
+[material]
+viscosity = 50.0               # Pa s: the viscous limit (~6e-4 s) binds
+[effects.viscosity]
+model = "morris1997"
+wall = "free_slip"
+[[fluid]]
+lower = [0.0, 0.0, 0.0]
+upper = [0.4, 0.4, 0.4]
+"""
+
+
+def test_morris_limit_damps_particle_noise_at_the_enforced_step():
+    """Random particle velocities (the stiffest viscous modes) in a periodic box: at the enforced
+    step the kinetic energy falls every step; at 3x the step it grows."""
+    from volcano_sph.physics.viscosity_morris1997 import Morris1997Viscosity  # noqa: F401 (the effect under test)
+
+    def run(dt_fixed):
+        s = Solver(sc.loads(MORRIS_BOX, {"solver.dt_fixed": dt_fixed} if dt_fixed else None))
+        rng = np.random.default_rng(1)
+        s.f["v"][:] = rng.normal(0.0, 0.01, s.f["v"].shape)
+        ke = [float(np.sum(s.f["v"] ** 2))]
+        dts = []
+        for _ in range(15):
+            dts.append(s.step()["dt"])
+            ke.append(float(np.sum(s.f["v"] ** 2)))
+        return np.array(ke), dts, s
+
+    ke, dts, s = run(0.0)
+    lim = s.effects[0].dt_limit(s)
+    assert math.isclose(dts[-1], lim, rel_tol=1e-12)  # the viscous limit binds
+    assert np.all(np.diff(ke) < 0)
+    ke3, _, _ = run(3.0 * lim)
+    assert ke3[-1] > ke3[0]

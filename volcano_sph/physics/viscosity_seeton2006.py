@@ -16,8 +16,13 @@ nu + gamma > 1 mm^2/s: water above ~60 C (nu < 0.47 mm^2/s) is representable onl
 Force: the Morris, Fox & Zhu 1997 laminar term with per-particle mu (``viscosity_morris1997.viscosity_i``),
     a_i = sum_j m_j (mu_i + mu_j) / (rho_i rho_j) x_ij . grad W_ij / (|x_ij|^2 + 0.01 h^2) v_ij,
 boundary particles at rest entering with psi_b / rho0 and (mu_i + mu_b). Explicit: stable for
-dt <= 0.125 rho l^2 / mu_max (Morris 1997 eq 23, l = h/2 the smoothing length), which the solver
-enforces from the largest mu of the step.
+dt <= 0.125 rho l^2 / mu_max (Morris 1997 eq 23, l = h/2 the smoothing length). The solver picks the
+step before this step's heat transfer, so ``dt_limit`` can only see mu of the temperatures before it;
+cooling in the heat stage then raises mu. So ``apply`` checks the limit again with the mu it applies
+(from the temperatures after the heat stage, as Algorithm 2 orders it) and, where the step exceeds
+it, sub-cycles the viscous term: n = ceil(dt / limit) explicit substeps of dt / n on the velocity
+(positions held), the result handed on as the non-pressure acceleration. The diagnostic
+``visc_substeps`` counts them (1: the step was within the limit).
 """
 import math
 
@@ -163,7 +168,12 @@ class Seeton2006Viscosity:
             from .viscosity_implicit import SCRATCH
             self.scratch = dict(SCRATCH)
             self.diag_names = ("cg_iterations", "cg_residual")
+        else:
+            self.scratch = {"visc_u": (3, "float64", "m s-1", "viscous substeps: velocity"),
+                            "visc_a": (3, "float64", "m s-2", "viscous substeps: acceleration")}
+            self.diag_names = ("visc_substeps",)
         self._cg = (0, 0.0)
+        self._substeps = 1
 
     def mu_of(self, T):
         """mu [Pa s] at temperature(s) T [K] (host helper for reports and tests)."""
@@ -190,8 +200,24 @@ class Seeton2006Viscosity:
             from .viscosity_implicit import solve
             self._cg = solve(solver, f["mu"], self.mu_b, self.wall, self.cg_tol, self.cg_max)
             return
-        b.viscosity_var(f["x"], f["v"], f["m"], s["rho"], f["mu"], self.mu_b, self.wall, self.rho0, solver.nb,
-                        solver.bnd, solver.h, s["a_np"])
+        dt = solver.dt_next
+        mu_applied = b.mean_max(f["mu"])[1] if solver.n_fluid else 0.0
+        lim = 0.125 * self.rho0 * (0.5 * solver.h) ** 2 / max(mu_applied, 1e-300)
+        self._substeps = n = max(1, math.ceil(dt / lim * (1.0 - 1e-12))) if dt > 0 else 1
+        if n == 1:
+            b.viscosity_var(f["x"], f["v"], f["m"], s["rho"], f["mu"], self.mu_b, self.wall, self.rho0, solver.nb,
+                            solver.bnd, solver.h, s["a_np"])
+            return
+        u, a = s["visc_u"], s["visc_a"]
+        b.cg_rhs(f["v"], s["a_np"], dt, u)  # u = v + dt a_np (the other non-pressure forces)
+        for _ in range(n):
+            b.fill_vec(a, (0.0, 0.0, 0.0))
+            b.viscosity_var(f["x"], u, f["m"], s["rho"], f["mu"], self.mu_b, self.wall, self.rho0, solver.nb,
+                            solver.bnd, solver.h, a)
+            b.axpy(dt / n, a, u)
+        b.cg_accel(f["v"], u, dt, s["a_np"])  # a_np = (u - v) / dt
 
     def diagnostics(self, solver):
-        return {"cg_iterations": self._cg[0], "cg_residual": self._cg[1]} if self.implicit else {}
+        if self.implicit:
+            return {"cg_iterations": self._cg[0], "cg_residual": self._cg[1]}
+        return {"visc_substeps": self._substeps}
