@@ -203,3 +203,35 @@ def test_morris_limit_damps_particle_noise_at_the_enforced_step():
     assert np.all(np.diff(ke) < 0)
     ke3, _, _ = run(3.0 * lim)
     assert ke3[-1] > ke3[0]
+
+
+# --- XSPH: damping per unit time independent of the step ------------------------------------------
+XSPH_BOX = MORRIS_BOX.replace("""[effects.viscosity]
+model = "morris1997"
+wall = "free_slip"
+""", """[effects.xsph]
+epsilon = 0.05
+time_scale = 0.002
+""")
+
+
+def _xsph_decay(dt, monkeypatch=None):
+    s = Solver(sc.loads(XSPH_BOX, {"solver.dt_fixed": dt}))
+    rng = np.random.default_rng(2)
+    s.f["v"][:] = rng.normal(0.0, 1e-3, s.f["v"].shape)
+    ke0 = float(np.sum(s.f["v"] ** 2))
+    for _ in range(round(0.02 / dt)):
+        s.step()
+    return float(np.sum(s.f["v"] ** 2)) / ke0
+
+
+def test_xsph_damping_per_second_does_not_depend_on_the_step(monkeypatch):
+    a, b = _xsph_decay(1e-3), _xsph_decay(5e-4)
+    assert a < 0.9  # it does damp
+    assert abs(math.log(a) / math.log(b) - 1.0) < 0.05  # same decay per second (measured 0.99)
+    # the per-step form (blend eps per step whatever the step) decays twice as fast at half the step
+    from volcano_sph.physics import xsph_monaghan1989 as xm
+    monkeypatch.setattr(xm.XSPH, "apply", lambda self, s: s.backend.xsph(
+        s.f["x"], s.f["v"], s.f["m"], s.s["rho"], s.nb, s.h, self.eps / s.dt_next, s.s["a_np"]))
+    a2, b2 = _xsph_decay(1e-3), _xsph_decay(5e-4)
+    assert math.log(b2) / math.log(a2) > 1.4  # measured 1.63 (the noise spectrum: not quite 2)

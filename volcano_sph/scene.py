@@ -232,8 +232,10 @@ class SmokeEffect:
 
 @dataclass
 class XSPHEffect:
-    epsilon: float = _f(0.05, "-", "XSPH blend per step (Monaghan 1989): an artificial viscosity that damps "
+    epsilon: float = _f(0.05, "-", "XSPH blend per time_scale (Monaghan 1989): an artificial viscosity that damps "
                         "particle-scale relative motion", lo=0.0, hi=1.0, hi_open=True)
+    time_scale: float = _f(0.0, "s", "time over which the blend epsilon acts, so the damping per second does not "
+                           "depend on the step (0: solver.dt_max; the step is limited to it)", lo=0.0, hi=1e3)
 
 
 @dataclass

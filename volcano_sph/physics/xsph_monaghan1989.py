@@ -2,8 +2,14 @@
 
 XSPH moves each particle with its velocity blended towards the kernel average of its neighbours',
     v_i <- v_i + eps sum_j (m_j / rho_j) (v_j - v_i) W_ij,
-which we apply as the non-pressure acceleration a_i = (eps / dt) sum_j (m_j / rho_j) (v_j - v_i) W_ij
-(the form SPH codes such as SPlisHSPlasH use). It is antisymmetric in (i, j) up to the volumes, so
+which we apply as the non-pressure acceleration a_i = (eps / tau) sum_j (m_j / rho_j) (v_j - v_i) W_ij
+with a fixed time scale tau [s] (``time_scale``, default solver.dt_max), so the blend per step is
+eps dt / tau and the damping per unit time does not depend on the step the solver takes. (The
+per-step form v_i += eps sum ..., as SPlisHSPlasH applies it, and our earlier eps / dt acceleration
+damp twice as much per second when the step halves: at adaptive dt the artificial viscosity then
+follows the CFL rule instead of the scene; tests/test_dt_limits.py measures both.) A scene running
+at dt = dt_max sees the same blend per step as before. dt <= tau keeps the blend per step <= eps.
+It is antisymmetric in (i, j) up to the volumes, so
 it conserves linear momentum when m_j/rho_j ~ m_i/rho_i, and only removes relative motion.
 
 Why it is here: at water-like physical viscosity a PCISPH tank released on the cubic lattice
@@ -19,7 +25,7 @@ from ..neighbors import min_image
 
 
 def xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, per, W, coef, a_np):
-    """Adds coef * sum_j (m_j/rho_j) (v_j - v_i) W_ij to a_np[i] [m/s^2]; coef = eps / dt [1/s]."""
+    """Adds coef * sum_j (m_j/rho_j) (v_j - v_i) W_ij to a_np[i] [m/s^2]; coef = eps / tau [1/s]."""
     xi0 = x[i, 0]
     xi1 = x[i, 1]
     xi2 = x[i, 2]
@@ -43,8 +49,8 @@ def xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, per, W, coef, a_np):
 class XSPH:
     """Effect ``[effects.xsph] epsilon = ...``: XSPH velocity smoothing (artificial viscosity).
 
-    Stage "xsph", right after "viscosity" (a non-pressure force of Algorithm 2). Fields: none. No time-step limit of
-    its own: per step it blends at most the fraction eps of the relative velocity.
+    Stage "xsph", right after "viscosity" (a non-pressure force of Algorithm 2). Fields: none. Time-step
+    limit: dt <= tau (``time_scale``), so a step blends at most the fraction eps of the relative velocity.
     """
 
     key = "xsph"
@@ -54,11 +60,11 @@ class XSPH:
 
     def __init__(self, scene, params):
         self.eps = params.epsilon
+        self.tau = params.time_scale if params.time_scale > 0 else scene.solver.dt_max  # [s]
 
     def dt_limit(self, solver):
-        return float("inf")
+        return self.tau
 
     def apply(self, solver):
         f, s = solver.f, solver.s
-        solver.backend.xsph(f["x"], f["v"], f["m"], s["rho"], solver.nb, solver.h, self.eps / solver.dt_next,
-                            s["a_np"])
+        solver.backend.xsph(f["x"], f["v"], f["m"], s["rho"], solver.nb, solver.h, self.eps / self.tau, s["a_np"])
