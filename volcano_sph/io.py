@@ -15,7 +15,9 @@ import numpy as np
 
 from .state import FLUID_CORE, FLUID_SCRATCH
 
-KIND_FLUID = 0  # lava fluid; later kinds: 1 lava solid, 2 smoke
+KIND_FLUID = 0  # lava fluid
+KIND_SOLID = 1  # lava solid (effects.phase; the same code as physics/phase_solenthaler2007.SOLID)
+LAVA_KINDS = (KIND_FLUID, KIND_SOLID)  # smoke has its own variables (smoke_x, ...)
 
 DIAG_UNITS = {
     "t": ("s", "simulated time at the end of the step"),
@@ -96,7 +98,7 @@ class RunWriter:
         t.units, t.long_name = "s", "simulated time"
         # rows past a frame's particle count (counts change with vents and smoke) read as NaN / -1
         k = self.pf.createVariable("kind", "i1", ("frame", "particle"), fill_value=np.int8(-1))
-        k.long_name, k.flag_values, k.flag_meanings = "particle kind", np.int8([0]), "lava_fluid"
+        k.long_name, k.flag_values, k.flag_meanings = "particle kind", np.int8(LAVA_KINDS), "lava_fluid lava_solid"
         spec = {**FLUID_CORE, **FLUID_SCRATCH, **solver.field_spec}
         for name in self.fields:
             comps, dtype, unit, long = spec[name]
@@ -147,7 +149,9 @@ class RunWriter:
         data = s.fluid_host(self.fields)
         i = self.n_frames
         self.pf["time"][i] = s.t
-        self.pf["kind"][i, : s.n_fluid] = np.zeros(s.n_fluid, np.int8)
+        kind = (np.asarray(s.fluid_host(["phase"])["phase"]).astype(np.int8) if "phase" in s.f  # 0 fluid, 1 solid
+                else np.full(s.n_fluid, KIND_FLUID, np.int8))
+        self.pf["kind"][i, : s.n_fluid] = kind
         for name in self.fields:
             self.pf[name][i, : s.n_fluid] = data[name]
         if self.smoke is not None:

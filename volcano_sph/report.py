@@ -23,9 +23,8 @@ def table2(run_dir):
     with xr.open_dataset(run / "particles.nc") as p:
         t_frame = p["time"].values.astype(float)
         kind = p["kind"].values
-        n_lava = np.sum(kind == 0, axis=1)
-        n_solid = (np.sum(np.nan_to_num(p["phase"].values, nan=0) == 1, axis=1) if "phase" in p
-                   else np.zeros(len(t_frame), int))
+        n_lava = np.sum((kind == 0) | (kind == 1), axis=1)  # lava fluid + lava solid (io.LAVA_KINDS)
+        n_solid = np.sum(kind == 1, axis=1)  # lava solid (io.KIND_SOLID)
         n_smoke = p["n_smoke"].values.astype(int) if "n_smoke" in p else np.zeros(len(t_frame), int)
         n_mountain = int(p.attrs.get("n_boundary", p.sizes.get("boundary_particle", 0)))
         name = p.attrs.get("scene_name", run.name)

@@ -256,7 +256,7 @@ def surface_run(run_dir, dx_factor=0.5, iso=0.5, frames=None, backend=None):
     for fr in (range(ds.sizes["frame"]) if frames is None else frames):
         t0 = time.perf_counter()
         d = ds.isel(frame=fr)
-        fluid = d["kind"].values == 0
+        fluid = np.isin(d["kind"].values, (0, 1))  # lava, fluid and solid (io.LAVA_KINDS)
         x = d["x"].values[fluid]
         ok = np.all(np.isfinite(x), axis=1)
         x = x[ok]
@@ -322,7 +322,7 @@ def render_run(run_dir, dx_factor=0.5, frames=None, elev=25.0, azim=-60.0, dpi=1
     for fr in (range(ds.sizes["frame"]) if frames is None else frames):
         d = ds.isel(frame=fr)
         x = d["x"].values
-        ok = np.all(np.isfinite(x), axis=1) & (d["kind"].values == 0)
+        ok = np.all(np.isfinite(x), axis=1) & np.isin(d["kind"].values, (0, 1))  # lava (io.LAVA_KINDS)
         x = x[ok]
         vol = np.full(len(x), r0 ** 3)
         if "rho" in d and mass > 0:
