@@ -29,14 +29,17 @@ THETA = math.radians(25.0)
 
 def _run(overrides, t_end, every):
     s = Solver(sc.load(ROOT / "cases" / "slope.toml", overrides))
+    vis = next(e for e in s.effects if e.key == "viscosity")
     tdir = np.array([math.cos(THETA), 0.0, -math.sin(THETA)])
     rows = []
     t0 = time.perf_counter()
     next_t = 0.0
     while True:
         if s.t >= next_t - 1e-12:
-            h = s.fluid_host(["x", "T"] + (["mu"] if "mu" in s.f else []))
-            mu = float(np.mean(h["mu"])) if "mu" in h else s.scene.material.viscosity
+            h = s.fluid_host(["x", "T"])
+            # mu of the temperatures now, from the effect's own eq 3 (the solver's mu field is filled
+            # only inside a step, so at t = 0 it still reads 0 and "mu rises" would compare with 0)
+            mu = float(np.mean(vis.mu_of(h["T"]))) if hasattr(vis, "mu_of") else s.scene.material.viscosity
             rows.append((s.t, float(np.percentile(h["x"] @ tdir, 98)), float(np.mean(h["T"])), mu))
             next_t += every
         if s.t >= t_end - 1e-12:
@@ -59,7 +62,8 @@ def run(quick=False, backend="cpu") -> xr.Dataset:
     v_const = np.polyfit(t[last], const[last, 1], 1)[0]
     slowdown = 1.0 - v_dyn / v_const if v_const > 0 else float("nan")
     cooled = dyn[-1, 2] < dyn[0, 2] - 1.0
-    passed = int(cooled and dyn[-1, 3] > dyn[0, 3] and v_dyn < v_const)
+    mu_rose = dyn[0, 3] > 0 and dyn[-1, 3] > 1.05 * dyn[0, 3]  # from the start's mu(T0), not from 0
+    passed = int(cooled and mu_rose and v_dyn < v_const)
     run_dim = ["dynamic", "constant"]
     ds = xr.Dataset(
         {"front": (("run", "time"), np.stack([dyn[:, 1], const[:, 1]]),
