@@ -739,12 +739,17 @@ class CUDABackend:
         self._cnt = self.zeros(1, np.int64)
 
     def _device_name(self):
+        try:  # (numba-cuda has no cuda.simulator_enabled(); its config moved between versions)
+            from numba.cuda.core import config as cuda_config
+        except ImportError:  # pragma: no cover - older numba-cuda
+            from numba.core import config as cuda_config
+        sim = bool(getattr(cuda_config, "ENABLE_CUDASIM", False))
         try:
             d = cuda.get_current_device()
             name = d.name.decode() if isinstance(d.name, bytes) else str(d.name)
-            return f"CUDA {name}" + (" (simulator)" if cuda.simulator_enabled() else "")
-        except Exception:  # the simulator or a dry (PTX-only) backend
-            return "CUDA (simulator)"
+            return f"CUDA {name}" + (" (simulator)" if sim else "")
+        except Exception:  # a dry (PTX-only) backend without a device
+            return "CUDA (simulator)" if sim else "CUDA (no device)"
 
     # -- launches: one place, so that a dry backend can record every kernel and its argument types
     def _launch(self, kern, n, *args, threads=THREADS):
