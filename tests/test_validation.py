@@ -1,70 +1,179 @@
-"""The validation frame: the PCISPH density-error case in quick mode."""
+"""The validation suite in CI: every case in validation/runner.py CASES runs in quick mode and passes;
+the PCISPH compression recomputed from positions (independent of the solver's own exit rule); the
+runner records provenance; the case list and the command line behave."""
+import functools
+import importlib
+import json
+
+import numpy as np
 import pytest
 
-from validation import pcisph_density_error as case
+from validation.runner import CASES
 
 
-@pytest.fixture(scope="module")
-def ds():
-    return case.run(quick=True)
+@functools.lru_cache(maxsize=None)
+def quick(name):
+    """The quick-mode dataset of a case, run once per test session."""
+    return importlib.import_module(f"validation.{name}").run(quick=True)
 
 
-def test_error_stays_below_eta_when_cap_not_hit(ds):
-    assert ds.attrs["error_bound_ok"] == 1
-    assert (ds.err_pred_mean <= ds.eta).all()
-    assert (ds.wall_per_sim_s > 0).all() and "units" in ds.wall_per_sim_s.attrs
+@pytest.mark.parametrize("name", CASES)
+def test_every_case_passes_in_quick_mode(name):
+    ds = quick(name)
+    assert int(ds.attrs["passed"]) == 1, (name, ds.attrs.get("criterion"))
+    assert int(ds.attrs["quick"]) == 1 and ds.attrs["criterion"]
+    mod = importlib.import_module(f"validation.{name}")
+    assert isinstance(mod.summary(ds), str) and mod.summary(ds)  # the README cell is made from it
 
 
-def test_hydrostatic_pressure_within_2_percent(ds):
+# ----------------------------------------------------------------------------- pcisph_density_error
+def _density_from_positions(x, m, xb, psi, h, W):
+    """rho_i = sum_j m_j W_ij + sum_b psi_b W_ib by brute force over a k-d tree (eq 7), in numpy."""
+    from scipy.spatial import cKDTree
+    Wv = np.vectorize(lambda r: W(float(r), h))
+    rho = np.zeros(len(x))
+    for pts, wts in ((x, m), (xb, psi)):
+        tree = cKDTree(pts)
+        for i, nb in enumerate(tree.query_ball_point(x, h)):
+            nb = np.asarray(nb, int)
+            if len(nb):
+                rho[i] += np.sum(wts[nb] * Wv(np.linalg.norm(x[i] - pts[nb], axis=1)))
+    return rho
+
+
+def test_realised_compression_recomputed_from_positions():
+    """The committed state's compression, recomputed from the particle positions after each step with a
+    k-d tree and the kernel formula (not the solver's neighbour lists or its PCISPH stopping rule), stays
+    within 1.5 eta on the case's quick dam break, and agrees with what the solver reports."""
+    from tests.scenes import tiny_dam
+    from volcano_sph.kernels import KERNELS
+    from volcano_sph.solver import Solver
+    eta = 0.01
+    s = Solver(tiny_dam(**{"solver.max_density_error": eta, "solver.end_time": 0.3}))
+    W = KERNELS[s.scene.solver.kernel][0]
+    xb, psi = s.bnd_host["x"], s.bnd_host["psi"]
+    mine = []
+    while s.t < 0.3 - 1e-12:
+        s.step()
+        if s.step_count % 5 == 0:
+            h = s.fluid_host(["x", "m"])
+            rho = _density_from_positions(h["x"], h["m"], xb, psi, s.h, W)
+            mine.append((s.step_count, float(np.mean(np.maximum(rho / s.rho0 - 1.0, 0.0)))))
+    s.step()  # the solver measures the committed state of step n at the start of step n + 1
+    reported = np.asarray(s.diag["rho_err_mean"])
+    for n, e in mine:
+        assert e <= 1.5 * eta, (n, e)
+        assert abs(e - reported[n]) <= 1e-9 + 1e-6 * e, (n, e, reported[n])
+    assert len(mine) >= 10 and max(e for _, e in mine) > 0.1 * eta  # the dam really compresses
+
+
+def test_pcisph_quick_hydrostatics_and_cost():
+    ds = quick("pcisph_density_error")
     assert ds.attrs["hydrostatic_rel_error"] <= 0.02
-
-
-def test_hydrostatic_error_falls_with_resolution(ds):
+    assert (ds.wall_per_sim_s > 0).all() and "units" in ds.wall_per_sim_s.attrs
     e = ds.tank_floor_err.values
-    assert e[-1] < e[0]  # (the wall time is reported beside it, never asserted)
+    assert e[-1] < e[0]  # falls with resolution (the wall time is reported beside it, never asserted)
 
 
-@pytest.fixture(scope="module")
-def heat():
-    from validation import heat_vs_fipy
-    return heat_vs_fipy.run(quick=True)
-
-
-def test_sph_heat_converges_to_fipy_and_heat_kernel(heat):
+# ----------------------------------------------------------------------------- other cases' own metrics
+def test_sph_heat_converges_to_fipy_and_heat_kernel():
+    heat = quick("heat_vs_fipy")
     # criterion of validation/heat_vs_fipy.py: error falls with each refinement, order >= 1, finest <= 2 %
     for p in ["slab", "two_media", "pulse"]:
         d = heat.sel(problem=p)
         assert (d.rms_error.diff("r0") < 0).all(), p
         assert float(d.observed_order) >= 1.0, p
         assert float(d.rms_error[-1]) <= 0.02, p
-    assert heat.attrs["passed"] == 1
 
 
-def test_eq5_as_printed_fails_across_a_conductivity_jump(heat):
+def test_eq5_as_printed_fails_across_a_conductivity_jump():
+    heat = quick("heat_vs_fipy")
     # the paper's k_j T_j - k_i T_i differences drive flux at uniform T: tens of percent off FiPy
     assert float(heat.sel(problem="two_media_eq5").rms_error.min()) > 10 * float(
         heat.sel(problem="two_media").rms_error.max())
 
 
 def test_seeton_presets_fit_their_data():
-    from validation import seeton_curves
-    ds = seeton_curves.run(quick=True)
-    assert ds.attrs["passed"] == 1
+    ds = quick("seeton_curves")
     assert (ds.max_rel_error <= 0.05).all() and (ds.monotonic == 1).all()
     assert ds.sizes["preset"] >= 3
 
 
 def test_surface_accuracy_quick():
-    from validation import surface_accuracy
-    ds = surface_accuracy.run(quick=True)
-    assert ds.attrs["passed"] == 1 and (ds.watertight == 1).all()
+    assert (quick("surface_accuracy").watertight == 1).all()
 
 
 def test_xsph_brings_the_tank_to_rest_without_spoiling_hydrostatics():
-    from validation import xsph_tank_rest
-    d = xsph_tank_rest.run(quick=True)
+    d = quick("xsph_tank_rest")
     v = d.v_max_last_second
     assert float(v.sel(eps=0.05)) < 0.03 and float(v.sel(eps=0.05)) < 0.5 * float(v.sel(eps=0.0))
     assert (d.floor_pressure_error < 0.05).all() and (d.compression_max < 0.05).all()
     assert (d.wall_time > 0).all() and d.wall_time.attrs["units"] == "s"
-    assert d.attrs["passed"] == 1
+
+
+def test_eruption_table2_adds_up():
+    ds = quick("eruption_table2")
+    assert np.array_equal(ds.n_lava_fluid + ds.n_lava_solid, ds.n_lava)
+    assert int(ds.leaks.max()) == 0 and int(ds.n_lava[-1]) > 0
+    assert not str(ds.attrs["source"]).startswith("/")  # no scratch path recorded
+
+
+# ----------------------------------------------------------------------------- runner, provenance, CLI
+def test_runner_records_provenance(tmp_path):
+    from validation.runner import main
+    from volcano_sph import provenance as pv
+    assert main(["seeton_curves"], quick=True, out=tmp_path) == 0
+    import xarray as xr
+    with xr.open_dataset(tmp_path / "seeton_curves.nc") as d:
+        a = dict(d.attrs)
+    for k in ("git_rev", "versions", "source_hash", "sources", "source_file_hashes", "quick", "wall_time_s"):
+        assert k in a, k
+    assert a["quick"] == 1 and a["wall_time_s"] > 0 and "numpy" in json.loads(a["versions"])
+    src = json.loads(a["sources"])
+    assert "validation/seeton_curves.py" in src and "volcano_sph/solver.py" in src
+    assert not any("__pycache__" in s for s in src)
+    assert a["source_hash"] == pv.source_hash(pv.case_sources("seeton_curves"))
+    assert pv.stale(tmp_path) == []  # fresh against this tree
+    assert (tmp_path / "summary.md").exists() and (tmp_path / "seeton_curves.png").exists()
+
+
+def test_case_sources_include_scene_files():
+    from volcano_sph import provenance as pv
+    assert "cases/casa.toml" in pv.case_sources("casa_friction")
+    assert {"cases/dam_break.toml", "tests/scenes.py"} <= set(pv.case_sources("pcisph_density_error"))
+    assert "cases/eruption.toml" in pv.case_sources("eruption_table2")
+    assert not any(p.startswith("cases/") for p in pv.case_sources("seeton_curves"))  # SOURCES defaults to none
+
+
+def test_source_hash_sees_one_changed_byte(tmp_path):
+    from volcano_sph import provenance as pv
+    (tmp_path / "volcano_sph" / "physics").mkdir(parents=True)
+    (tmp_path / "volcano_sph" / "__pycache__").mkdir()
+    (tmp_path / "validation").mkdir()
+    (tmp_path / "cases").mkdir()
+    (tmp_path / "volcano_sph" / "physics" / "a.py").write_text("x = 1\n")
+    (tmp_path / "volcano_sph" / "__pycache__" / "a.py").write_text("ignored\n")
+    (tmp_path / "cases" / "s.toml").write_text('[[boundary]]\ntype = "terrain"\nfile = "h.npy"\n')
+    (tmp_path / "cases" / "h.npy").write_bytes(b"\x00\x01")
+    (tmp_path / "validation" / "c.py").write_text('SOURCES = ["cases/s.toml"]\n')
+    paths = pv.case_sources("c", tmp_path)
+    assert paths == ["cases/h.npy", "cases/s.toml", "validation/c.py", "volcano_sph/physics/a.py"]
+    h0 = pv.source_hash(paths, tmp_path)
+    (tmp_path / "volcano_sph" / "__pycache__" / "a.py").write_text("changed\n")
+    assert pv.source_hash(pv.case_sources("c", tmp_path), tmp_path) == h0
+    for f, data in (("volcano_sph/physics/a.py", b"x = 2\n"), ("cases/h.npy", b"\x00\x02")):
+        old = (tmp_path / f).read_bytes()
+        (tmp_path / f).write_bytes(data)
+        assert pv.source_hash(pv.case_sources("c", tmp_path), tmp_path) != h0, f
+        (tmp_path / f).write_bytes(old)
+    assert pv.source_hash(pv.case_sources("c", tmp_path), tmp_path) == h0
+
+
+def test_empty_case_list_is_an_error(capsys):
+    from validation.__main__ import cli
+    from volcano_sph.cli import main
+    assert cli([]) == 2 and cli(["--backend", "cpu", "--quick"]) == 2
+    assert "no case given" in capsys.readouterr().err
+    assert cli(["no_such_case"]) == 2
+    assert main(["validate"]) == 2 and main(["validate", "--backend", "cpu"]) == 2
+    assert "no case given" in capsys.readouterr().err

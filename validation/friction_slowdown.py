@@ -30,6 +30,7 @@ from volcano_sph.physics.collision_ihmsen2010 import coulomb_incline_acceleratio
 from volcano_sph.solver import Solver, initial_state
 
 CASE = "friction_slowdown"
+SOURCES = ["cases/friction_tongue.toml"]  # files besides volcano_sph/ this report depends on (provenance)
 ROOT = Path(__file__).resolve().parents[1]
 THETAS = (10.0, 20.0, 30.0)
 LAMBDAS = (0.0, 0.1, 0.3, 0.6)
@@ -213,3 +214,17 @@ def plot(ds, path):
     fig.suptitle(f"{CASE}: max incline error plane {float(ds.error.sel(surface='plane').max()):.2%}, terrain "
                  f"{float(ds.error.sel(surface='terrain').max()):.2%} of g, passed={ds.attrs['passed']}")
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
+
+
+def summary(ds):
+    """README result cell (validation/readme.py)."""
+    err = ds.error.max(["theta", "lam"])
+    rest = (ds.a_ref == 0.0)
+    moved = float(ds.max_displacement.where(rest).max()) / float(ds.attrs["particle_spacing_m"])
+    fr = ds.tongue_front.isel(time=-1).values
+    sp = ds.tongue_speed_last_third.values
+    falls = bool(np.all(np.diff(fr) < 0) and np.all(np.diff(sp) < 0))
+    return (f"incline error <= {100 * float(err.sel(surface='plane')):.2f} % of g (plane), <= "
+            f"{100 * float(err.sel(surface='terrain')):.2f} % (terrain); resting cases move <= {moved:.2f} r0; "
+            f"tongue front ({fr[0]:.3f} to {fr[-1]:.3f} m) and late speed "
+            + ("fall strictly with lambda" if falls else "do NOT fall strictly with lambda"))

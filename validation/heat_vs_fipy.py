@@ -222,3 +222,16 @@ def plot(ds, path):
     ax[1].set_xlabel("wall time of the heat stage [s]"); ax[1].set_ylabel("RMS error / contrast")
     fig.suptitle(f"{CASE}: passed={ds.attrs['passed']}")
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
+
+
+def summary(ds):
+    """README result cell (validation/readme.py)."""
+    names = [str(p) for p in ds.problem.values]
+    d = ds.sel(problem=[p for p in names if not p.endswith("_eq5")])
+    o, f = d.observed_order.values, d.rms_error.isel(r0=-1).values
+    s = (f"observed order {o.min():.2f}-{o.max():.2f}, finest RMS error {100 * f.min():.2f}-{100 * f.max():.2f} % "
+         f"of the contrast")
+    if "two_media_eq5" in names:
+        s += (f"; eq 5 as printed is {100 * float(ds.rms_error.sel(problem='two_media_eq5').min()):.0f} % off "
+              f"across the k jump")
+    return s

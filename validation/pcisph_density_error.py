@@ -370,8 +370,14 @@ def _log_ticks(axis):
 def summary(ds):
     """README result cell (validation/readme.py)."""
     fin = ds.isel(r0=-1)
-    real = float((ds.err_real_mean / ds.eta).max())
-    return (("mean compression <= eta whenever the cap is not hit" if int(ds.attrs.get("error_bound_ok", 0))
-             else "mean compression above eta") + f" ({int(ds.cap_hits.sum())} cap hits), realised <= {real:.2f} eta; "
-            f"floor pressure within {100 * float(fin.tank_floor_err):.2f} %, slope within "
-            f"{100 * float(fin.tank_slope_err):.2f} % at r0 = {1e3 * float(fin.r0):g} mm")
+    hyd = (f"floor pressure within {100 * float(fin.tank_floor_err):.2f} %, slope within "
+           f"{100 * float(fin.tank_slope_err):.2f} % at r0 = {1e3 * float(fin.r0):g} mm")
+    if "err_real_mean_avg_nocap" not in ds:  # a report from before the accuracy-cost sweep
+        return f"realised mean compression <= {float((ds.err_real_mean / ds.eta).max()):.2f} eta; {hyd}"
+    avg = float((ds.err_real_mean_avg_nocap / ds.eta).max())
+    peak = float((ds.err_real_mean_nocap / ds.eta).max())
+    eta = ds.eta.values
+    return (f"realised mean compression (eta {eta.min():g}-{eta.max():g}): run average <= {avg:.2f} eta, every step "
+            f"<= {peak:.2f} eta ({int(ds.cap_hits.sum())} cap hits); accuracy "
+            + ("never falls" if int(ds.attrs.get("monotone_ok", 0)) else "FALLS somewhere")
+            + f" as the pair evaluations rise along the eta and min_iterations curves; {hyd}")

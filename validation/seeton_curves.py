@@ -95,3 +95,20 @@ def plot(ds, path):
         ax[i].legend(fontsize=6)
     ax[0].set_ylabel("mu [Pa s]")
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
+
+
+def summary(ds):
+    """README result cell (validation/readme.py)."""
+    fitted, exact = [], []
+    for p in ds.preset.values:
+        d = ds.sel(preset=p)
+        inr = d.in_range.values == 1
+        if inr.sum() <= 2:  # two points determine (q, y): the fit machinery is checked, not the shape
+            exact.append(str(p))
+            continue
+        T = d.T_data.values[inr] - 273.15
+        fitted.append(f"{100 * float(d.max_rel_error):.2g} % ({p}, {T.min():.0f}-{T.max():.0f} C)")
+    s = "max relative error " + ", ".join(fitted)
+    if exact:
+        s += f"; {', '.join(exact)}: two points, fitted exactly"
+    return s + ("; mu decreasing with T for every preset" if bool((ds.monotonic == 1).all()) else "; NOT monotonic")

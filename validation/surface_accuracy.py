@@ -103,3 +103,15 @@ def plot(ds, path):
     ax[2].set_xlabel("wall time [s]"); ax[2].set_ylabel("volume error"); ax[2].legend(fontsize=7)
     fig.suptitle(f"{CASE}: passed={ds.attrs['passed']}")
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
+
+
+def summary(ds):
+    """README result cell (validation/readme.py)."""
+    sph = ds.sel(shape="sphere")
+    r0 = float(ds.attrs["r0_m"])
+    cells = ", ".join(f"{100 * float(e):.2f} % at dx = " + ("r0" if abs(r0 / float(dx) - 1) < 1e-9 else f"r0/{r0 / float(dx):.0f}")
+                      for dx, e in
+                      zip(ds.dx.values, sph.volume_error.values))
+    return (f"sphere volume error {cells}; sphere area within {100 * float(sph.area_error.max()):.1f} %; vertex T "
+            f"within {float(ds.T_vertex_error.max()):.2f} K (Shepard bound {GRAD * ds.attrs['h_m'] / 2:g} K); "
+            + ("watertight" if bool((ds.watertight == 1).all()) else "NOT watertight"))

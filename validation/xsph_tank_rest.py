@@ -20,6 +20,7 @@ from volcano_sph import scene as sc
 from volcano_sph.solver import Solver
 
 CASE = "xsph_tank_rest"
+SOURCES = ["cases/stress_hydrostatic_long.toml"]  # files besides volcano_sph/ this report depends on (provenance)
 ROOT = Path(__file__).resolve().parents[1]
 H = 0.4
 
@@ -82,3 +83,11 @@ def plot(ds, path):
         a.set_xlabel("XSPH eps")
     fig.suptitle(f"{CASE}: passed={ds.attrs['passed']}")
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
+
+
+def summary(ds):
+    """README result cell (validation/readme.py)."""
+    v = ds.v_max_last_second
+    return (f"residual v_max {float(v.sel(eps=0.0)):.2f} m/s without XSPH, {float(v.sel(eps=0.05)):.3f} m/s at "
+            f"eps = 0.05; floor pressure within {100 * float(ds.floor_pressure_error.max()):.1f} % and compression "
+            f"<= {100 * float(ds.compression_max.max()):.1f} % for every eps")

@@ -102,8 +102,14 @@ def cmd_plan(args):
 
 
 def cmd_validate(args):
+    if args.readme:  # rewrite the README's generated blocks and reports/summary.md from the reports
+        from validation.readme import main as rmain
+        return rmain(["--reports", args.out] + (["--check"] if args.check else []))
     from validation.runner import main as vmain
-    return vmain(args.cases, quick=args.quick, out=args.out, backend=args.backend)
+    from validation.runner import print_stale
+    if args.stale:
+        return print_stale(args.out)
+    return vmain(args.cases, quick=args.quick, out=args.out, backend=args.backend, all_cases=args.all)
 
 
 def cmd_bench(args):
@@ -145,11 +151,15 @@ def main(argv=None):
     rp.add_argument("run_dir")
     rp.add_argument("--every", type=int, default=1, help="print every k-th frame")
     rp.set_defaults(func=cmd_report)
-    v = sub.add_parser("validate", help="run validation cases, write reports/")
-    v.add_argument("cases", nargs="*")
+    v = sub.add_parser("validate", help="run validation cases, write reports/ (python -m validation)")
+    v.add_argument("cases", nargs="*", help="case names (none: an error; --all for every case)")
+    v.add_argument("--all", action="store_true", help="run every case, then rewrite README blocks and summary.md")
     v.add_argument("--quick", action="store_true")
     v.add_argument("--out", default="reports")
     v.add_argument("--backend", default="cpu", choices=("cpu", "cuda", "auto"))
+    v.add_argument("--stale", action="store_true", help="list reports whose recorded source hash differs from the tree")
+    v.add_argument("--readme", action="store_true", help="rewrite the README's generated blocks from the reports")
+    v.add_argument("--check", action="store_true", help="with --readme: only check that README agrees (exit 1 if not)")
     v.set_defaults(func=cmd_validate)
     b = sub.add_parser("bench", help="time per particle per step")
     b.add_argument("--counts", type=int, nargs="+", default=[10_000, 30_000])

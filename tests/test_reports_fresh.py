@@ -1,0 +1,61 @@
+"""The shipped reports match the shipped code, and the README and reports/summary.md match the reports.
+
+Fails while any reports/*.nc is stale (its recorded source hash differs from the tree: a change to
+volcano_sph/, a case file or a scene file it reads ships without a rerun report; `volcano-sph
+validate --stale` lists them, `python -m validation --all` or `python -m validation CASE ...`
+reruns them), while a case has no report or a shipped report is quick mode, and while the README's
+generated blocks or reports/summary.md differ from what `python -m validation.readme` makes of
+the reports.
+"""
+from pathlib import Path
+
+import pytest
+
+from validation.runner import CASES
+from volcano_sph import provenance as pv
+
+ROOT = Path(__file__).resolve().parents[1]
+REPORTS = ROOT / "reports"
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_shipped_report_is_fresh(name):
+    f = REPORTS / f"{name}.nc"
+    assert f.exists(), f"no reports/{name}.nc: run python -m validation {name}"
+    st = pv.report_status(f, name)
+    assert not st["stale"], (f"reports/{name}.nc is stale ({st['reason']}"
+                             + (f": {', '.join(st['changed'])}" if st["changed"] else "")
+                             + f"): rerun python -m validation {name}")
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_shipped_report_is_full_mode_and_passed(name):
+    import xarray as xr
+    f = REPORTS / f"{name}.nc"
+    assert f.exists(), f"no reports/{name}.nc"
+    with xr.open_dataset(f) as d:
+        a = dict(d.attrs)
+    assert int(a.get("quick", 1)) == 0, f"reports/{name}.nc is a quick-mode report"
+    assert int(a.get("passed", 0)) == 1, f"reports/{name}.nc did not pass"
+    assert float(a.get("wall_time_s", 0)) > 0, f"reports/{name}.nc records no wall time"
+
+
+def test_no_report_without_a_case():
+    extra = sorted(f.stem for f in REPORTS.glob("*.nc") if f.stem not in CASES)
+    assert not extra, f"reports made by no validation case: {extra}"
+
+
+def test_full_validation_fits_45_minutes():
+    import xarray as xr
+    total = 0.0
+    for name in CASES:
+        with xr.open_dataset(REPORTS / f"{name}.nc") as d:
+            total += float(d.attrs.get("wall_time_s", 0.0))
+    assert 0 < total <= 45 * 60, total
+
+
+def test_readme_and_summary_agree_with_the_reports():
+    from validation.readme import check
+    diffs = check(ROOT / "README.md", REPORTS)
+    assert not diffs, "README.md / reports/summary.md disagree with the reports (python -m validation.readme):\n" + \
+        "\n".join(diffs)[:4000]

@@ -1,0 +1,324 @@
+"""The README's validation and performance numbers and reports/summary.md, generated from the reports.
+
+``python -m validation.readme`` rewrites the blocks of README.md between ``<!-- begin:NAME -->`` and
+``<!-- end:NAME -->`` (NAME: validation, performance) from reports/*.nc and
+benchmarks/results/*.nc, and rewrites reports/summary.md; ``--check`` only compares and exits 1
+(printing a diff) when the README or the summary disagrees with the reports
+(tests/test_reports_fresh.py). Nothing inside the blocks is typed by hand: a case's result cell
+is its module's ``summary(ds)``; what each case does is ``WHAT`` below (set-up, no results).
+``volcano-sph validate --readme`` does the same.
+"""
+from __future__ import annotations
+
+import argparse
+import difflib
+import importlib
+import json
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BLOCK = re.compile(r"(<!-- begin:(?P<name>[a-z_]+) -->\n)(?P<body>.*?)(<!-- end:(?P=name) -->)", re.S)
+
+#: the "what" column: each case's set-up (no results; those come from the reports)
+WHAT = {
+    "pcisph_density_error": "PCISPH accuracy against cost on a dam break: realised compression of the accepted "
+                            "state along an eta curve and a min_iterations curve, against pair evaluations and wall "
+                            "time; hydrostatic slope and floor pressure vs weight/area at 2-3 spacings",
+    "heat_vs_fipy": "SPH heat term vs FiPy (slab; lava on rock, k ratio 10) and vs the heat kernel (3D pulse), "
+                    "3 spacings, wall time each",
+    "seeton_curves": "eq 3 fitted to water, glycerol, two lavas",
+    "slope_viscosity": "Fig 6: lava on a 25 degree slope, constant vs dynamic viscosity",
+    "surface_accuracy": "extracted sphere/box volume and area vs exact, linear T field on the vertices, "
+                        "watertightness",
+    "poiseuille_morris1997": "transient Poiseuille vs Morris 1997 series on a periodic channel (the solver's "
+                             "periodic neighbour search): explicit vs implicit viscosity over r0 and dt, and the "
+                             "whole solver step with moving particles",
+    "friction_slowdown": "particles on inclines (10/20/30 deg, lambda 0/0.1/0.3/0.6) vs Coulomb "
+                         "a = g (sin - lambda cos), flat plane and heightfield staircase; a lava tongue per lambda "
+                         "(front, speed, wall time)",
+    "casa_friction": "Fig 7: lava down the procedural volcano with and without friction; front extent, speed, "
+                     "leaks",
+    "xsph_tank_rest": "XSPH eps in {0, 0.01, 0.05, 0.1} in the hydrostatic tank: residual speed, floor "
+                      "pressure, wall time per eps",
+    "stress_hydrostatic_long": "`cases/stress_hydrostatic_long.toml` held at rest (XSPH, jittered start): "
+                               "residual speed, compression, clamping, leaks",
+    "eruption_table2": "`cases/eruption.toml` (Fig 8, every effect): the paper's Table 2 (counts and times per "
+                       "frame, below), leaks into the rock, heat-stage share",
+}
+
+#: SPlisHSPlasH 2.19 reference timings (external, measured once by hand; not ours): fluid count -> cell
+SPLISH = {9522: "2.0 µs at 9k + 17k, ~2 it", 28743: "2.3 µs at 30k + 37k, ~2 it"}
+PAPER_HEAT_SHARE = "13-18 %"  # the paper's Table 2 (Zhang et al. 2017), heat + state share of the step
+PAPER_SURFACE_RATIO = "9.5-16x"  # the paper's Table 2: surface extraction time / simulation time per frame
+HEAT_TARGET = 0.10
+
+
+def _cases():
+    from validation.runner import CASES
+    return CASES
+
+
+def _open(path):
+    import xarray as xr
+    with xr.open_dataset(path) as d:
+        return d.load()
+
+
+def fmt_time(s):
+    if s is None:
+        return "-"
+    return f"{s:.0f} s" if s < 120 else f"{s / 60:.1f} min"
+
+
+def _md(s):
+    return str(s).replace("|", "/").replace("\n", " ")
+
+
+def validation_block(reports="reports") -> str:
+    reports = Path(reports)
+    rows = ["| case | what | result (see `reports/summary.md`) | mode, made at | wall time |", "|---|---|---|---|---|"]
+    total, timed, missing = 0.0, 0, []
+    threads = set()
+    for name in _cases():
+        f = reports / f"{name}.nc"
+        if not f.exists():
+            missing.append(name)
+            continue
+        ds = _open(f)
+        mod = importlib.import_module(f"validation.{name}")
+        a = ds.attrs
+        try:
+            res = mod.summary(ds) if hasattr(mod, "summary") else a.get("criterion", "")
+        except (KeyError, ValueError, AttributeError, IndexError) as e:  # a report older than its summary()
+            res = f"report in an older format ({type(e).__name__}: {e}): rerun the case"
+        res = ("" if int(a.get("passed", 0)) else "**FAIL**: ") + res
+        mode = "quick" if int(a.get("quick", 0)) else "full"
+        w = float(a["wall_time_s"]) if "wall_time_s" in a else None
+        if w is not None:
+            total += w
+            timed += 1
+        if "numba_threads" in a:
+            threads.add(int(a["numba_threads"]))
+        rows.append(f"| `{name}` | {_md(WHAT.get(name, ''))} | {_md(res)} | {mode}, {a.get('git_rev', '?')} | "
+                    f"{fmt_time(w)} |")
+    n = len(_cases()) - len(missing)
+    thr = f" on {'/'.join(map(str, sorted(threads)))} numba thread(s)" if threads else ""
+    tail = [f"Wall time of the {timed} timed report(s) of {n}: {fmt_time(total)}{thr} (budget for the whole full-mode "
+            f"validation: 45 min on 2 cores)." + ("" if timed == n else " Reports without a wall time predate its "
+                                                                       "recording: rerun them.")]
+    if missing:
+        tail.append(f"No report yet: {', '.join(missing)}.")
+    return "\n".join(rows + [""] + tail)
+
+
+def _bench_rows(ds):
+    return json.loads(ds.attrs["rows"]) if "rows" in ds.attrs else []
+
+
+def _share(r):
+    st = r["stages_us"]
+    return (st.get("heat", 0.0) + st.get("state_transition", 0.0)) / r["us_per_particle_step"]
+
+
+def _k(n):
+    return f"{n / 1000:.1f}k" if n < 10_000 else f"{n / 1000:.0f}k"
+
+
+def performance_block(reports="reports", results=None) -> str:
+    import tomllib
+
+    import numpy as np
+    reports = Path(reports)
+    results = Path(results) if results else ROOT / "benchmarks" / "results"
+    out = []
+    f = results / "bench_cpu.nc"
+    if f.exists():
+        ds = _open(f)
+        rows = _bench_rows(ds)
+        min_it = tomllib.loads((ROOT / "cases" / "dam_break.toml").read_text()).get("solver", {}).get(
+            "min_iterations")
+        eta = tomllib.loads((ROOT / "cases" / "dam_break.toml").read_text()).get("solver", {}).get(
+            "max_density_error")
+        out += [f"Dam break (`cases/dam_break.toml`), PCISPH with the wall constraint, eta = "
+                f"{100 * eta:g} % (mean compression), {ds.attrs.get('device', '')} "
+                f"(`benchmarks/results/bench_cpu.nc`):", "",
+                "| fluid + boundary particles | µs per fluid particle-step | PCISPH iterations/step | "
+                "SPlisHSPlasH 2.19 target |", "|---|---|---|---|"]
+        for r in rows:
+            it = f"{r['iterations']:.1f}" + (f" (min {min_it})" if min_it and r["iterations"] <= min_it else "")
+            out.append(f"| {r['n_fluid']:,} + {r['n_boundary']:,} | {r['us_per_particle_step']:.2f} | {it} | "
+                       f"{SPLISH.get(r['n_fluid'], '')} |")
+        if rows:
+            r = min(rows, key=lambda r: abs(r["n_fluid"] - 30_000))
+            st = r["stages_us"]
+            names = {"neighbour_search": "neighbour search", "pressure": "pressure loop"}
+            out += ["", f"Per stage at {_k(r['n_fluid'])} (µs/particle-step): "
+                    + ", ".join(f"{names.get(k, k)} {v:.2f}" for k, v in st.items() if v >= 0.005) + "."]
+    th, ts = results / "bench_cpu_thermal.nc", results / "bench_cpu_thermal_tspread.nc"
+    if th.exists():
+        rows = _bench_rows(_open(th))
+        sh = [_share(r) for r in rows]
+        s = ("With heat transfer and the state transition (`--thermal`, 1400 K fluid on 300 K walls; each "
+             "fluid-boundary pair evaluated once, the heat stage's active set on, pairs at equal temperature "
+             "skipped in the Cleary form): heat + state is "
+             + " and ".join(f"{100 * x:.1f} % of the step at {_k(r['n_fluid'])}" for x, r in zip(sh, rows))
+             + " (heat " + " / ".join(f"{r['stages_us'].get('heat', 0):.3f}" for r in rows) + " µs per particle-step).")
+        worst = None
+        if ts.exists():
+            d = _open(ts)
+            rw = _bench_rows(d)
+            sw = [_share(r) for r in rw]
+            worst = max(sw)
+            s += (f" When every pair carries heat (`--t-spread {d.attrs.get('t_spread_K', 0):g}`: the fluid starts at "
+                  f"1400 ± {d.attrs.get('t_spread_K', 0):g} K, so nothing is skipped) it is "
+                  + " and ".join(f"{100 * x:.1f} %" for x in sw) + " at "
+                  + " and ".join(_k(r["n_fluid"]) for r in rw) + ".")
+        s += f" The paper's Table 2 has {PAPER_HEAT_SHARE}; our target of {100 * HEAT_TARGET:.0f} % is "
+        s += ("met" if max(sh) <= HEAT_TARGET else "not met") + " in the first bench"
+        if worst is not None:
+            s += " and " + ("met" if worst <= HEAT_TARGET else "not met") + " in the worst case"
+        out += ["", s + "."]
+    bi = results / "bench_implicit.nc"
+    if bi.exists():  # written by benchmarks/bench_implicit.py when it records its result
+        a = _open(bi).attrs
+        out += ["", f"Implicit viscosity (`python -m benchmarks.bench_implicit`, `{a.get('scene', '')}`): "
+                f"{a.get('steps')} steps in {float(a.get('wall_s', float('nan'))):.2f} s, viscosity stage "
+                f"{float(a.get('viscosity_s', float('nan'))):.2f} s, {float(a.get('cg_iterations_per_step', float('nan'))):.0f} "
+                f"CG iterations per step."]
+    er = reports / "eruption_table2.nc"
+    if er.exists():
+        ds = _open(er)
+        a = ds.attrs
+        first = 2  # frame 1 is start-up (validation/eruption_table2.py FIRST)
+        default = f"{first}-{ds.sizes['frame'] - 1}"
+        share = float(a["heat_state_share"]) if "heat_state_share" in a else float(
+            ds.heat_state_time[first:].sum() / ds.simulation_time[first:].sum())
+        s = "In the Eruption run, where most of the mountain is far from lava, "
+        if "n_heat_active" in ds:
+            v = ds.n_heat_active.values[first:]
+            nm = int(ds.n_mountain[0])
+            s += (f"the heat stage's active set holds {v.min():,}-{v.max():,} of the {nm:,} mountain particles "
+                  f"({100 * v.min() / nm:.0f}-{100 * v.max() / nm:.0f} %; the set grows as the hot rock spreads) and ")
+        s += (f"heat + state is {100 * share:.1f} % of the step time (frames "
+              f"{str(a.get('heat_state_share_frames', default)).split(' ')[0]}; table below).")
+        out += ["", s]
+    bs = results / "bench_surface.nc"
+    if bs.exists():
+        d = _open(bs)
+        n = d.n.values
+        ratio = d.surface_s / d.frame_sim_s
+        tpass = d.surface_s / d.surface_no_T_s - 1
+        s = (f"Surface extraction (`python -m benchmarks.bench_surface`, dx = {d.attrs.get('dx', 'r0/2')}): "
+             + " / ".join(f"{v:.3f}" for v in d.surface_s.values) + " s for the "
+             + " / ".join(_k(int(k)) for k in n) + f" frames, {float(ratio.min()):.2f}-{float(ratio.max()):.2f}x "
+             f"the time to simulate that frame (Table 2: {PAPER_SURFACE_RATIO}); the eq 12 temperature pass adds "
+             f"{100 * float(tpass.min()):.0f}-{100 * float(tpass.max()):.0f} %")
+        if "splashsurf_s" in d and np.all(np.isfinite(d.splashsurf_s.values)):
+            rel = d.surface_s / d.splashsurf_s
+            ver = d.attrs.get("splashsurf_version")
+            s += (f"; pysplashsurf{' ' + ver if ver else ''} (same support, cube size, iso-level; no temperature) "
+                  "takes " + " / ".join(f"{v:.3f}" for v in d.splashsurf_s.values)
+                  + f" s, so ours with temperature is {float(rel.min()):.2f}-{float(rel.max()):.2f}x its time")
+        out += ["", s + "."]
+    if er.exists():
+        mod = importlib.import_module("validation.eruption_table2")
+        ds = _open(er)
+        a = ds.attrs
+        every = getattr(mod, "EVERY", 9)
+        out += ["", f"The paper's Table 2 for the default Eruption run (`python -m validation eruption_table2`, also "
+                    f"`reports/eruption_table2.md`; wall seconds per {float(ds.time[1] - ds.time[0]):.1f} s frame, "
+                    f"{a.get('device', 'CPU')}, every {every}th frame; {'quick' if int(a.get('quick', 0)) else 'full'} "
+                    f"mode, made at {a.get('git_rev', '?')}):", ""]
+        from volcano_sph.report import format_table
+        lines = format_table(ds, every).splitlines()
+        out += [lines[0], lines[1]] + [ln for ln in lines[2:] if not ln.startswith("| 0 |")]
+        if (reports / "eruption_frame.png").exists():
+            out += ["", "![eruption](reports/eruption_frame.png)", "",
+                    f"The Eruption scene at t = {float(ds.time[-1]):.1f} s (lava coloured by temperature, smoke as "
+                    "dark points, mountain particles grey)."]
+    return "\n".join(out)
+
+
+def wrap(text, width=100):
+    """Paragraphs (not tables, headings, images) filled to ``width`` columns, as the README is."""
+    import textwrap
+    out = []
+    for para in text.split("\n\n"):
+        if para.lstrip().startswith(("|", "!", "#", "<")):
+            out.append(para)
+        else:
+            out.append(textwrap.fill(" ".join(para.split("\n")), width, break_long_words=False, break_on_hyphens=False))
+    return "\n\n".join(out)
+
+
+def blocks(reports="reports", results=None) -> dict:
+    return {"validation": wrap(validation_block(reports)), "performance": wrap(performance_block(reports, results))}
+
+
+def render(text: str, new: dict) -> str:
+    """``text`` with the body of every block named in ``new`` replaced (markers kept)."""
+    found = set()
+
+    def sub(m):
+        name = m.group("name")
+        if name not in new:
+            return m.group(0)
+        found.add(name)
+        return m.group(1) + new[name].rstrip("\n") + "\n" + m.group(4)
+    out = BLOCK.sub(sub, text)
+    missing = set(new) - found
+    if missing:
+        raise ValueError(f"README has no block(s) {', '.join(sorted(missing))} (<!-- begin:NAME --> ... <!-- end:NAME -->)")
+    return out
+
+
+def expected(readme=None, reports="reports", results=None):
+    """(README text as generated, summary.md text as generated) from the reports."""
+    from validation.runner import summary_lines
+    readme = Path(readme) if readme else ROOT / "README.md"
+    return render(readme.read_text(), blocks(reports, results)), "\n".join(summary_lines(reports)) + "\n"
+
+
+def write_readme(readme=None, reports="reports", results=None):
+    readme = Path(readme) if readme else ROOT / "README.md"
+    text, summ = expected(readme, reports, results)
+    readme.write_text(text)
+    (Path(reports) / "summary.md").write_text(summ)
+
+
+def check(readme=None, reports="reports", results=None) -> list[str]:
+    """Unified diffs (README.md, summary.md) between the files on disk and what the reports give; [] if none."""
+    readme = Path(readme) if readme else ROOT / "README.md"
+    text, summ = expected(readme, reports, results)
+    diffs = []
+    for path, want in ((readme, text), (Path(reports) / "summary.md", summ)):
+        have = path.read_text() if path.exists() else ""
+        if have != want:
+            diffs.append("".join(difflib.unified_diff(have.splitlines(True), want.splitlines(True),
+                                                      f"{path} (on disk)", f"{path} (from the reports)")))
+    return diffs
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m validation.readme", description=__doc__.splitlines()[0])
+    p.add_argument("--reports", default=str(ROOT / "reports"))
+    p.add_argument("--readme", default=str(ROOT / "README.md"))
+    p.add_argument("--check", action="store_true", help="compare only; exit 1 with a diff if they disagree")
+    a = p.parse_args(argv)
+    sys.path.insert(0, str(ROOT))
+    if a.check:
+        d = check(a.readme, a.reports)
+        for x in d:
+            print(x)
+        print("README.md and summary.md agree with the reports" if not d else
+              "README.md / summary.md disagree with the reports: run python -m validation.readme")
+        return 1 if d else 0
+    write_readme(a.readme, a.reports)
+    print(f"rewrote the generated blocks of {a.readme} and {a.reports}/summary.md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
