@@ -129,18 +129,21 @@ def _slide(theta_deg, lam, t_end=0.3):
     return a, np.abs(ds).max()
 
 
-@pytest.mark.parametrize("theta,lam", [(20.0, 0.0), (20.0, 0.1), (30.0, 0.3)])
-def test_incline_acceleration_is_coulomb(theta, lam):
+# measured |a - a_Coulomb| / g: 1.6e-15 (frictionless: the collision keeps the particle on the plane
+# without a normal kick), 1.3e-3 and 3.7e-3 with friction; bounds ~2x that (they were 0.01 g each)
+@pytest.mark.parametrize("theta,lam,tol", [(20.0, 0.0, 1e-9), (20.0, 0.1, 3e-3), (30.0, 0.3, 6e-3)])
+def test_incline_acceleration_is_coulomb(theta, lam, tol):
     a, _ = _slide(theta, lam)
     ref = coulomb_incline_acceleration(math.radians(theta), lam)
-    assert abs(a - ref) < 0.01 * 9.81, (a, ref)
+    assert abs(a - ref) < tol * 9.81, (a, ref, (a - ref) / 9.81)
 
 
 @pytest.mark.parametrize("theta,lam", [(10.0, 0.3), (20.0, 0.6)])
 def test_particle_rests_when_lambda_exceeds_tan_theta(theta, lam):
+    # static friction holds the particle exactly (measured: not moved at all; the bound was r0 / 4)
     assert lam >= math.tan(math.radians(theta))
     _, moved = _slide(theta, lam)
-    assert moved < 0.25 * 0.02
+    assert moved < 1e-9 * 0.02, moved / 0.02
 
 
 def test_friction_needs_collision():

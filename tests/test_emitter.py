@@ -77,7 +77,10 @@ def test_blocked_vent_does_not_stack_particles():
     for _ in range(60):
         s.step()
     assert len(layers) >= 3 and min(layers) >= 0.5 * 0.05, layers  # the submerged vent erupted, unstacked
-    assert max(s.diag["rho_err_max"]) < 0.5 and np.all(np.isfinite(s.fluid_host(["x"])["x"]))
+    # the realised compression at each step's start (after the emission) stays at the pool's level:
+    # measured 0.0068; the bound fails when the disc is sampled at 0.9 r0 (emitter spacing bug): 0.107
+    assert max(s.diag["rho_err_max"]) < 0.02, max(s.diag["rho_err_max"])
+    assert np.all(np.isfinite(s.fluid_host(["x"])["x"]))
 
 
 def test_checkpoint_resume_with_emission_is_exact(tmp_path):

@@ -1,5 +1,7 @@
-"""Heat transfer (eq 4-5): Laplacian consistency, exact energy conservation, maximum principle,
-zero flux at uniform temperature across a conductivity jump, allocation only when asked."""
+"""Heat transfer (eq 4-5): decay of a Fourier mode against the analytic rate (lattice symbol,
+second-order convergence), the lattice factor against the continuum integral, exact energy
+conservation, maximum principle, zero flux at uniform temperature across a conductivity jump,
+allocation only when asked."""
 import numpy as np
 import pytest
 
@@ -31,24 +33,91 @@ def thermal_energy(s):
     return total
 
 
-@pytest.mark.parametrize("r0", [0.02, 0.01])
-def test_sph_laplacian_of_quadratics_on_a_lattice(r0):
-    # lap(x^2) = 2 and lap(|x|^2) = 6: the raw pair sum is 0.84 % low at both spacings (the 0.01 h^2
-    # regulariser, scale invariant on a lattice); with the effect's lattice factor it is exact
-    s = Solver(sc.loads(BLOCK.format(r0=r0)))
-    s._neighbour_search()
-    b, f = s.backend, s.f
-    b.density(f["x"], f["m"], s.nb, s.bnd, s.h, s.s["rho"])
-    x = f["x"]
-    inner = np.all((x > 0.06) & (x < 0.14), axis=1)
-    for T, lap in [(x[:, 0] ** 2, 2.0), ((x ** 2).sum(axis=1), 6.0)]:
-        f["T"][:] = T
-        b.heat_rate(f["x"], f["m"], s.s["rho"], f["T"], f["k"], s.nb, s.bnd, s.h, 0, s.s["q"],
-                    np.zeros(max(s.nb[3].shape[0], 1)))
-        est = s.s["q"][inner] / f["k"][inner]
-        assert 0.005 < np.max(np.abs(est / lap - 1.0)) < 0.012  # the raw bias, as documented
-        lam = s.effects[0].lap_factor
-        assert np.max(np.abs(lam * est / lap - 1.0)) < 1e-9
+PERIODIC = """
+[domain]
+lower = [0.0, 0.0, 0.0]
+upper = [{Lx}, {Ly}, {Lz}]
+periodic = [true, true, true]
+gravity = [0, 0, 0]
+[solver]
+particle_spacing = {r0}
+support_factor = {sf}
+kernel = "{kernel}"
+dt_fixed = 1e-3
+[material]
+conductivity = 100.0
+[effects.conduction]
+[[fluid]]
+lower = [0.0, 0.0, 0.0]
+upper = [{Lx}, {Ly}, {Lz}]
+temperature = 1000.0
+"""
+
+
+def mode_rate(kernel, r0, sf, L, q):
+    """One solver step of T = 1000 K + 10 K cos(q . x) on a fully periodic lattice at rest (box L [m]).
+    Returns (rate, kappa |q|^2): the decay rate [1/s] fitted to the step's dT = rate dt (T - 1000 K)
+    and the continuum one, kappa = k / (rho c). Also checks that dT has the shape of the mode."""
+    S = sc.loads(PERIODIC.format(Lx=L[0], Ly=L[1], Lz=L[2], r0=r0, sf=sf, kernel=kernel))
+    s = Solver(S)
+    s.f["T"][:] = 1000.0 + 10.0 * np.cos(s.f["x"] @ q)
+    r = s.step()
+    h = s.fluid_host(["x", "T"])  # the step may reorder particles: take T and x together
+    c = 10.0 * np.cos(h["x"] @ q)
+    dT = h["T"] - 1000.0 - c
+    rate = -(dT @ c) / (c @ c) / r["dt"]
+    assert np.abs(dT + rate * r["dt"] * c).max() < 1e-6 * np.abs(dT).max()  # an eigenmode, as it must be
+    return rate, S.material.conductivity / (S.material.rest_density * S.material.heat_capacity) * (q @ q)
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+def test_fourier_mode_decays_at_the_central_difference_rate_at_h_2r0(kernel):
+    # analytic: on the lattice at h = 2 r0 every pair with x_ij along the mode has |x_ij . e| = r0, so
+    # the calibrated sum is the 3-point central difference, rate = kappa (2 - 2 cos(q r0)) / r0^2,
+    # which tends to kappa q^2 at second order. Measured: 1.3e-10 relative to that symbol (round-off
+    # of the 2e-4 K increments). Broken on purpose: without the lattice factor the rate is 0.84 % /
+    # 7.8 % low (cubic / Wendland), with V = r0^3 instead of 1 / sum W 2.8e-5 / 3.3 % off, with a
+    # 0.02 h^2 regulariser in the pair term (factor left at 0.01 h^2) 2.7 % / 2.8 % low.
+    L = 0.4
+    for r0 in (0.02, 0.01):
+        q = np.array([2 * np.pi / L, 0.0, 0.0])
+        rate, cont = mode_rate(kernel, r0, 2.0, (L, 8 * r0, 8 * r0), q)
+        fd = cont / q[0] ** 2 * (2.0 - 2.0 * np.cos(q[0] * r0)) / r0 ** 2
+        assert abs(rate / fd - 1.0) < 1e-7, (r0, rate / fd - 1.0)
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+def test_fourier_mode_decay_rate_converges_at_second_order(kernel):
+    # an oblique mode q = 2 pi (1/0.4, 1/0.24, 0) 1/m at h = 3 r0 (no lattice coincidence: many shells,
+    # kernel dependent) against the continuum rate kappa |q|^2 at r0 = 0.02 and 0.01 m (fixed h / r0).
+    # Measured: -6.13 % / -1.58 % (cubic), -5.55 % / -1.42 % (Wendland): order 1.96. Without the
+    # lattice factor the error tends to the lattice's regulariser bias (2.7 % / 4.1 % at h = 3 r0):
+    # order 1.04 / 0.79; with a 0.02 h^2 pair regulariser 0.94 / 0.85.
+    q = 2 * np.pi * np.array([1 / 0.4, 1 / 0.24, 0.0])
+    err = []
+    for r0 in (0.02, 0.01):
+        rate, cont = mode_rate(kernel, r0, 3.0, (0.4, 0.24, 12 * r0), q)
+        err.append(rate / cont - 1.0)
+    order = np.log2(err[0] / err[1])
+    assert 1.85 < order < 2.15 and abs(err[1]) < 0.02, (err, order)
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+def test_lattice_factor_tends_to_the_continuum_integral(kernel):
+    # lambda = -1 / sum_j V x_j^2 K_0j; as r0 / h -> 0 the lattice sum becomes
+    # int x^2 K dV = (4 pi / 3) int_0^h r^4 F(r) r^2 / (r^2 + 0.01 h^2) dr (quadrature, no lattice)
+    from scipy.integrate import quad
+    from volcano_sph.kernels import KERNELS
+    from volcano_sph.physics.conduction_cleary1999 import lattice_laplacian_factor
+    W, F = KERNELS[kernel]
+    h = 1.0
+    moment = quad(lambda r: 4 * np.pi / 3 * r ** 4 * F(r, h) * r * r / (r * r + 0.01 * h * h), 0.0, h,
+                  points=[0.5], epsabs=0.0, epsrel=1e-12)[0]
+    lam_c = -1.0 / moment  # 1.0384 (cubic), 1.0443 (Wendland): the continuum regulariser bias
+    # measured |lambda / lambda_c - 1| at h = 4 r0: 6.4e-4 / 2.8e-4, at h = 6 r0: 8.0e-5 / 1.7e-4
+    assert abs(lattice_laplacian_factor(h / 4, h, F, W) / lam_c - 1.0) < 1e-3
+    assert abs(lattice_laplacian_factor(h / 6, h, F, W) / lam_c - 1.0) < 3e-4
+    assert 1.03 < lam_c < 1.05
 
 
 @pytest.mark.parametrize("form", ["cleary1999", "paper"])

@@ -24,17 +24,55 @@ def test_delta_and_mass_from_prototype():
     assert s.delta_unit > 0
 
 
-@pytest.mark.parametrize("eta", [0.01, 0.003])
-def test_compression_error_below_eta_when_cap_not_hit(eta):
-    s = Solver(tiny_dam(**{"solver.max_density_error": eta, "solver.error_norm": "mean"}))
-    for _ in range(40):
+def sph_density(s):
+    """Density of every fluid particle at its committed position, eq 7 summed here over fresh
+    neighbours (cKDTree, r < h), with the Akinci volumes V_b = 1 / sum_k W_bk recomputed the same
+    way (gamma, the layer calibration, taken from the solver). Returns (rho, psi)."""
+    from scipy.spatial import cKDTree
+    from volcano_sph.kernels import KERNELS
+    W = np.vectorize(KERNELS[s.scene.solver.kernel][0])
+    h, rho0 = s.h, s.rho0
+
+    def pair_sum(ta, tb, weight, out, self_pairs):
+        P = ta.sparse_distance_matrix(tb, h, output_type="ndarray")
+        keep = (P["i"] != P["j"]) if self_pairs else np.ones(len(P), bool)
+        keep &= P["v"] < h
+        np.add.at(out, P["i"][keep], weight[P["j"][keep]] * W(P["v"][keep], h))
+
+    xb = s.bnd_host["x"]
+    tb = cKDTree(xb)
+    ksum = np.full(len(xb), float(W(0.0, h)))
+    pair_sum(tb, tb, np.ones(len(xb)), ksum, True)
+    psi = s.bnd_host["gamma"] * rho0 / ksum
+    f = s.fluid_host(["x", "m"])
+    tf = cKDTree(f["x"])
+    rho = f["m"] * W(0.0, h)
+    pair_sum(tf, tf, f["m"], rho, True)
+    pair_sum(tf, tb, psi, rho, False)
+    return rho, psi
+
+
+@pytest.mark.parametrize("norm,eta", [("max", 0.003), ("mean", 0.001)])
+def test_committed_state_compression_below_eta(norm, eta):
+    """The compression of the state each step commits, recomputed from its positions (not the loop's
+    own predicted error), stays within eta wherever the iteration cap was not hit. eta is chosen so
+    that the bound binds (steps need up to 14 iterations). Measured over 60 steps: max realised /
+    eta = 1.0042 (max norm, eta 0.003) and 0.99998 (mean, 0.001); realised / predicted <= 1.009
+    (neighbours entering during the step). The bound 1.02 eta fails if the prediction loop sees
+    the walls 1 % too light (a stale or uncalibrated psi_b): 2.3 / 2.0 eta (12.5 / 11.8 at 10 %)."""
+    s = Solver(tiny_dam(**{"solver.max_density_error": eta, "solver.error_norm": norm}))
+    worst, iters = 0.0, []
+    for _ in range(60):
         r = s.step()
+        rho, psi = sph_density(s)
+        e = np.maximum(rho / s.rho0 - 1.0, 0.0)  # compression error of pressure_pcisph2009.compression_i
+        e = e.max() if norm == "max" else e.mean()
         if not r["cap_hit"]:
-            assert r["pred_err_mean"] <= eta
-        assert r["iterations"] >= 3
-    d = s.diag
-    # realised error of the committed state (fresh neighbour search at the next step) stays near eta
-    assert max(d["rho_err_mean"][1:]) <= 1.5 * eta
+            worst = max(worst, e / eta)
+        iters.append(r["iterations"])
+    assert np.allclose(psi, s.bnd_host["psi"], rtol=1e-12, atol=0)  # the Akinci volumes, independently
+    assert worst <= 1.02, worst
+    assert worst > 0.9 and max(iters) > s.scene.solver.min_iterations + 3  # the bound was binding
 
 
 def _tank_after(steps, **ov):

@@ -1,9 +1,11 @@
 """Hard cases of the coupling issue (cases/stress_*.toml), run briefly: a 30 m/s vent jet at the
-crater wall, a smoke burst of >= 10^5 particles, lava on a 55 degree face with lambda = 0, and
-solid lava melting again under new lava. Each: no NaN, zero leaks, bounded density error."""
+crater wall, a smoke burst (>= 1.6e4 particles in CI; the case's >= 10^5 is marked slow), lava on
+a 55 degree face with lambda = 0, and solid lava melting again under new lava. Each: no NaN, zero
+leaks, bounded density error."""
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from volcano_sph import scene as sc
 from volcano_sph.solver import Solver
@@ -45,23 +47,41 @@ def test_lava_on_a_55_degree_face_without_friction():
     assert leaks == 0
     x = s.fluid_host(["x"])["x"]
     assert x[:, 0].max() > 0.6  # it went over the edge and down the face
-    assert max(s.diag["pred_err_max"]) < 0.1 and sum(s.diag["cap_hit"]) == 0
+    # measured 0.036 (predicted max compression of the committed state; eta = 0.01 on the mean)
+    assert max(s.diag["pred_err_max"]) < 0.05 and sum(s.diag["cap_hit"]) == 0, max(s.diag["pred_err_max"])
 
 
-def test_smoke_burst_of_1e5_particles_stays_stable():
-    s = Solver(sc.load(CASES / "stress_smoke_burst.toml"))
-    while s.smoke.n < 100_000:
+def _smoke_burst(n_target, **ov):
+    s = Solver(sc.load(CASES / "stress_smoke_burst.toml", ov))
+    while s.smoke.n < n_target:
         s.step()
         assert s.step_count < 80
     for _ in range(5):
         s.step()
     h = s.smoke.host_arrays()
     lo, hi = np.asarray(s.lo), np.asarray(s.hi)
-    assert len(h["x"]) >= 100_000 and np.all(np.isfinite(h["x"])) and np.all(np.isfinite(h["v"]))
+    assert len(h["x"]) >= n_target and np.all(np.isfinite(h["x"])) and np.all(np.isfinite(h["v"]))
     assert np.all((h["x"] >= lo) & (h["x"] <= hi))
     assert h["v"][:, 2].mean() > 0.0  # rising
     assert min(s.diag["dt"]) > 2e-4  # the time step did not collapse
-    assert max(s.diag["pred_err_max"]) < 0.05  # the lava under it is untouched
+    # the lava under it is untouched: its predicted compression stays at the level of a pool at rest
+    # (measured 0.0065 with 1e5 and with 1.6e4 smoke particles; eta = 0.01 on the mean). The bound
+    # fails with uncalibrated multi-layer walls (psi_b = rho0 V_b, akinci_gamma = 1): 0.030
+    assert max(s.diag["pred_err_max"]) < 0.01, max(s.diag["pred_err_max"])
+
+
+def test_smoke_burst_stays_stable():
+    """The burst of cases/stress_smoke_burst.toml over a 0.4 m x 0.4 m pool: the same emission per
+    area (every hot surface particle every step), >= 1.6e4 smoke particles; ~20 s."""
+    _smoke_burst(16_000, **{"domain.upper": [0.5, 0.5, 2.0], "fluid[0].upper": [0.4, 0.4, 0.06],
+                            "boundary[0].upper": [0.4, 0.4, 0.3]})
+
+
+@pytest.mark.slow
+def test_smoke_burst_of_1e5_particles_stays_stable():
+    """The full case, >= 1e5 smoke particles (~130 s on one core; the claims are those of the CI
+    version above, at the case's scale)."""
+    _smoke_burst(100_000)
 
 
 def test_solid_lava_melts_again_under_new_lava():

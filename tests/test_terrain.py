@@ -105,14 +105,31 @@ type = "terrain"
 def test_terrain_scene_errors_name_the_key(tmp_path):
     with pytest.raises(sc.SceneError, match=r"boundary\[0\].file: file not found"):
         sc.loads(SCENE.format(extra='file = "missing.npy"'), base_dir=str(tmp_path))
-    (tmp_path / "bad.npy").write_bytes(b"junk")
     np.save(tmp_path / "nan.npy", np.full((5, 5), np.nan))
     with pytest.raises(sc.SceneError, match=r"boundary\[0\].file: .*NaN"):
         sc.loads(SCENE.format(extra='file = "nan.npy"'), base_dir=str(tmp_path))
+    for name, arr, msg in (("line.npy", np.zeros(5), "2D numeric array"),
+                           ("cube.npy", np.zeros((4, 4, 4)), "2D numeric array"),
+                           ("text.npy", np.array([["a", "b"], ["c", "d"]]), "2D numeric array"),
+                           ("dot.npy", np.zeros((1, 1)), "at least 2 x 2 samples")):
+        np.save(tmp_path / name, arr)
+        with pytest.raises(sc.SceneError, match=rf"boundary\[0\].file: .*{name}: .*{msg}"):
+            sc.loads(SCENE.format(extra=f'file = "{name}"'), base_dir=str(tmp_path))
     with pytest.raises(sc.SceneError, match=r"boundary\[0\].crater_radius: must be < boundary\[0\].radius"):
         sc.loads(SCENE.format(extra="size = [1.0, 1.0]\nradius = 0.5\ncrater_radius = 0.6"))
     with pytest.raises(sc.SceneError, match=r"boundary\[0\].type: unknown value"):
         sc.loads(SCENE.format(extra="").replace('"terrain"', '"mesh"'))
+
+
+@pytest.mark.xfail(strict=True, raises=(ValueError, OSError), reason=(
+    "issue 14: a file that is not a heightfield at all reaches the user as numpy's ValueError "
+    "('pickled (object) data') / PIL's UnidentifiedImageError with a traceback, not a SceneError naming "
+    "boundary[0].file; remove this mark when terrain.load_heightfield wraps them"))
+@pytest.mark.parametrize("name", ["bad.npy", "bad.png"])
+def test_unreadable_heightfield_is_one_clear_error(tmp_path, name):
+    (tmp_path / name).write_bytes(b"junk")
+    with pytest.raises(sc.SceneError, match=rf"boundary\[0\].file: .*{name}"):
+        sc.loads(SCENE.format(extra=f'file = "{name}"'), base_dir=str(tmp_path))
 
 
 def test_volcano_scene_builds_a_mountain_under_the_lava():

@@ -51,8 +51,11 @@ def _run(overrides, t_end, every):
 def run(quick=False, backend="cpu") -> xr.Dataset:
     t_end = 1.0 if quick else 2.0
     every = 0.05
-    dyn, w_dyn, n_dyn = _run({"solver.end_time": t_end, "solver.backend": backend}, t_end, every)
-    const, w_const, n_const = _run({"solver.end_time": t_end, "solver.backend": backend,
+    base = {"solver.end_time": t_end, "solver.backend": backend}
+    if quick:  # 1.5x coarser: ~3.4x fewer particles and a 2.25x larger explicit viscous step (CI)
+        base["solver.particle_spacing"] = 0.03
+    dyn, w_dyn, n_dyn = _run(dict(base), t_end, every)
+    const, w_const, n_const = _run({**base,
                                     "effects.viscosity": {"model": "morris1997", "wall": "no_slip"}}, t_end, every)
     n = min(len(dyn), len(const))
     dyn, const = dyn[:n], const[:n]

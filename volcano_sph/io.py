@@ -42,6 +42,7 @@ DIAG_UNITS = {
     "n_smoke_emitted": ("1", "smoke particles generated this step (eq 10-11)"),
     "n_smoke_deleted": ("1", "smoke particles deleted past their lifetime this step"),
     "cg_iterations": ("1", "conjugate-gradient iterations of the implicit viscosity solve"),
+    "visc_substeps": ("1", "explicit viscous substeps of the step (1: the step was within the viscous limit)"),
     "cg_residual": ("1", "relative residual (mass-weighted) at the end of the implicit viscosity solve"),
 }
 
