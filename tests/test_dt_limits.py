@@ -152,6 +152,7 @@ def test_seeton_step_at_the_pre_heat_mu_is_unstable(monkeypatch):
     """The same scene without the check (one viscous update at the pre-heat limit) gains speed:
     the scene tells a violated limit from a kept one."""
     import volcano_sph.physics.viscosity_seeton2006 as vs
+    _flash(1)  # compile every jitted function first: they must see the real math module
 
     class OneStep:
         ceil = staticmethod(lambda x: 1)

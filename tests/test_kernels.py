@@ -24,7 +24,8 @@ UNITY_TOL = {("cubic_spline", 2.0): 1e-4, ("cubic_spline", 3.0): 3e-3, ("cubic_s
 # Lattice quadrature error of the first moment M = -sum_j V x_j (x) x_j F(r_j) against I (continuum:
 # -int x (x) grad W dV = I int W dV = I). Measured on the lattice: cubic 2.00e-2 / 1.01e-2 / 4.9e-5,
 # Wendland 1.77e-2 / 6.2e-4 / 5.9e-4 at h = 2 / 3 / 4 r0; the bounds are ~1.3x that. A 1 % error
-# in the scale of F (a wrong prefactor) fails h = 3 r0 and 4 r0 for both kernels.
+# in the scale of F (a wrong prefactor) of either sign fails h = 4 r0 for both kernels; at h = 3 r0
+# the cubic spline's lattice bias (+1.01e-2) hides F x 0.99 (and only F x 1.01 fails there).
 LINEAR_TOL = {("cubic_spline", 2.0): 0.026, ("cubic_spline", 3.0): 0.013, ("cubic_spline", 4.0): 1e-4,
               ("wendland_c2", 2.0): 0.023, ("wendland_c2", 3.0): 1e-3, ("wendland_c2", 4.0): 1e-3}
 
