@@ -103,5 +103,5 @@ print("PARITY OK")
 def test_cuda_simulator_matches_cpu_step_by_step():
     env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1")
     r = subprocess.run([sys.executable, "-c", PARITY.format(root=str(ROOT))], env=env, capture_output=True,
-                       text=True, timeout=2400)  # the simulator runs every thread in Python: ~7-15 min on 2 cores, more when shared
+                       text=True, timeout=3000)  # the simulator runs every thread in Python: ~7-15 min on 2 cores, more when shared
     assert r.returncode == 0 and "PARITY OK" in r.stdout, r.stdout[-2000:] + r.stderr[-4000:]
