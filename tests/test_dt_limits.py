@@ -66,6 +66,25 @@ layers = 3
 temperature = 1000.0
 """
 
+# the same layer with the rho c swapped round: the fluid (k = 1e3, rho c = 500) conducts worse than the
+# rock (k = 1e4, rho c = 1e4) but stores heat less. The per-material bound, min(4 k_i, 2 k_max) /
+# (rho c)_i, gives it 5x the step of the global pairing 2 k_max / (rho c)_min; this runs it there.
+LAYER_SWAPPED = (LAYER.replace("heat_capacity = 2.0", "heat_capacity = 0.5")
+                 .replace("boundary_density = 500.0", "boundary_density = 1e4"))
+
+
+def test_per_material_heat_limit_is_larger_than_the_global_pairing():
+    scene = sc.loads(LAYER_SWAPPED)
+    from volcano_sph.kernels import KERNELS
+    from volcano_sph.physics.conduction_cleary1999 import (DISORDER, gershgorin_row_sum,
+                                                            lattice_laplacian_factor)
+    W, F = KERNELS[scene.solver.kernel]
+    r0, h = scene.solver.particle_spacing, scene.h
+    S = gershgorin_row_sum(r0, h, F, W, lattice_laplacian_factor(r0, h, F, W))
+    assert scene.material.rest_density * scene.material.heat_capacity == 500.0
+    glob = 500.0 / (DISORDER * 2.0 * 1e4 * S)
+    assert math.isclose(heat_dt_limit(scene, 1), 5.0 * glob, rel_tol=1e-12)
+
 
 def _perturb(s, amp=1e-3, seed=0):
     """Checkerboard (the operator's most unstable mode on a lattice) plus noise, amp [K]."""
@@ -82,7 +101,8 @@ def _spread(s):
     return float(T.min()), float(T.max())
 
 
-@pytest.mark.parametrize("text", [HOT_BOX, LAYER], ids=["one_material_jittered", "two_materials"])
+@pytest.mark.parametrize("text", [HOT_BOX, LAYER, LAYER_SWAPPED],
+                         ids=["one_material_jittered", "two_materials", "two_materials_per_material_bound"])
 def test_heat_limit_keeps_a_checkerboard_inside_its_range(text):
     scene = sc.loads(text)
     s = Solver(scene)
@@ -156,6 +176,7 @@ def test_seeton_step_at_the_pre_heat_mu_is_unstable(monkeypatch):
 
     class OneStep:
         ceil = staticmethod(lambda x: 1)
+        isfinite = staticmethod(math.isfinite)
     monkeypatch.setattr(vs, "math", OneStep)
     s, recs = _flash(3)
     assert max(r["v_max"] for r in recs) > 1.0
@@ -236,3 +257,4 @@ def test_xsph_damping_per_second_does_not_depend_on_the_step(monkeypatch):
         s.f["x"], s.f["v"], s.f["m"], s.s["rho"], s.nb, s.h, self.eps / s.dt_next, s.s["a_np"]))
     a2, b2 = _xsph_decay(1e-3), _xsph_decay(5e-4)
     assert math.log(b2) / math.log(a2) > 1.4  # measured 1.63 (the noise spectrum: not quite 2)
+

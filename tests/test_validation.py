@@ -78,12 +78,15 @@ def test_pcisph_quick_hydrostatics_and_cost():
 # ----------------------------------------------------------------------------- other cases' own metrics
 def test_sph_heat_converges_to_fipy_and_heat_kernel():
     heat = quick("heat_vs_fipy")
-    # criterion of validation/heat_vs_fipy.py: error falls with each refinement, order >= 1, finest <= 2 %
+    # criterion of validation/heat_vs_fipy.py: error falls with each refinement, order >= 1, and the
+    # error at r0 = 5 mm within ~10-30 % of what the code achieves (lap_factor = 1 fails all three)
+    from validation.heat_vs_fipy import BOUND_5MM
     for p in ["slab", "two_media", "pulse"]:
         d = heat.sel(problem=p)
         assert (d.rms_error.diff("r0") < 0).all(), p
         assert float(d.observed_order) >= 1.0, p
-        assert float(d.rms_error[-1]) <= 0.02, p
+        assert float(d.rms_error.sel(r0=0.005, method="nearest")) <= BOUND_5MM[p], p
+    assert heat.attrs["passed"] == 1
 
 
 def test_eq5_as_printed_fails_across_a_conductivity_jump():

@@ -22,7 +22,7 @@ particle_spacing = 0.05
 dt_max = 0.001
 [material]
 viscosity = 1.0
-boundary_viscosity = 1.0
+boundary_viscosity = {mu_b}
 [effects.conduction]
 [effects.viscosity]
 model = "{model}"
@@ -45,7 +45,8 @@ EXTRA = {"morris1997": "", "seeton2006": 'preset = "basalt_fuji1707"\n'}
 
 
 def _mean_vx(model, wall, steps=20):
-    text = LAYER.format(model=model, wall=EXTRA[model] + (f'wall = "{wall}"' if wall else ""))
+    text = LAYER.format(model=model, wall=EXTRA[model] + (f'wall = "{wall}"' if wall else ""),
+                        mu_b=1.0 if wall == "no_slip" else 0.0)
     s = Solver(sc.loads(text))
     for _ in range(steps):
         s.step()
@@ -65,6 +66,13 @@ def test_free_slip_has_no_wall_drag_and_no_slip_has(model):
 @pytest.mark.parametrize("model", ["morris1997", "seeton2006"])
 def test_scene_without_a_wall_choice_is_refused(model):
     with pytest.raises(sc.SceneError, match=r'effects.viscosity.wall: required \(allowed "no_slip"'):
-        sc.loads(LAYER.format(model=model, wall=EXTRA[model]))
+        sc.loads(LAYER.format(model=model, wall=EXTRA[model], mu_b=0.0))
     with pytest.raises(sc.SceneError, match=r"effects.viscosity.wall: unknown value 'sticky'"):
-        sc.loads(LAYER.format(model=model, wall=EXTRA[model] + 'wall = "sticky"'))
+        sc.loads(LAYER.format(model=model, wall=EXTRA[model] + 'wall = "sticky"', mu_b=0.0))
+
+
+@pytest.mark.parametrize("model", ["morris1997", "seeton2006"])
+def test_free_slip_with_a_wall_viscosity_is_refused(model):
+    # a boundary viscosity that no term uses would be a silent no-op: the scene is refused instead
+    with pytest.raises(sc.SceneError, match=r'material.boundary_viscosity: must be 0 with effects.viscosity.wall'):
+        sc.loads(LAYER.format(model=model, wall=EXTRA[model] + 'wall = "free_slip"', mu_b=1.0))

@@ -10,14 +10,18 @@ Three problems, each at three particle spacings (error and wall time side by sid
              T = T0 + A (s0^2 / (s0^2 + 2 a t))^(3/2) exp(-r^2 / (2 (s0^2 + 2 a t))).
 The particles do not move (zero gravity, no pressure): the case measures the heat operator itself,
 so the wall time is the heat stage's (explicit Euler, dt = a quarter of the solver's stable step,
-about 0.04 rho c r0^2 / k, so that the O(dt) time error stays below the spatial error being measured). Compared: particles
-of the central column (slab, two_media: within r0 of the block's mid-line in y and z, so the free
-side faces, > 5 diffusion lengths away, do not reach them) and all particles within 2 sigma(t)
-(pulse). Error: RMS and max of T_sph - T_ref over the compared particles, divided by the initial
-temperature contrast [-]. Observed order: least-squares slope of log RMS against log r0.
+about 0.04 rho c r0^2 / k, so that the O(dt) time error stays below the spatial error being measured).
+slab and two_media are 1D problems: the block is periodic in y and z (period WP = 0.06 m, >= 3 h),
+so there are no side faces and every particle samples the profile; compared are the particles
+within r0 of the block's mid-line. pulse compares all particles within 2 sigma(t). Error: RMS and max
+of T_sph - T_ref over the compared particles, divided by the initial temperature contrast [-].
+Observed order: least-squares slope of log RMS against log r0.
 Both SPH forms (Cleary & Monaghan 1999 and eq 5 as printed) run on two_media.
-Criterion: for the default form, in every problem the RMS error falls with each refinement, the
-observed order is >= 1 and the finest RMS error is <= 2 %.
+Criterion (default form, every problem): the RMS error falls with each refinement, the observed
+order is >= 1, and the RMS error at r0 = 5 mm (a spacing of both modes) is within BOUND_5MM, set
+about 10-30 % above what the code achieves (quick mode, 2026-12-16: slab 0.092 %, two_media 0.179 %,
+pulse 0.216 %), so that a plausible bug fails it: without the lattice calibration of the Laplacian
+(lap_factor = 1, a 0.84 % bias of every pair term) the same runs give 0.152 %, 0.253 % and 0.270 %.
 """
 import math
 import time
@@ -30,18 +34,26 @@ from volcano_sph.solver import Solver, initial_state
 
 CASE = "heat_vs_fipy"
 L = 0.2  # m, slab length along x
-W = 0.1  # m, block width in y and z
+W = 0.1  # m, block width in y and z (pulse)
+#: RMS error / contrast allowed at r0 = 5 mm, per problem of the default form (module docstring)
+BOUND_5MM = {"slab": 0.0012, "two_media": 0.0022, "pulse": 0.0024}
+WP = 0.06  # m, period in y and z of the 1D problems (slab, two_media): >= 3 h at the coarsest r0
 T_HOT, T_COLD = 1400.0, 300.0  # K
 LAVA = dict(rho=2600.0, c=1200.0, k=0.25)  # kg/m^3, J/kg/K, W/m/K
 ROCK = dict(rho=2700.0, c=1000.0, k=2.5)
 
 
-def _scene(r0, lower, upper, mat, form="cleary1999", rock=None):
+def _scene(r0, lower, upper, mat, form="cleary1999", rock=None, periodic=False):
+    """periodic: y and z wrap with period WP (a 1D problem exactly: no side faces, a third of the
+    particles of the W block); else an open box around the block."""
     rock = rock or ROCK
+    if periodic:
+        dom = f"lower = [-0.05, 0.0, 0.0]\nupper = [{L + 0.05}, {WP}, {WP}]\nperiodic = [false, true, true]"
+    else:
+        dom = f"lower = [-0.05, -0.05, -0.05]\nupper = [{L + 0.05}, {W + 0.05}, {W + 0.05}]"
     return sc.loads(f"""
 [domain]
-lower = [-0.05, -0.05, -0.05]
-upper = [{L + 0.05}, {W + 0.05}, {W + 0.05}]
+{dom}
 gravity = [0.0, 0.0, 0.0]
 [solver]
 particle_spacing = {r0}
@@ -91,8 +103,19 @@ def _run_heat(scene, state, t_end, T0_fluid, T0_bnd=None):
     return b.to_host(f["x"]), b.to_host(f["T"]), xb, Tb, wall, n
 
 
-def _fipy_1d(x_split, k, rhoc, T_init, t_end, nx=1000, nt=800):
-    """FiPy solution on [0, L] with zero-flux ends; k, rhoc, T_init: functions of x (cell centres)."""
+_FIPY = {}  # the reference does not depend on the particle spacing: one solve per problem and mode
+
+
+def _fipy_1d(key, k, rhoc, T_init, t_end, nx=1000, nt=800):
+    """FiPy solution on [0, L] with zero-flux ends; k, rhoc, T_init: functions of x (cell centres);
+    cached under (key, t_end, nx, nt)."""
+    ck = (key, t_end, nx, nt)
+    if ck not in _FIPY:
+        _FIPY[ck] = _fipy_solve(k, rhoc, T_init, t_end, nx, nt)
+    return _FIPY[ck]
+
+
+def _fipy_solve(k, rhoc, T_init, t_end, nx, nt):
     import fipy as fp
     mesh = fp.Grid1D(nx=nx, dx=L / nx)
     xc = mesh.cellCenters[0].value
@@ -113,14 +136,16 @@ def _hot_slab(x):
 
 
 def _column(x, r0):
-    return (np.abs(x[:, 1] - W / 2) < r0) & (np.abs(x[:, 2] - W / 2) < r0)
+    """Particles within r0 of the mid-line of the periodic block (in y and z every particle sees the
+    same lattice, so this is a sample of the 1D profile at every x)."""
+    return (np.abs(x[:, 1] - WP / 2) < r0) & (np.abs(x[:, 2] - WP / 2) < r0)
 
 
 def _slab(r0, t_end, quick):
     mat = LAVA | {"k": 2.5}  # one material
-    scene = _scene(r0, (0, 0, 0), (L, W, W), mat)
+    scene = _scene(r0, (0, 0, 0), (L, WP, WP), mat, periodic=True)
     x, T, _, _, wall, n = _run_heat(scene, None, t_end, lambda x: _hot_slab(x[:, 0]))
-    xc, Tf = _fipy_1d(L / 2, lambda c: np.full_like(c, mat["k"]), lambda c: np.full_like(c, mat["rho"] * mat["c"]),
+    xc, Tf = _fipy_1d("slab", lambda c: np.full_like(c, mat["k"]), lambda c: np.full_like(c, mat["rho"] * mat["c"]),
                       _hot_slab, t_end, nt=1000 if quick else 3000)
     sel = _column(x, r0)
     err = T[sel] - np.interp(x[sel, 0], xc, Tf)
@@ -128,15 +153,15 @@ def _slab(r0, t_end, quick):
 
 
 def _two_media(r0, t_end, quick, form="cleary1999"):
-    scene = _scene(r0, (0, 0, 0), (L / 2, W, W), LAVA, form)
+    scene = _scene(r0, (0, 0, 0), (L / 2, WP, WP), LAVA, form, periodic=True)
     st = initial_state(scene)
-    xr_ = _lattice((L / 2, 0, 0), (L, W, W), r0)  # rock: a boundary block continuing the lattice
+    xr_ = _lattice((L / 2, 0, 0), (L, WP, WP), r0)  # rock: a boundary block continuing the lattice
     st.boundary = {"x": xr_, "n": np.tile([-1.0, 0, 0], (len(xr_), 1)), "gamma": np.ones(len(xr_)),
                    "T": np.full(len(xr_), T_COLD), "k": np.full(len(xr_), ROCK["k"])}
     x, T, xb, Tb, wall, n = _run_heat(scene, st, t_end, lambda x: np.full(len(x), T_HOT),
                                       lambda x: np.full(len(x), T_COLD))
     lava = lambda c: c < L / 2  # noqa: E731
-    xc, Tf = _fipy_1d(L / 2, lambda c: np.where(lava(c), LAVA["k"], ROCK["k"]),
+    xc, Tf = _fipy_1d("two_media", lambda c: np.where(lava(c), LAVA["k"], ROCK["k"]),
                       lambda c: np.where(lava(c), LAVA["rho"] * LAVA["c"], ROCK["rho"] * ROCK["c"]),
                       lambda c: np.where(lava(c), T_HOT, T_COLD), t_end, nt=1000 if quick else 3000)
     xa = np.concatenate([x, xb])
@@ -185,7 +210,8 @@ def run(quick=False, backend="cpu") -> xr.Dataset:
             wall[i, j], steps[i, j], npart[i, j] = w, n, N
     order = np.array([np.polyfit(np.log(spacings), np.log(rms[i]), 1)[0] for i in range(len(names))])
     default = [i for i, nm in enumerate(names) if not nm.endswith("_eq5")]
-    ok = {nm: bool(np.all(np.diff(rms[i]) < 0) and order[i] >= 1.0 and rms[i, -1] <= 0.02)
+    j5 = int(np.argmin(np.abs(np.asarray(spacings) - 0.005)))
+    ok = {nm: bool(np.all(np.diff(rms[i]) < 0) and order[i] >= 1.0 and rms[i, j5] <= BOUND_5MM.get(nm, np.inf))
           for i, nm in enumerate(names)}
     passed = int(all(ok[names[i]] for i in default))
     dims = ("problem", "r0")
@@ -201,8 +227,10 @@ def run(quick=False, backend="cpu") -> xr.Dataset:
         attrs={"case": CASE, "reference": "FiPy 4 finite volumes (1D, 1000 cells, implicit Euler, 1000 (quick) or "
                                           "3000 steps) for slab and "
                                           "two_media; exact heat kernel for pulse",
-               "criterion": "default form: RMS error falls with each refinement, observed order >= 1, finest "
-                            "RMS <= 2 % of the temperature contrast, in every problem",
+               "criterion": "default form, every problem: RMS error falls with each refinement, observed order "
+                            ">= 1, RMS error at r0 = 5 mm <= " + ", ".join(f"{100 * v:.2f} % ({k})"
+                                                                         for k, v in BOUND_5MM.items())
+                            + " of the temperature contrast",
                "passed": passed, "backend": backend, "quick": int(quick),
                "T_hot_K": T_HOT, "T_cold_K": T_COLD})
     return ds
@@ -217,7 +245,7 @@ def plot(ds, path):
         d = ds.sel(problem=p)
         ax[0].loglog(ds.r0, d.rms_error, "o-", label=f"{p} (order {float(d.observed_order):.2f})")
         ax[1].loglog(d.wall_time, d.rms_error, "o-", label=p)
-    ax[0].axhline(0.02, color="k", ls=":")
+    ax[0].plot([0.005] * len(BOUND_5MM), list(BOUND_5MM.values()), "k_", ms=14, label="criterion at 5 mm")
     ax[0].set_xlabel("particle spacing r0 [m]"); ax[0].set_ylabel("RMS error / contrast"); ax[0].legend(fontsize=7)
     ax[1].set_xlabel("wall time of the heat stage [s]"); ax[1].set_ylabel("RMS error / contrast")
     fig.suptitle(f"{CASE}: passed={ds.attrs['passed']}")

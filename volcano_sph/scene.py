@@ -414,6 +414,10 @@ def validate(scene: Scene) -> Scene:
     if v is not None and not v.wall:
         raise SceneError('effects.viscosity.wall: required (allowed "no_slip": viscous wall term with mu_i + '
                          'material.boundary_viscosity, or "free_slip": none)')
+    if v is not None and v.wall == "free_slip" and scene.material.boundary_viscosity > 0:
+        raise SceneError(f"material.boundary_viscosity: must be 0 with effects.viscosity.wall = \"free_slip\" "
+                         f"(no viscous wall term uses it; got {scene.material.boundary_viscosity} Pa s; set "
+                         f"wall = \"no_slip\" for a viscous wall)")
     if v is not None and v.model == "seeton2006":
         if scene.effects.conduction is None:
             raise SceneError("effects.viscosity.model: 'seeton2006' needs the temperature field; add "

@@ -191,6 +191,10 @@ class Solver:
         self._setup_boundary(st.boundary)
         self.diag = {k: [] for k in self.diag_names()}
         self.n_clamped_total = 0
+        self._v_end = None  # max |v| [m/s] at the end of the last step (reused as the next step's v_max)
+        for e in self.effects:  # fields derived from the initial state (e.g. mu of T), written at t = 0
+            if hasattr(e, "setup"):
+                e.setup(self)
 
     # ---------------------------------------------------------------------------- boundary
     def _setup_boundary(self, bnd):
@@ -451,7 +455,10 @@ class Solver:
             if self.use_wall:
                 b.wall_delta(self.bnd, f["x"], f["m"], self.rho0, self.bf, self.h, self.delta_unit,
                              self.wall["dunit"])
-        v_max = b.max_norm(f["v"])
+        if self._v_end is not None and not rec.get("n_emitted", 0):
+            v_max = self._v_end  # the velocities have not changed since the end of the last step
+        else:
+            v_max = b.max_norm(f["v"])
         if not math.isfinite(v_max):
             raise SimulationError(f"non-finite velocity at t = {self.t:.6g} s (step {self.step_count})")
         dt = self._choose_dt(v_max, self.cap_hit_last)
@@ -496,8 +503,10 @@ class Solver:
             n_cl = b.count_nonzero(s["clamped"])
         v_end = b.max_norm(f["v"])
         if not math.isfinite(v_end):
+            self._v_end = None
             raise SimulationError(f"non-finite velocity after the step at t = {self.t + dt:.6g} s "
                                   f"(step {self.step_count + 1})")
+        self._v_end = v_end
         self.n_clamped_total += n_cl
         self.cap_hit_last = e > sv.max_density_error
         self.t += dt

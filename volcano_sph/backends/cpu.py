@@ -524,12 +524,34 @@ def mean_max(a):
 
 @njit(cache=True)
 def max_norm(a):
+    """max_i |a_i|; NaN if any component is NaN or the square overflows (a later finite row cannot hide it)."""
     mx = 0.0
+    bad = False
     for i in range(a.shape[0]):
         s = a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2]
-        if not s <= mx:  # NaN propagates
+        if s > mx:
             mx = s
+        elif not s <= mx:  # NaN
+            bad = True
+    if bad or mx == np.inf:
+        return np.nan
     return np.sqrt(mx)
+
+
+@njit(cache=True)
+def min_max(a):
+    """(min a, max a) of a scalar field; (NaN, NaN) if any entry is NaN."""
+    lo = np.inf
+    hi = -np.inf
+    for i in range(a.shape[0]):
+        x = a[i]
+        if x < lo:
+            lo = x
+        if x > hi:
+            hi = x
+        if not x == x:
+            return np.nan, np.nan
+    return lo, hi
 
 
 @njit(cache=True)
@@ -817,6 +839,10 @@ class CPUBackend:
 
     def max_norm(self, a):
         return float(max_norm(a))
+
+    def min_max(self, a):
+        lo, hi = min_max(a)
+        return float(lo), float(hi)
 
     def count_nonzero(self, a):
         return int(count_nonzero(a))

@@ -384,6 +384,39 @@ def max_norm2_k(a, out):
 
 
 @cuda.jit
+def neg_min_max_k(a, out):
+    """out[0] = max(-a_i) (= -min a), out[1] = max(a_i), out[2] = 1 if any a_i is NaN (out starts at -inf)."""
+    slo = cuda.shared.array(THREADS, float64)
+    shi = cuda.shared.array(THREADS, float64)
+    tid = cuda.threadIdx.x
+    i = cuda.grid(1)
+    lo = -math.inf
+    hi = -math.inf
+    if i < a.shape[0]:
+        x = a[i]
+        if not (x == x):
+            cuda.atomic.max(out, 2, 1.0)
+        else:
+            lo = -x
+            hi = x
+    slo[tid] = lo
+    shi[tid] = hi
+    cuda.syncthreads()
+    step = cuda.blockDim.x // 2
+    while step > 0:
+        if tid < step:
+            if slo[tid + step] > slo[tid]:
+                slo[tid] = slo[tid + step]
+            if shi[tid + step] > shi[tid]:
+                shi[tid] = shi[tid + step]
+        cuda.syncthreads()
+        step //= 2
+    if tid == 0:
+        cuda.atomic.max(out, 0, slo[0])
+        cuda.atomic.max(out, 1, shi[0])
+
+
+@cuda.jit
 def count_nonzero_k(a, out):
     i = cuda.grid(1)
     if i < a.shape[0] and a[i] != 0:
@@ -736,6 +769,7 @@ class CUDABackend:
         self.k = launchers(kernel)
         self.device = self._device_name()
         self._red = self.zeros(2, np.float64)
+        self._red3 = self.zeros(3, np.float64)
         self._cnt = self.zeros(1, np.int64)
 
     def _device_name(self):
@@ -1019,6 +1053,12 @@ class CUDABackend:
         self._launch(sum_max_k, n, a, self._red)
         s, mx = self._readback(self._red)
         return (float(s) / n if n else 0.0), float(mx)
+
+    def min_max(self, a):
+        self._launch(fill_scalar_k, 3, self._red3, -math.inf)
+        self._launch(neg_min_max_k, a.shape[0], a, self._red3)
+        nlo, hi, bad = self._readback(self._red3)
+        return (float("nan"), float("nan")) if bad > 0 else (-float(nlo), float(hi))
 
     def max_norm(self, a):
         self._launch(fill_scalar_k, 2, self._red, 0.0)

@@ -35,6 +35,7 @@ def dry_backend(kernel="cubic_spline"):
             self.device = "dry CUDA (PTX only)"
             self.records = {}
             self._red = np.zeros(2)
+            self._red3 = np.zeros(3)
             self._cnt = np.zeros(1, np.int64)
 
         def _launch(self, kern, n, *args, threads=cb.THREADS):

@@ -46,15 +46,17 @@ Explicit Euler in time. Time-step limit (``dt_limit``), from the discrete operat
 particle, dT_i/dt = sum_j a_ij (T_j - T_i) with a_ij = lambda V_j 4 k_i k_j / (k_i + k_j) |K_ij| /
 (rho_i c_i) >= 0, so Euler's T_i + dt sum_j a_ij (T_j - T_i) is a convex combination of the old
 temperatures (no growth of any mode, and no new extremum) while dt d_i <= 1 with the Gershgorin row
-sum d_i = sum_j a_ij. We bound d_i by its value on the rest lattice (``gershgorin_row_sum``) with the
-largest conductivity present (fluid, both phases, boundary: 4 k_i k_j / (k_i + k_j) <= 2 k_max), the
-smallest rho c (fluid, boundary) and the volume max(m / rho0, r0^3), times DISORDER = 1.5 for
+sum d_i = sum_j a_ij. We bound d_i by its value on the rest lattice (``gershgorin_row_sum``) per
+material i with the pair conductivity bound 4 k_i k_j / (k_i + k_j) <= min(4 k_i, 2 k_max) (k_max the
+largest conductivity present: fluid, both phases, boundary), that material's rho c and the volume
+max(m / rho0, r0^3), times DISORDER = 1.5 for
 disordered neighbourhoods (measured on periodic lattices jittered by up to 0.3 r0: the largest row
 sum is 1.29x (cubic spline) and 1.39x (Wendland C2) the lattice value; an isolated pair stays below
-it, 0.84x / 0.81x). The old rule dt <= 0.1 rho c h^2 / k = 0.4 rho c r0^2 / k exceeded even the
+it, 0.84x / 0.81x; a review measured 1.48x for Wendland C2 at a wall face, so the margin is thin
+there and DISORDER must not be lowered). The old rule dt <= 0.1 rho c h^2 / k = 0.4 rho c r0^2 / k exceeded even the
 stability limit of the rest lattice's checkerboard mode, 0.34 rho c r0^2 / k (cubic spline, h = 2
 r0): a 1 mK perturbation grew to 1e7 K in 60 steps. The new limit is 0.155 rho c r0^2 / k (cubic
-spline), 0.147 (Wendland C2); tests/test_dt_limits.py runs perturbed one- and two-material lattices
+spline), 0.142 (Wendland C2), at h = 2 r0; a two-material scene takes the smallest over its materials; tests/test_dt_limits.py runs perturbed one- and two-material lattices
 at it. A run whose temperature leaves the range it started with by more than that range stops with
 a SimulationError (``check_bounds``).
 """
@@ -218,24 +220,33 @@ def gershgorin_row_sum(r0, h, F_py, W_py, lap_factor):
 
 
 def heat_dt_limit(scene, n_boundary=1):
-    """Largest stable explicit heat step [s] of a scene: 1 / (DISORDER * 2 k_max S / (rho c)_min)."""
+    """Largest stable explicit heat step [s] of a scene: 1 / max_i d_i over the materials i present.
+
+    Per material i (fluid with each conductivity it can take: material, k_solid, k_liquid; boundary),
+    the row sum is d_i <= DISORDER * S * min(4 k_i, 2 k_max) / (rho c)_i: the pair conductivity
+    4 k_i k_j / (k_i + k_j) is at most 4 k_i (its own side) and at most 2 max(k_i, k_j). So a poorly
+    conducting material next to a good conductor is not given the good conductor's k over its own
+    rho c (the old global pairing k_max / (rho c)_min). Exact for the Cleary-Monaghan form; the paper's
+    form (eq 5 as printed) is not of the a_ij (T_j - T_i) form and has no such bound; it gets the same
+    limit, which is exact for it when k is uniform (both forms are then the same).
+    """
     from ..kernels import KERNELS
     W_py, F_py = KERNELS[scene.solver.kernel]
     r0, h = scene.solver.particle_spacing, scene.h
     cond = scene.effects.conduction
-    ks = [scene.material.conductivity]
-    rc = [scene.material.rest_density * scene.material.heat_capacity]
+    rc_f = scene.material.rest_density * scene.material.heat_capacity
+    mats = [(scene.material.conductivity, rc_f)]
     ph = scene.effects.phase
     if ph is not None:
-        ks += [ph.k_solid, ph.k_liquid]
+        mats += [(ph.k_solid, rc_f), (ph.k_liquid, rc_f)]
     if n_boundary:
-        ks.append(cond.boundary_conductivity)
-        rc.append(cond.boundary_density * cond.boundary_heat_capacity)
-    k_max = max(ks)
+        mats.append((cond.boundary_conductivity, cond.boundary_density * cond.boundary_heat_capacity))
+    k_max = max(k for k, _ in mats)
     if k_max <= 0:
         return float("inf")
     S = gershgorin_row_sum(r0, h, F_py, W_py, lattice_laplacian_factor(r0, h, F_py, W_py))
-    return min(rc) / (DISORDER * 2.0 * k_max * S)
+    d = max(DISORDER * S * min(4.0 * k, 2.0 * k_max) / rc for k, rc in mats)
+    return 1.0 / d
 
 
 class Conduction:
@@ -295,22 +306,22 @@ class Conduction:
         return (min(vals), max(vals)) if vals else (0.0, 0.0)
 
     def check_bounds(self, solver):
-        """SimulationError when a temperature is non-finite or above the scene's range by more than
-        that range (an explicit-update blow-up: the max principle keeps a stable step inside it)."""
+        """SimulationError when a temperature is non-finite or outside the scene's range widened by that
+        range on each side (an explicit-update blow-up: the max principle keeps a stable step inside it)."""
         if self._T_range is None:
             return
         lo, hi = self._T_range
-        lim = hi + (hi - lo) + 1.0
+        lim_lo, lim_hi = lo - (hi - lo) - 1.0, hi + (hi - lo) + 1.0
         b = solver.backend
         for name, a in (("fluid", solver.f["T"] if solver.n_fluid else None),
                         ("boundary", solver.bnd.get("T") if solver.n_boundary else None)):
             if a is None:
                 continue
-            mean, mx = b.mean_max(a)
-            if not (math.isfinite(mean) and math.isfinite(mx)) or mx > lim:
+            mn, mx = b.min_max(a)
+            if not (lim_lo <= mn and mx <= lim_hi):  # also catches NaN
                 from ..solver import SimulationError
-                raise SimulationError(f"{name} temperature left its range [{lo:.6g}, {hi:.6g}] K (max {mx:.6g} K, "
-                                      f"mean {mean:.6g} K) at t = {solver.t:.6g} s (step {solver.step_count}): "
+                raise SimulationError(f"{name} temperature left its range [{lo:.6g}, {hi:.6g}] K (min {mn:.6g} K, "
+                                      f"max {mx:.6g} K) at t = {solver.t:.6g} s (step {solver.step_count}): "
                                       "the explicit heat update is unstable")
 
     def apply(self, solver):

@@ -185,12 +185,25 @@ class Seeton2006Viscosity:
         if "phase" in f:  # frozen solid lava: see phase_solenthaler2007.mask_solid_i
             b.mask_solid(f["phase"], f["mu"])
 
+    def _limit(self, solver, mu_max):
+        """Morris 1997 eq 23 [s] with the largest pair viscosity: mu_max, or mu_b at a no-slip wall if larger.
+        NaN when mu is not finite (the solver then stops with a SimulationError)."""
+        if not math.isfinite(mu_max):
+            return float("nan")
+        mu = max(mu_max, self.mu_b) if self.wall and solver.n_boundary else mu_max
+        return 0.125 * self.rho0 * (0.5 * solver.h) ** 2 / max(mu, 1e-300)
+
     def dt_limit(self, solver):
         if self.implicit or "mu" not in solver.f or "T" not in solver.f:
             return float("inf")
         self._update_mu(solver)
-        self._mu_max_now = solver.backend.mean_max(solver.f["mu"])[1]
-        return 0.125 * self.rho0 * (0.5 * solver.h) ** 2 / max(self._mu_max_now, 1e-300)
+        self._mu_max_now = solver.backend.mean_max(solver.f["mu"])[1] if solver.n_fluid else 0.0
+        return self._limit(solver, self._mu_max_now)
+
+    def setup(self, solver):
+        """mu of the initial temperatures, so that the fields written at t = 0 hold it."""
+        if "mu" in solver.f and "T" in solver.f and solver.n_fluid:
+            self._update_mu(solver)
 
     def apply(self, solver):
         f, s = solver.f, solver.s
@@ -202,19 +215,26 @@ class Seeton2006Viscosity:
             return
         dt = solver.dt_next
         mu_applied = b.mean_max(f["mu"])[1] if solver.n_fluid else 0.0
-        lim = 0.125 * self.rho0 * (0.5 * solver.h) ** 2 / max(mu_applied, 1e-300)
+        lim = self._limit(solver, mu_applied)
+        if not lim > 0.0:
+            from ..solver import SimulationError
+            raise SimulationError(f"effects.viscosity: viscosity {mu_applied} Pa s is not finite at t = {solver.t:.6g} s "
+                                  f"(step {solver.step_count}): the temperature field blew up")
         self._substeps = n = max(1, math.ceil(dt / lim * (1.0 - 1e-12))) if dt > 0 else 1
         if n == 1:
             b.viscosity_var(f["x"], f["v"], f["m"], s["rho"], f["mu"], self.mu_b, self.wall, self.rho0, solver.nb,
                             solver.bnd, solver.h, s["a_np"])
             return
+        # n explicit substeps of dt / n on the velocity: u <- u + dt/n (a_visc(u) + a_np), u starting at v,
+        # so n = 1 would be exactly the branch above (the viscous term evaluated at the step's velocity)
         u, a = s["visc_u"], s["visc_a"]
-        b.cg_rhs(f["v"], s["a_np"], dt, u)  # u = v + dt a_np (the other non-pressure forces)
+        b.cg_copy(f["v"], u)
         for _ in range(n):
             b.fill_vec(a, (0.0, 0.0, 0.0))
             b.viscosity_var(f["x"], u, f["m"], s["rho"], f["mu"], self.mu_b, self.wall, self.rho0, solver.nb,
                             solver.bnd, solver.h, a)
             b.axpy(dt / n, a, u)
+            b.axpy(dt / n, s["a_np"], u)
         b.cg_accel(f["v"], u, dt, s["a_np"])  # a_np = (u - v) / dt
 
     def diagnostics(self, solver):

@@ -1,0 +1,65 @@
+"""The run-time guards stop a run that has gone wrong, with a SimulationError, on every path.
+
+A NaN anywhere in the velocities, a temperature far below (or above) every source, and a non-finite
+viscosity each stop the step that meets them; a field derived from the initial state (mu of T) is
+written at t = 0 already, not after the first step.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava
+from volcano_sph.backends.cpu import max_norm, min_max
+from volcano_sph.solver import SimulationError, Solver
+
+
+def test_max_norm_keeps_a_nan_that_a_later_row_would_hide():
+    a = np.zeros((5, 3))
+    a[1, 2] = np.nan
+    a[3, 0] = 2.0  # a finite row after the NaN one
+    assert math.isnan(max_norm(a))
+    a[1, 2] = 0.0
+    assert max_norm(a) == 2.0
+    a[4, 1] = 1e200  # the square overflows
+    assert math.isnan(max_norm(a))
+
+
+def test_min_max_sees_both_ends_and_nan():
+    assert min_max(np.array([3.0, -1.0, 7.0])) == (-1.0, 7.0)
+    lo, hi = min_max(np.array([3.0, np.nan, 7.0]))
+    assert math.isnan(lo) and math.isnan(hi)
+
+
+@pytest.mark.parametrize("where", [0, "middle", -1])
+def test_a_nan_velocity_stops_the_next_step(where):
+    s = Solver(tiny_dam())
+    s.step()
+    i = s.n_fluid // 2 if where == "middle" else where
+    s.f["v"][i, 1] = np.nan
+    with pytest.raises(SimulationError, match="non-finite velocity"):
+        s.step()
+
+
+def test_a_temperature_far_below_every_source_stops_the_run():
+    s = Solver(tiny_hot_dam())  # sources at 300 K (walls) and 1400 K (fluid): lower limit 300 - 1100 - 1 K
+    s.step()
+    s.f["T"][s.n_fluid // 3] = -900.0
+    with pytest.raises(SimulationError, match=r"fluid temperature left its range \[300, 1400\] K \(min -8\d\d"):
+        s.step()
+
+
+def test_a_nan_temperature_stops_the_run_with_a_simulation_error():
+    s = Solver(tiny_lava())
+    s.step()
+    s.f["T"][2] = np.nan
+    with pytest.raises(SimulationError):
+        s.step()
+
+
+def test_seeton_viscosity_is_set_before_the_first_step():
+    s = Solver(tiny_lava())
+    eff = next(e for e in s.effects if e.stage == "viscosity")
+    mu = s.fluid_host(["mu", "T"])
+    assert np.all(mu["mu"] > 0)
+    np.testing.assert_allclose(mu["mu"], eff.mu_of(mu["T"]), rtol=1e-12)
