@@ -307,11 +307,17 @@ class Conduction:
 
     def check_bounds(self, solver):
         """SimulationError when a temperature is non-finite or outside the scene's range widened by that
-        range on each side (an explicit-update blow-up: the max principle keeps a stable step inside it)."""
+        range (+ 1 K) on each side: an explicit-update blow-up, since the maximum principle keeps a stable
+        Cleary-Monaghan step inside the range. Eq 5 as printed has no maximum principle (its spurious
+        flux at uniform T moves temperatures out of the range without any instability), so for it the
+        margin is at least half the largest |T| of the range: only a blow-up is caught."""
         if self._T_range is None:
             return
         lo, hi = self._T_range
-        lim_lo, lim_hi = lo - (hi - lo) - 1.0, hi + (hi - lo) + 1.0
+        margin = hi - lo + 1.0
+        if self.model == "paper":
+            margin = max(margin, 0.5 * max(abs(lo), abs(hi)))
+        lim_lo, lim_hi = lo - margin, hi + margin
         b = solver.backend
         for name, a in (("fluid", solver.f["T"] if solver.n_fluid else None),
                         ("boundary", solver.bnd.get("T") if solver.n_boundary else None)):
