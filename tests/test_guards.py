@@ -32,13 +32,31 @@ def test_min_max_sees_both_ends_and_nan():
 
 
 @pytest.mark.parametrize("where", [0, "middle", -1])
-def test_a_nan_velocity_stops_the_next_step(where):
+def test_a_nan_velocity_stops_the_step(where):
     s = Solver(tiny_dam())
     s.step()
     i = s.n_fluid // 2 if where == "middle" else where
-    s.f["v"][i, 1] = np.nan
+    s.f["v"][i, 1] = np.nan  # rows are re-sorted by the next neighbour search: the row is where it lands
     with pytest.raises(SimulationError, match="non-finite velocity"):
         s.step()
+
+
+def test_the_step_sees_the_velocities_a_vent_drives():
+    """v_max of a step (its CFL limit) is max |v| as the step starts, after the vent has driven its
+    inflow zone, on every step, emitting or not (the end-of-step value is reused only without vents)."""
+    from tests.scenes import tiny_vent
+    s = Solver(tiny_vent(**{"solver.end_time": 0.2}))
+    seen = []
+    orig = s._choose_dt
+
+    def spy(v_max, cap_hit_last):
+        seen.append((v_max, max_norm(s.f["v"])))
+        return orig(v_max, cap_hit_last)
+    s._choose_dt = spy
+    recs = [s.step() for _ in range(40)]
+    assert sum(r["n_emitted"] > 0 for r in recs) > 0 and sum(r["n_emitted"] == 0 for r in recs) > 0
+    for a, b in seen:
+        assert a == b
 
 
 def test_a_temperature_far_below_every_source_stops_the_run():
@@ -49,11 +67,30 @@ def test_a_temperature_far_below_every_source_stops_the_run():
         s.step()
 
 
-def test_a_nan_temperature_stops_the_run_with_a_simulation_error():
+def test_a_nan_temperature_stops_the_run_in_the_viscosity_limit():
+    # the Seeton dt limit (before the heat stage) meets mu(NaN) first; the CPU's mean_max would skip it
     s = Solver(tiny_lava())
     s.step()
     s.f["T"][2] = np.nan
-    with pytest.raises(SimulationError):
+    with pytest.raises(SimulationError, match=r"effects.viscosity: time-step limit nan s"):
+        s.step()
+
+
+def test_a_nan_temperature_stops_the_run_in_the_heat_check():
+    s = Solver(tiny_hot_dam())
+    s.step()
+    s.f["T"][2] = np.nan
+    with pytest.raises(SimulationError, match="fluid temperature left its range"):
+        s.step()
+
+
+def test_a_nan_smoke_velocity_stops_the_run():
+    s = Solver(tiny_hot_dam(**{"effects.smoke": {"T_smoke": 1300.0, "rate": 20.0, "lifetime": 0.15,
+                                                  "radius": 0.05}}))
+    while s.smoke.n < 5:
+        s.step()
+    s.smoke.arr["v"][1, 0] = np.nan
+    with pytest.raises(SimulationError, match=r"effects.smoke: time-step limit nan s"):
         s.step()
 
 

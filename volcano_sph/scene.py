@@ -81,7 +81,8 @@ class Solver:
 class Material:
     rest_density: float = _f(1000.0, "kg/m^3", "rest density rho0", lo=0.0, lo_open=True, hi=1e5)
     viscosity: float = _f(1e-3, "Pa s", "dynamic viscosity mu (constant model)", lo=0.0, hi=1e9)
-    boundary_viscosity: float = _f(0.0, "Pa s", "dynamic viscosity of the fluid-wall friction (0: free slip)",
+    boundary_viscosity: float = _f(0.0, "Pa s", "dynamic viscosity mu_b of the fluid-wall pairs with effects.viscosity.wall = "
+                                   "no_slip (pairs with mu_i + mu_b); must be 0 with free_slip",
                                    lo=0.0, hi=1e9)
     conductivity: float = _f(1.5, "W/m/K", "thermal conductivity k of the fluid (used by effects.conduction)",
                              lo=0.0, hi=1e4)

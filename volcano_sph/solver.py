@@ -192,8 +192,8 @@ class Solver:
         self.diag = {k: [] for k in self.diag_names()}
         self.n_clamped_total = 0
         self._v_end = None  # max |v| [m/s] at the end of the last step (reused as the next step's v_max)
-        for e in self.effects:  # fields derived from the initial state (e.g. mu of T), written at t = 0
-            if hasattr(e, "setup"):
+        for e in self.effects:  # set-up that needs the solver: fields derived from the initial state (mu
+            if hasattr(e, "setup"):  # of T, written at t = 0), the smoke's own particle arrays
                 e.setup(self)
 
     # ---------------------------------------------------------------------------- boundary
@@ -455,8 +455,9 @@ class Solver:
             if self.use_wall:
                 b.wall_delta(self.bnd, f["x"], f["m"], self.rho0, self.bf, self.h, self.delta_unit,
                              self.wall["dunit"])
-        if self._v_end is not None and not rec.get("n_emitted", 0):
+        if self._v_end is not None and not self.vents:
             v_max = self._v_end  # the velocities have not changed since the end of the last step
+            # (a vent drives its inflow zone's velocities every step, emitting or not: recomputed there)
         else:
             v_max = b.max_norm(f["v"])
         if not math.isfinite(v_max):

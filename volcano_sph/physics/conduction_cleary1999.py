@@ -208,8 +208,8 @@ DISORDER = 1.5
 
 
 def gershgorin_row_sum(r0, h, F_py, W_py, lap_factor):
-    """S [1/m^2] with d_i <= 2 k_max S / (rho c) on the rest lattice of spacing r0 [m] (see the module
-    docstring): S = lambda V sum_j |K_0j|, V = max(1 / sum_j W_0j, r0^3) (fluid and boundary volumes)."""
+    """S [1/m^2] with d_i <= min(4 k_i, 2 k_max) S / (rho c)_i on the rest lattice of spacing r0 [m] (see
+    the module docstring): S = lambda V sum_j |K_0j|, V = max(1 / sum_j W_0j, r0^3) (fluid and boundary volumes)."""
     n = int(np.ceil(h / r0)) + 1
     g = np.arange(-n, n + 1) * r0
     X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
@@ -224,11 +224,13 @@ def heat_dt_limit(scene, n_boundary=1):
 
     Per material i (fluid with each conductivity it can take: material, k_solid, k_liquid; boundary),
     the row sum is d_i <= DISORDER * S * min(4 k_i, 2 k_max) / (rho c)_i: the pair conductivity
-    4 k_i k_j / (k_i + k_j) is at most 4 k_i (its own side) and at most 2 max(k_i, k_j). So a poorly
+    4 k_i k_j / (k_i + k_j) is at most 4 k_i (its own side) and at most 2 max(k_i, k_j) (an upper bound:
+    the exact maximum over j, 4 k_i k_max / (k_i + k_max), is up to 1.5x smaller). So a poorly
     conducting material next to a good conductor is not given the good conductor's k over its own
-    rho c (the old global pairing k_max / (rho c)_min). Exact for the Cleary-Monaghan form; the paper's
+    rho c (the old global pairing k_max / (rho c)_min). A bound for the Cleary-Monaghan form; the paper's
     form (eq 5 as printed) is not of the a_ij (T_j - T_i) form and has no such bound; it gets the same
-    limit, which is exact for it when k is uniform (both forms are then the same).
+    limit, which holds for it when k is uniform (both forms are then the same). The conductivities are
+    the scene's: a state built by hand with other per-particle k is not covered.
     """
     from ..kernels import KERNELS
     W_py, F_py = KERNELS[scene.solver.kernel]
@@ -307,7 +309,7 @@ class Conduction:
 
     def check_bounds(self, solver):
         """SimulationError when a temperature is non-finite or outside the scene's range widened by that
-        range (+ 1 K) on each side: an explicit-update blow-up, since the maximum principle keeps a stable
+        range (+ 1 K) on each side, or below 0 K: an explicit-update blow-up, since the maximum principle keeps a stable
         Cleary-Monaghan step inside the range. Eq 5 as printed has no maximum principle (its spurious
         flux at uniform T moves temperatures out of the range without any instability), so for it the
         margin is at least half the largest |T| of the range: only a blow-up is caught."""
@@ -317,7 +319,7 @@ class Conduction:
         margin = hi - lo + 1.0
         if self.model == "paper":
             margin = max(margin, 0.5 * max(abs(lo), abs(hi)))
-        lim_lo, lim_hi = lo - margin, hi + margin
+        lim_lo, lim_hi = max(lo - margin, 0.0), hi + margin  # and never below 0 K
         b = solver.backend
         for name, a in (("fluid", solver.f["T"] if solver.n_fluid else None),
                         ("boundary", solver.bnd.get("T") if solver.n_boundary else None)):

@@ -295,6 +295,8 @@ class Smoke:
         b = solver.backend
         vmax = b.max_norm(self.arr["v"])
         amax = b.max_norm(self.sc["a"])
+        if not (math.isfinite(vmax) and math.isfinite(amax)):
+            return float("nan")  # the solver stops with a SimulationError naming effects.smoke
         lim = min(lim, solver.scene.solver.cfl * self.r0 / max(vmax, 1e-12))
         return min(lim, 0.25 * math.sqrt(solver.h / max(amax, 1e-12)))
 

@@ -197,7 +197,7 @@ class Seeton2006Viscosity:
         if self.implicit or "mu" not in solver.f or "T" not in solver.f:
             return float("inf")
         self._update_mu(solver)
-        self._mu_max_now = solver.backend.mean_max(solver.f["mu"])[1] if solver.n_fluid else 0.0
+        self._mu_max_now = solver.backend.min_max(solver.f["mu"])[1] if solver.n_fluid else 0.0  # NaN kept
         return self._limit(solver, self._mu_max_now)
 
     def setup(self, solver):
@@ -214,7 +214,7 @@ class Seeton2006Viscosity:
             self._cg = solve(solver, f["mu"], self.mu_b, self.wall, self.cg_tol, self.cg_max)
             return
         dt = solver.dt_next
-        mu_applied = b.mean_max(f["mu"])[1] if solver.n_fluid else 0.0
+        mu_applied = b.min_max(f["mu"])[1] if solver.n_fluid else 0.0  # NaN kept (mean_max skips it on the CPU)
         lim = self._limit(solver, mu_applied)
         if not lim > 0.0:
             from ..solver import SimulationError
