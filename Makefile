@@ -15,7 +15,7 @@ demo: setup
 	$(BIN)/volcano-sph run cases/dam_break.toml --out runs/dam_break
 
 test: setup
-	$(BIN)/python -m pytest -q -m "not slow and not reports"
+	$(BIN)/python -m pytest -q -m "not slow"
 
 bench: setup
 	$(BIN)/python -m benchmarks.bench_step --counts 10000 30000

@@ -76,3 +76,27 @@ def test_free_slip_with_a_wall_viscosity_is_refused(model):
     # a boundary viscosity that no term uses would be a silent no-op: the scene is refused instead
     with pytest.raises(sc.SceneError, match=r'material.boundary_viscosity: must be 0 with effects.viscosity.wall'):
         sc.loads(LAYER.format(model=model, wall=EXTRA[model] + 'wall = "free_slip"', mu_b=1.0))
+
+
+def _wall_limited(steps, ignore_mu_b=False, monkeypatch=None):
+    """The sliding layer (Seeton, mu(1450 K) ~ 100 Pa s) on a no-slip floor of mu_b = 1e4 Pa s: the
+    wall pairs, with mu_i + mu_b, set the explicit viscous limit (~3e-5 s, against ~3e-3 s from mu)."""
+    from volcano_sph.physics import viscosity_seeton2006 as vs
+    if ignore_mu_b:  # the limit as it was: the fluid's mu only
+        monkeypatch.setattr(vs.Seeton2006Viscosity, "_limit", lambda self, solver, mu:
+                            0.125 * self.rho0 * (0.5 * solver.h) ** 2 / max(mu, 1e-300))
+    text = LAYER.format(model="seeton2006", wall=EXTRA["seeton2006"] + 'wall = "no_slip"', mu_b=1e4)
+    s = Solver(sc.loads(text))
+    vmax = []
+    for _ in range(steps):
+        vmax.append(s.step()["v_max"])
+    return s, np.array(vmax + [float(np.max(np.linalg.norm(s.fluid_host(["v"])["v"], axis=1)))])
+
+
+def test_seeton_limit_includes_the_wall_viscosity(monkeypatch):
+    s, vmax = _wall_limited(30)
+    assert np.all(np.diff(vmax) <= 1e-12) and vmax[-1] <= 1.0  # the wall only ever brakes
+    mean_vx = float(np.mean(s.fluid_host(["v"])["v"][:, 0]))
+    assert 0.0 < mean_vx < 1.0
+    _, bad = _wall_limited(30, ignore_mu_b=True, monkeypatch=monkeypatch)
+    assert bad.max() > 2.0  # 30x past the wall pairs' limit: the wall layer's velocity oscillates and grows

@@ -187,7 +187,9 @@ def _pulse(r0, t_end, quick):
 
 
 def run(quick=False, backend="cpu") -> xr.Dataset:
-    spacings = [0.01, 0.1 / 15, 0.005] if quick else [0.01, 0.005, 0.0025]  # all divide L and W
+    # all divide L, W and WP; both modes hold 5 mm (the criterion's bound). Full stops at 0.1/30 m:
+    # 0.0025 m took 16 min (46k particles x 15k steps in two_media, twice) of the 45 min budget
+    spacings = [0.01, 0.1 / 15, 0.005] if quick else [0.01, 0.005, 0.1 / 30]
     a_slab = 2.5 / (LAVA["rho"] * LAVA["c"])
     t_slab = (0.01 ** 2) / a_slab  # diffusion length 1 cm: smooth, far from the free faces
     problems = {
