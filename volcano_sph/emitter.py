@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from .stages import Stage
 
 
 def in_slab_i(i, x, c0, c1, c2, d0, d1, d2, R2, half, out):
@@ -144,3 +145,7 @@ class Vent:
             self.travel -= self.r0
             out.append(self.travel)
         return out
+
+
+#: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
+STAGES = (Stage(in_slab_i, over="x"), Stage(drive_i, over="x"), Stage(shift_column_i, over="x"))

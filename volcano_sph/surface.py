@@ -19,10 +19,9 @@ import math
 import time
 
 import numpy as np
-from numba import njit, prange
 
 from . import kernels as _k
-from .backends.cpu import KERNELS as _CPU_KERNELS
+from .stages import Stage
 
 
 def field_vertex_i(g, ox, oy, oz, dx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, W, with_T,
@@ -73,23 +72,13 @@ def field_vertex_i(g, ox, oy, oz, dx, ny, nz, x, vol, T, cell_start, order, cs, 
         Tv[g] = st / sw if sw > 0.0 else 0.0
 
 
-_field_vertex = njit(cache=True)(field_vertex_i)
-
-
-@njit(parallel=True, cache=True)
-def _field_cpu(ox, oy, oz, dx, nx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, W, with_T, phi, Tv):
-    for g in prange(nx * ny * nz):
-        _field_vertex(g, ox, oy, oz, dx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, W, with_T,
-                      phi, Tv)
-
-
 def field(x, vol, T, h, dx, kernel="cubic_spline", with_temperature=True, backend=None):
     """phi [-] and T_v [K] on the occupied grid (spacing dx [m], particle support h [m]).
 
-    ``backend``: None or a CPU backend runs the Numba-parallel pass; a CUDA backend (its
-    ``surface_field``) runs one thread per vertex on the device (the cell sort of the particles is
-    a host argsort here: frames come from the host or netCDF, and the sort is O(n log n) against
-    the O(n_vertices * neighbours) field). Returns (origin [m], phi, T_v or None)."""
+    ``backend``: None or a CPU backend runs the Numba-parallel pass; a CUDA backend runs one thread
+    per vertex on the device (both: the stage ``surface_field`` declared at the end of this module).
+    The cell sort of the particles is a host argsort here: frames come from the host or netCDF, and
+    the sort is O(n log n) against the O(n_vertices * neighbours) field. Returns (origin [m], phi, T_v or None)."""
     x = np.ascontiguousarray(x, np.float64)
     lo = x.min(axis=0) - h - dx
     hi = x.max(axis=0) + h + dx
@@ -106,12 +95,10 @@ def field(x, vol, T, h, dx, kernel="cubic_spline", with_temperature=True, backen
     volc = np.ascontiguousarray(vol, np.float64)
     args = (lo[0], lo[1], lo[2], dx, int(n[0]), int(n[1]), int(n[2]), x, volc, Tin, cell_start, order, h,
             int(cn[0]), int(cn[1]), int(cn[2]), h)
-    if backend is not None and hasattr(backend, "surface_field"):
-        phi, Tv = backend.surface_field(*args, with_temperature, nv, kernel)
-    else:
-        phi = np.zeros(nv)
-        Tv = np.zeros(nv) if with_temperature else np.zeros(1)
-        _field_cpu(*args, _CPU_KERNELS[kernel][0], with_temperature, phi, Tv)
+    if backend is None:
+        from .backends import get_backend
+        backend = get_backend("cpu", kernel)
+    phi, Tv = backend.surface_field(*args, with_temperature, nv, kernel)
     shape = tuple(int(v) for v in n)
     return lo, phi.reshape(shape), (Tv.reshape(shape) if with_temperature else None)
 
@@ -369,3 +356,7 @@ def render_run(run_dir, dx_factor=0.5, frames=None, elev=25.0, azim=-60.0, dpi=1
     except ImportError:
         pass
     return files
+
+
+#: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
+STAGES = (Stage(field_vertex_i, name="surface_field", over="phi"),)

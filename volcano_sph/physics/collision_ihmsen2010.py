@@ -39,6 +39,7 @@ import math
 import numba
 
 from ..neighbors import min_image, wrap_cell
+from ..stages import Stage
 
 SOLID = 1
 
@@ -254,3 +255,7 @@ class Collision:
 
     def diagnostics(self, solver):
         return {"n_contact": solver.backend.count_nonzero(solver.s["contact"])}
+
+
+#: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
+STAGES = (Stage(collide_i, over="x"),)

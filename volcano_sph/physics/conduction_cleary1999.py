@@ -65,6 +65,7 @@ import math
 from ..neighbors import min_image
 
 import numpy as np
+from ..stages import Stage
 
 
 def pair_flux(form, ki, kj, Ti, Tj):
@@ -357,3 +358,10 @@ class Conduction:
                 b.advance_Tb(bnd["T"], bnd["q"], self.rho_b, self.c_b, dt)
         b.advance_T(f["T"], s["q"], s["rho"], self.c, dt)
         self.check_bounds(solver)
+
+
+#: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
+STAGES = (Stage(heat_rate_i, over="x"), Stage(boundary_heat_rate_i, over="Tb"),
+          Stage(boundary_heat_rate_i, name="boundary_heat_rate_active", over="act", count="cnt", index="act"),
+          Stage(advance_Tb_active_i, over="act", count="cnt"), Stage(bb_weight_i, name="bb_weights", over="xb"),
+          Stage(advance_T_i, over="T"), Stage(advance_Tb_i, over="Tb"))

@@ -12,6 +12,8 @@ The update never takes a particle past T_air (the step is limited to T_i - T_air
 cannot overshoot into unphysical temperatures.
 """
 
+from ..stages import Stage
+
 SIGMA = 5.670374419e-8  # W m^-2 K^-4
 
 
@@ -54,3 +56,7 @@ class AirCooling:
         f, s = solver.f, solver.s
         solver.backend.cool(f["T"], s["rho"], f["m"], self.rho0, self.thr, self.area, self.h_c, self.eps,
                             self.T_air, self.c, solver.dt_next)
+
+
+#: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
+STAGES = (Stage(cool_i, over="T"),)

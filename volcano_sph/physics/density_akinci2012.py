@@ -17,6 +17,7 @@ Band et al. 2018 (MLS pressure boundaries), computed here instead of tuned.
 import math
 
 from ..neighbors import min_image
+from ..stages import Stage
 
 
 def density_i(i, x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, W):
@@ -83,3 +84,7 @@ def akinci_gamma(r0, h, layers, W_py):
         wall_part += V[z] * sum(W_py(rr, h) for rr in r if rr < h)
     # full lattice density (per unit mass) = 1 / r0^3 * (sum W r0^3) -> compare sum-W form
     return (full - fluid_part) * r0 ** 3 / wall_part
+
+
+#: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
+STAGES = (Stage(density_i, over="x", out="rho"), Stage(kernel_sum_i, name="kernel_sums", over="xb", out="out"))

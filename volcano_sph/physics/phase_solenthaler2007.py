@@ -18,6 +18,8 @@ simply starts moving again.
 Units: T [K], k [W/m/K]; phase 0 = fluid, 1 = solid.
 """
 
+from ..stages import Stage
+
 FLUID = 0
 SOLID = 1
 
@@ -107,3 +109,8 @@ class PhaseTransition:
         b.count_phase(f["T"], f["phase"], self.T_sol, self.T_melt, s["phase_class"])
         n1, n2 = b.count_values(s["phase_class"])
         return {"n_solid": n1, "n_intermediate": n2, "n_melted": b.count_nonzero(s["melted"])}
+
+
+#: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
+STAGES = (Stage(phase_update_i, over="T"), Stage(freeze_i, over="phase"), Stage(count_phase_i, over="T"),
+          Stage(mask_solid_i, over="phase"))

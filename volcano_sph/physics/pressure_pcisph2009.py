@@ -35,6 +35,7 @@ import math
 from ..neighbors import min_image
 
 import numpy as np
+from ..stages import Stage
 
 
 def pcisph_delta(spacing, h, mass, rho0, dt, W_np_f):
@@ -259,3 +260,11 @@ def integrate_i(i, x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, per, clam
         x[i, d] = xd
         v[i, d] = vd
     clamped[i] = c
+
+
+#: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
+STAGES = (Stage(predict_i, over="x"), Stage(pressure_update_i, over="p"),
+          Stage(delta_i, name="local_delta", over="x", out="dunit"), Stage(compression_i, over="rho"),
+          Stage(pressure_accel_i, over="x"), Stage(integrate_i, over="x"),
+          Stage(wall_density_i, over="xb", out="rho_w"), Stage(wall_delta_i, over="xb", out="dunitb"),
+          Stage(wall_pressure_update_i, over="pb"))

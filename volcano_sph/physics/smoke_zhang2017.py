@@ -37,6 +37,7 @@ import math
 
 import numba
 import numpy as np
+from ..stages import Stage
 
 M32 = 0xFFFFFFFF
 
@@ -65,7 +66,10 @@ def hash01(a, b, c, d):
 
 
 def smoke_count_i(i, T, rho, rho0, surf, phase, use_phase, T_smoke, prob, seed, step, pid, counts):
-    """counts[i + 1] = 1 when lava particle i emits a smoke particle this step (module docstring)."""
+    """counts[i + 1] = 1 when lava particle i emits a smoke particle this step (module docstring);
+    index 0 clears counts[0], so the scan that follows gives offsets."""
+    if i == 0:
+        counts[0] = 0
     e = 0
     if T[i] >= T_smoke and rho[i] < surf * rho0:
         ok = True
@@ -363,3 +367,9 @@ class Smoke:
 
     def diagnostics(self, solver):
         return {"n_smoke": self.n, "n_smoke_emitted": self.last[0], "n_smoke_deleted": self.last[1]}
+
+
+#: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
+STAGES = (Stage(smoke_kill_i, over="age"), Stage(smoke_count_i, over="T"), Stage(smoke_spawn_i, over="x"),
+          Stage(smoke_density_i, over="xs", out="rho"), Stage(smoke_vorticity_i, over="xs"),
+          Stage(smoke_accel_i, over="xs"), Stage(smoke_commit_i, over="xs"))

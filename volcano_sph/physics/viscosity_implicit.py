@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from ..neighbors import min_image
+from ..stages import Stage
 
 
 def visc_lap_i(i, x, nb_start, nb_idx, xb, bnb_start, bnb_idx, h, per, F, wall, lapf, lapb):
@@ -173,3 +174,9 @@ SCRATCH = {"cg_u": (3, "float64", "m s-1", "CG: solution"), "cg_r": (3, "float64
            "cg_z": (3, "float64", "m s-1", "CG: preconditioned residual"),
            "cg_p": (3, "float64", "m s-1", "CG: direction"), "cg_Ap": (3, "float64", "m s-1", "CG: A p"),
            "cg_diag": (1, "float64", "1", "CG: Jacobi diagonal"), "cg_w": (1, "float64", "kg m2 s-2", "CG: dot terms")}
+
+
+#: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
+STAGES = (Stage(visc_lap_i, over="x"), Stage(visc_apply_i, over="m"), Stage(visc_diag_i, over="m", out="out"),
+          Stage(mdot_i, name="mdot_terms", over="m"), Stage(axpy_i, over="y"), Stage(precond_i, over="r"),
+          Stage(xpby_i, over="z"), Stage(rhs_i, name="cg_rhs", over="v"), Stage(accel_from_i, name="cg_accel", over="v"))

@@ -21,6 +21,7 @@ our h is the support radius, l = h / 2. Enforced by the solver.
 import math
 
 from ..neighbors import min_image
+from ..stages import Stage
 
 
 def viscosity_i(i, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx,
@@ -104,3 +105,7 @@ class Morris1997Viscosity:
         solver.backend.viscosity_var(f["x"], f["v"], f["m"], s["rho"], s["mu_const"], self.mu_b,
                                      self.wall, self.rho0, solver.nb, solver.bnd, solver.h,
                                      s["a_np"])
+
+
+#: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
+STAGES = (Stage(viscosity_i, name="viscosity_var", over="x"),)

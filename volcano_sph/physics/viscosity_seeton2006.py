@@ -27,6 +27,7 @@ it, sub-cycles the viscous term: n = ceil(dt / limit) explicit substeps of dt / 
 import math
 
 import numpy as np
+from ..stages import Stage
 
 
 def seeton_mu_i(i, T, q, y, gamma, rho0, mu_min, mu_max, mu):
@@ -241,3 +242,7 @@ class Seeton2006Viscosity:
         if self.implicit:
             return {"cg_iterations": self._cg[0], "cg_residual": self._cg[1]}
         return {"visc_substeps": self._substeps}
+
+
+#: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
+STAGES = (Stage(seeton_mu_i, over="T"),)

@@ -22,6 +22,7 @@ scene that uses it says so. eps in [0, 1); with eps = 0.05 the 0.3 m tank is bel
 import math
 
 from ..neighbors import min_image
+from ..stages import Stage
 
 
 def xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, per, W, coef, a_np):
@@ -68,3 +69,7 @@ class XSPH:
     def apply(self, solver):
         f, s = solver.f, solver.s
         solver.backend.xsph(f["x"], f["v"], f["m"], s["rho"], solver.nb, solver.h, self.eps / self.tau, s["a_np"])
+
+
+#: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
+STAGES = (Stage(xsph_i, over="x"),)
