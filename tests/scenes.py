@@ -145,3 +145,24 @@ size = [0.3, 0.4]
 
 def tiny_periodic(**overrides):
     return sc.loads(TINY_PERIODIC, overrides)
+
+
+def coverage_scenes():
+    """Scene variants that together launch every stage of the stage table (volcano_sph/stages.py)
+    and every hand-written CUDA kernel: tests/test_cuda.py (PTX) and tests/test_stages.py
+    (simulator replay) assert that none is missed."""
+    phase = {"effects.phase": {"T_solidify": 1449.99, "T_melt": 1460.0}}  # near-wall lava solidifies in step 1
+    contact = {"effects.collision": {"epsilon": 0.9}, "effects.friction": {"coefficient": 0.3}}
+    smoke = {"effects.smoke": {"T_smoke": 1300.0, "rate": 50.0, "vorticity": 0.5}}
+    implicit = {"effects.viscosity": {"model": "seeton2006", "preset": "basalt_fuji1707", "integration": "implicit",
+                                      "wall": "no_slip"}, **phase}
+    return [tiny_dam(), tiny_dam(**{"solver.warm_start": True, "solver.local_delta": True}),
+            tiny_dam(**{"solver.kernel": "wendland_c2"}), tiny_hot_dam(), tiny_lava(), tiny_lava(**phase),
+            tiny_lava(**implicit), tiny_hot_dam(**{"effects.cooling": {"h_conv": 20.0}}),
+            tiny_dam(**contact), tiny_lava(**phase, **contact), tiny_vent(),
+            tiny_lava(**phase, **{"fluid[0].velocity": [0.3, 0.0, -0.2]}),  # moving lava freezes: x* != x
+            tiny_hot_dam(**smoke, **contact),
+            tiny_hot_dam(**{"effects.smoke": {**smoke["effects.smoke"], "lifetime": 0.001}}),  # smoke dies in step 2
+            tiny_dam(**{"effects.xsph": {"epsilon": 0.05}}),
+            tiny_hot_dam(**{"effects.conduction": {"boundary_conductivity": 20.0, "active_set": False}}),
+            tiny_periodic(**contact)]

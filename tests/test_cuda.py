@@ -8,29 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.scenes import tiny_dam, tiny_hot_dam, tiny_lava, tiny_periodic, tiny_vent
+from tests.scenes import coverage_scenes
 
 ROOT = Path(__file__).resolve().parents[1]
-PHASE = {"effects.phase": {"T_solidify": 1449.9, "T_melt": 1460.0}}  # near-wall lava solidifies at once
-CONTACT = {"effects.collision": {"epsilon": 0.9}, "effects.friction": {"coefficient": 0.3}}
-SMOKE = {"effects.smoke": {"T_smoke": 1300.0, "rate": 50.0, "vorticity": 0.5}}
-IMPLICIT = {"effects.viscosity": {"model": "seeton2006", "preset": "basalt_fuji1707", "integration": "implicit",
-                                  "wall": "no_slip"},
-            "effects.phase": {"T_solidify": 1449.9, "T_melt": 1460.0}}
 
 
 def test_every_cuda_kernel_compiles_to_ptx_for_sm90():
     from volcano_sph.backends.ptx import compile_all
-    sizes, missing = compile_all([tiny_dam(), tiny_dam(**{"solver.warm_start": True, "solver.local_delta": True}),
-                                  tiny_dam(**{"solver.kernel": "wendland_c2"}), tiny_hot_dam(), tiny_lava(),
-                                  tiny_lava(**PHASE),
-                                  tiny_lava(**IMPLICIT),
-                                  tiny_hot_dam(**{"effects.cooling": {"h_conv": 20.0}}),
-                                  tiny_dam(**CONTACT), tiny_lava(**PHASE, **CONTACT), tiny_vent(),
-                                  tiny_hot_dam(**SMOKE, **CONTACT), tiny_dam(**{"effects.xsph": {"epsilon": 0.05}}),
-                                  tiny_hot_dam(**{"effects.conduction": {"boundary_conductivity": 20.0,
-                                                                         "active_set": False}}),
-                                  tiny_periodic(**CONTACT)])
+    sizes, missing = compile_all(coverage_scenes())
     assert not missing, f"kernels never launched by the solver, hence not checked: {missing}"
     assert len(sizes) >= 20 and all(v > 1000 for v in sizes.values())
 
@@ -49,13 +34,13 @@ for S, fields in [(tiny_periodic(**CONTACT, **{{"effects.xsph": {{"epsilon": 0.0
                   (tiny_vent(), ["x", "v", "p", "rho", "pid"]),
                   (tiny_hot_dam(**{{"effects.smoke": {{"T_smoke": 1300.0, "rate": 50.0, "vorticity": 0.5}},
                                    "effects.collision": {{}}}}), ["x", "v", "p", "rho", "T"]),
-                  (tiny_lava(**{{"effects.phase": {{"T_solidify": 1449.9, "T_melt": 1460.0}}}}, **CONTACT),
+                  (tiny_lava(**{{"effects.phase": {{"T_solidify": 1449.99, "T_melt": 1460.0}}}}, **CONTACT),
                    ["x", "v", "p", "rho", "T", "phase", "contact"]),
                   (tiny_hot_dam(**{{"effects.cooling": {{"h_conv": 20.0}}}}), ["x", "v", "p", "rho", "T"]),
                   (tiny_lava(), ["x", "v", "p", "rho", "T", "mu"]),
-                  (tiny_lava(**{{"effects.phase": {{"T_solidify": 1449.9, "T_melt": 1460.0}}}}),
+                  (tiny_lava(**{{"effects.phase": {{"T_solidify": 1449.99, "T_melt": 1460.0}}}}),
                    ["x", "v", "p", "rho", "T", "mu", "phase"]),
-                  (tiny_lava(**{{"effects.phase": {{"T_solidify": 1449.9, "T_melt": 1460.0}},
+                  (tiny_lava(**{{"effects.phase": {{"T_solidify": 1449.99, "T_melt": 1460.0}},
                                 "effects.viscosity": {{"model": "seeton2006", "preset": "basalt_fuji1707",
                                                       "integration": "implicit", "wall": "no_slip"}}}}),
                    ["x", "v", "p", "rho", "T", "mu", "phase"])]:
@@ -77,6 +62,8 @@ for S, fields in [(tiny_periodic(**CONTACT, **{{"effects.xsph": {{"epsilon": 0.0
                 assert np.allclose(sa[f][oa], sb[f][ob], rtol=1e-9, atol=1e-12), (k, f)
         if "contact" in fields:
             assert ha["contact"].sum() > 0  # the collision stage acted
+        if "phase" in fields and k == 2:
+            assert (ha["phase"] == 1).any()  # some lava froze, so the frozen-particle paths ran
         if "T" in fields:
             ta, tb = a.state().boundary["T"], b.state().boundary["T"]
             assert np.allclose(ta, tb, rtol=1e-9, atol=1e-9 * ta.max()), (k, np.abs(ta - tb).max())

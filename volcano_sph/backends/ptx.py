@@ -84,27 +84,38 @@ def dry_backend(kernel="cubic_spline"):
     return DryCUDABackend(kernel)
 
 
+def exercise(backend, scene_variants, steps=2):
+    """Run ``steps`` steps of each scene on ``backend``, then the launches a short run skips (the
+    submerged-vent lift, after 5 blocked steps, and a blocked-vent test) and the eq (12) surface
+    field pass on a small blob,
+    so that every stage of the stage table is launched at least once."""
+    from ..solver import Solver
+    from .. import surface as su
+    for scene in scene_variants:
+        s = Solver(scene, backend=backend)
+        for _ in range(steps):
+            s.step()
+        for v in s.vents:
+            backend.shift_column(s.f["x"], v.e.position, v.dir, v.radius, v.radius + s.r0, -s.r0, s.r0,
+                                 s.s["clamped"], 0)
+            # and the occupancy test on a slab that holds the layers just emitted
+            backend.count_in_slab(s.f["x"], v.e.position, v.dir, v.radius + s.r0, 2.0 * s.r0, s.s["clamped"])
+    xs = np.random.default_rng(0).random((16, 3)) * 0.05
+    su.field(xs, np.full(16, 1e-6), np.full(16, 1000.0), 0.02, 0.01, backend.kernel, True, backend=backend)
+
+
 def compile_all(scene_variants, cc=(9, 0), kernel="cubic_spline", steps=2):
     """Run ``steps`` dry steps of each scene, compile every recorded kernel to PTX.
 
-    Returns (ptx_sizes: {kernel name: bytes}, missing: kernels never launched)."""
-    from ..solver import Solver
+    Returns (ptx_sizes: {kernel name: bytes}, missing: kernels never launched). The kernels that
+    must be reached are the hand-written ones of backends/cuda.py and every stage of the stage
+    table (volcano_sph/stages.py)."""
     from . import cuda as cb
     import numba.cuda.dispatcher as disp
 
     b = dry_backend(kernel)
     with np.errstate(all="ignore"):  # dry arrays are zeros: 1/0 volumes are expected, never used
-        for scene in scene_variants:
-            s = Solver(scene, backend=b)
-            for _ in range(steps):
-                s.step()
-            for v in s.vents:  # the submerged-vent lift runs only after 5 blocked steps: launch it here
-                b.shift_column(s.f["x"], v.e.position, v.dir, v.radius, v.radius + s.r0, -s.r0, s.r0,
-                               s.s["clamped"], 0)
-        # the surface field pass (eq 12) runs on frames, not in steps: launch it on a small blob
-        from .. import surface as su
-        xs = np.random.default_rng(0).random((16, 3)) * 0.05
-        su.field(xs, np.full(16, 1e-6), np.full(16, 1000.0), 0.02, 0.01, kernel, True, backend=b)
+        exercise(b, scene_variants, steps)
     # device functions called from a kernel ask the current device for its compute capability;
     # without a GPU we answer with the target's (only for this PTX compilation)
     saved = disp.get_current_device
@@ -118,5 +129,6 @@ def compile_all(scene_variants, cc=(9, 0), kernel="cubic_spline", steps=2):
                 sizes[name] = sizes.get(name, 0) + len(ptx)
     finally:
         disp.get_current_device = saved
-    defined = set(_all_kernels(cb)) | set(b.k)
+    from ..stages import table
+    defined = set(_all_kernels(cb)) | set(table())
     return sizes, sorted(defined - set(sizes))
