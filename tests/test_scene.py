@@ -23,6 +23,15 @@ BAD = [
     ({"domain.gravity": [0, 0]}, "domain.gravity: must be a list of 3 numbers"),
     ({"solver.warm_start": 1}, "solver.warm_start: must be true or false"),
     ({"effects.viscosity": {"model": "magic"}}, "effects.viscosity.model: unknown value 'magic'"),
+    # a key of another model is rejected, not silently ignored (the effect owns its parameters)
+    ({"effects.viscosity": {"model": "morris1997", "wall": "no_slip", "q": 5.0}},
+     "effects.viscosity.q: not a key of model 'morris1997' (it belongs to seeton2006); valid keys with this model:"
+     " model, wall"),
+    ({"effects.viscosity": {"wall": "no_slip", "integration": "implicit"}},
+     "effects.viscosity.integration: not a key of model 'morris1997'"),
+    ({"effects.viscosity": {"model": ["seeton2006"], "wall": "no_slip"}}, "effects.viscosity.model: unknown value"),
+    ({"effects.conduction": 3}, "effects.conduction: must be a table"),
+    ({"effects.phase": {"T_solidify": 1e5}}, "effects.phase.T_solidify: must be <= 10000.0"),
     ({"fluid": [{"lower": [0, 0, 0], "upper": [5, 0.2, 0.3]}]}, "fluid[0]: block"),
     ({"boundary": [{"type": "box", "lower": [0, 0, 0], "upper": [0.6, 0.2, 0.45]}]}, "boundary[0]: the box walls"),
     ({"boundary": [{"type": "box", "lyers": 2}]}, "boundary[0].lyers: unknown key"),
@@ -62,3 +71,18 @@ def test_shipped_cases_load():
     assert len(cases) >= 4
     for c in cases:
         sc.load(c)
+
+
+def test_every_effect_section_is_declared_by_its_physics_module():
+    # the registry is discovered: each [effects.<key>] is built from the Params of a physics module's class
+    from volcano_sph.effects import SECTIONS
+    assert set(SECTIONS) == {"collision", "friction", "conduction", "cooling", "phase", "smoke", "viscosity", "xsph",
+                             "damping"}
+    assert set(SECTIONS["viscosity"]) == {"morris1997", "seeton2006"}
+    for key, models in SECTIONS.items():
+        for m, cls in models.items():
+            assert cls.__module__.startswith("volcano_sph.physics."), (key, m)
+            assert cls.Params.__module__ == cls.__module__, (key, m)
+    s = tiny_dam(**{"effects.viscosity": {"model": "seeton2006", "preset": "water", "wall": "no_slip"},
+                    "effects.conduction": {}, "fluid[0].temperature": 300.0})
+    assert type(s.effects.viscosity).__name__ == "Seeton2006Params" and s.effects.viscosity.preset == "water"

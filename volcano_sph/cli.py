@@ -1,4 +1,4 @@
-"""Command line: ``volcano-sph run | surface | render | report | validate | bench``.
+"""Command line: ``volcano-sph run | surface | render | plan | report | validate | bench | schema``.
 
 Bad scene input ends with one line ``error: <key path>: <what is allowed>`` and exit status 2.
 """
@@ -117,6 +117,11 @@ def cmd_bench(args):
     return bmain(["--counts", *map(str, args.counts)] + (["--backend", args.backend] if args.backend else []))
 
 
+def cmd_schema(args):
+    from .schema import main as smain
+    return smain()
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="volcano-sph", description="SPH volcano eruptions (Zhang et al. 2017)")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -165,6 +170,8 @@ def main(argv=None):
     b.add_argument("--counts", type=int, nargs="+", default=[10_000, 30_000])
     b.add_argument("--backend", choices=("cpu", "cuda"))
     b.set_defaults(func=cmd_bench)
+    sc_ = sub.add_parser("schema", help="JSON Schema of scene files (for editors: completion, units, ranges)")
+    sc_.set_defaults(func=cmd_schema)
     args = p.parse_args(argv)
     from .backends import BackendError
     from .scene import SceneError

@@ -1,42 +1,61 @@
-"""Registry of effects: scene name (section, model) -> effect class.
+"""Registry of effects: scene section (and model) -> effect class, discovered from the physics modules.
 
-An effect is a small object: ``key`` (its [effects.<key>] section), ``model`` (the method, named
-after its paper), ``stage`` (its place in Algorithm 2 of Zhang et al. 2017), ``fields`` (extra
-per-particle fields it needs: name -> (components, dtype, unit, long name)), ``apply(solver)`` and
-``dt_limit(solver)`` [s]. An effect the scene does not name is never built, allocated or timed.
+An effect is a small class in the physics module named after its paper: ``key`` (its
+[effects.<key>] section), ``model`` (when a section has several methods, the one it implements),
+``Params`` (its parameter dataclass, volcano_sph/params.py: unit, meaning and bounds per key; the
+scene loader builds it from the section and rejects keys of another model), ``stage`` (its place in
+Algorithm 2 of Zhang et al. 2017: its timer's name and, unless the class names another ``slot`` of
+STAGE_ORDER to run in, its slot), ``fields`` (extra per-particle fields:
+name -> (components, dtype, unit, long name)), ``apply(solver)`` and ``dt_limit(solver)`` [s].
+A physics module lists its effect classes in ``EFFECTS``. An effect the scene does not name is
+never built, allocated or timed.
 """
-from .physics.collision_ihmsen2010 import Collision
-from .physics.conduction_cleary1999 import Conduction
-from .physics.cooling_air import AirCooling
-from .physics.phase_solenthaler2007 import PhaseTransition
-from .physics.smoke_zhang2017 import Smoke
-from .physics.viscosity_morris1997 import Morris1997Viscosity
-from .physics.viscosity_seeton2006 import Seeton2006Viscosity
-from .physics.xsph_monaghan1989 import XSPH
-
-REGISTRY = {
-    ("viscosity", "morris1997"): Morris1997Viscosity,
-    ("viscosity", "seeton2006"): Seeton2006Viscosity,
-    ("conduction", None): Conduction,
-    ("phase", None): PhaseTransition,
-    ("cooling", None): AirCooling,
-    ("collision", None): Collision,
-    ("smoke", None): Smoke,
-    ("xsph", None): XSPH,
-}
+import importlib
+import pkgutil
 
 #: Algorithm 2 order of the stages that effects plug into (after neighbour search and density).
 STAGE_ORDER = ("heat", "cooling", "state_transition", "viscosity", "xsph", "smoke", "pressure", "collision")
 
 
+def _discover():
+    from . import physics
+    sections = {}
+    for m in sorted(pkgutil.iter_modules(physics.__path__), key=lambda m: m.name):
+        mod = importlib.import_module(f"{physics.__name__}.{m.name}")
+        for cls in getattr(mod, "EFFECTS", ()):
+            models = sections.setdefault(cls.key, {})
+            model = cls.__dict__.get("model")  # a class-level model name: the section has several
+            if model in models:
+                raise ValueError(f"effects.{cls.key}: model {model!r} registered twice")
+            models[model] = cls
+    return sections
+
+
+#: section key -> {model name (None for a single-method section): effect class}
+SECTIONS = _discover()
+
+
+def section_default(key):
+    """The class a section without ``model`` gets: its single class, or the one marked ``default``."""
+    models = SECTIONS[key]
+    if len(models) == 1:
+        return next(iter(models.values()))
+    return next(c for c in models.values() if getattr(c, "default", False))
+
+
+def effect_class(key, params):
+    models = SECTIONS[key]
+    return models.get(getattr(params, "model", None), None) or section_default(key)
+
+
 def build_effects(scene):
     """Instantiate the effects named in the scene, in Algorithm 2 order."""
     out = []
-    for key in ("conduction", "cooling", "phase", "viscosity", "xsph", "smoke", "collision"):  # friction: part of collision
+    for key in SECTIONS:
         params = getattr(scene.effects, key)
-        if params is None:
+        cls = effect_class(key, params) if params is not None else None
+        if cls is None or getattr(cls, "part_of", None):  # not named, or computed by another effect
             continue
-        cls = REGISTRY[(key, getattr(params, "model", None))]
         out.append(cls(scene, params))
-    out.sort(key=lambda e: STAGE_ORDER.index(e.stage))
+    out.sort(key=lambda e: STAGE_ORDER.index(getattr(e, "slot", e.stage)))  # stable: module order within a slot
     return out

@@ -19,17 +19,7 @@ class SceneError(ValueError):
     """A scene value is wrong; the message names the key path and the allowed values."""
 
 
-def _f(default, unit, doc, lo=None, hi=None, lo_open=False, hi_open=False, choices=None):
-    return field(default=default, metadata=dict(unit=unit, doc=doc, lo=lo, hi=hi, lo_open=lo_open,
-                                                hi_open=hi_open, choices=choices))
-
-
-def _vec(default, unit, doc):
-    return field(default_factory=lambda: list(default), metadata=dict(unit=unit, doc=doc, vec=3))
-
-
-def _bvec(default, doc):
-    return field(default_factory=lambda: list(default), metadata=dict(unit="-", doc=doc, bvec=3))
+from .params import bvec as _bvec, param as _f, vec as _vec  # noqa: E402
 
 
 @dataclass
@@ -147,111 +137,33 @@ class Emitter:
     count: int = _f(1, "-", "number of eruptions (0: unlimited, needs period > 0)", lo=0, hi=100000)
 
 
-SEETON_PRESETS = ("", "water", "glycerol", "basalt_fuji1707", "shoshonite_vulcanello")
 
 
-@dataclass
-class ViscosityEffect:
-    model: str = _f("morris1997", "-", "viscosity model: constant mu (morris1997) or mu(T) by eq 3 (seeton2006)",
-                    choices=("morris1997", "seeton2006"))
-    preset: str = _f("", "-", "seeton2006: (q, y) fitted to the published data of a preset liquid",
-                     choices=SEETON_PRESETS)
-    q: float = _f(0.0, "-", "seeton2006: q of eq 3 (log10 log10(nu[cSt] + gamma) = q - y log10 T[K])",
-                  lo=-100.0, hi=100.0)
-    y: float = _f(0.0, "-", "seeton2006: y of eq 3", lo=-100.0, hi=100.0)
-    gamma: float = _f(0.7, "-", "seeton2006: additive constant gamma of eq 3 (0.6-0.9 per the paper)",
-                      lo=0.6, hi=0.9)
-    mu_min: float = _f(1e-6, "Pa s", "seeton2006: lower clamp of mu", lo=0.0, lo_open=True, hi=1e12)
-    mu_max: float = _f(1e8, "Pa s", "seeton2006: upper clamp of mu (cold lava)", lo=0.0, lo_open=True, hi=1e12)
-    wall: str = _f("", "-", "viscous wall term, required for every model: no_slip (fluid-boundary pairs with "
-                   "mu_i + material.boundary_viscosity, Morris 1997) or free_slip (none: the ground then acts only "
-                   "through collision and friction, where the scene has them)", choices=("no_slip", "free_slip"))
-    integration: str = _f("explicit", "-", "seeton2006: explicit (dt <= 0.125 rho (h/2)^2 / mu_max) or implicit "
-                          "(backward Euler, conjugate gradients; no viscous dt limit)", choices=("explicit", "implicit"))
-    cg_tol: float = _f(1e-6, "-", "implicit viscosity: relative residual (mass-weighted norm) to stop at",
-                       lo=0.0, lo_open=True, hi=0.1)
-    cg_max_iterations: int = _f(200, "-", "implicit viscosity: most CG iterations per step", lo=1, hi=100000)
 
 
-@dataclass
-class ConductionEffect:
-    form: str = _f("cleary1999", "-", "SPH heat term: Cleary & Monaghan 1999 harmonic mean, or eq 5 as printed",
-                   choices=("cleary1999", "paper"))
-    boundary_conductivity: float = _f(2.0, "W/m/K", "thermal conductivity of boundary (mountain) particles",
-                                      lo=0.0, hi=1e4)
-    boundary_density: float = _f(2700.0, "kg/m^3", "density of the boundary material (its heat capacity per "
-                                 "volume is boundary_density * boundary_heat_capacity)", lo=0.0, lo_open=True, hi=1e5)
-    boundary_heat_capacity: float = _f(1000.0, "J/kg/K", "specific heat capacity of the boundary material",
-                                       lo=0.0, lo_open=True, hi=1e6)
-    active_set: bool = _f(True, "-", "update only boundary particles near fluid or near a temperature change "
-                          "(false: all of them every step; see physics/conduction_cleary1999.py)")
 
 
-@dataclass
-class PhaseEffect:
-    T_solidify: float = _f(1273.0, "K", "fluid lava turns solid at or below this temperature", lo=1.0, hi=1e4)
-    T_melt: float = _f(1373.0, "K", "solid lava melts at or above this temperature (> T_solidify)", lo=1.0, hi=1e4)
-    k_solid: float = _f(2.5, "W/m/K", "conductivity at and below T_solidify", lo=0.0, hi=1e4)
-    k_liquid: float = _f(1.5, "W/m/K", "conductivity at and above T_melt (linear in T in between)", lo=0.0, hi=1e4)
 
 
-@dataclass
-class CoolingEffect:
-    T_air: float = _f(300.0, "K", "ambient air temperature", lo=1.0, hi=1e4)
-    h_conv: float = _f(10.0, "W/m^2/K", "convective heat-transfer coefficient to the air", lo=0.0, hi=1e6)
-    emissivity: float = _f(0.95, "-", "emissivity of the lava surface for radiation", lo=0.0, hi=1.0)
-    surface_density: float = _f(0.9, "-", "free surface: density below this fraction of rho0", lo=0.1, hi=1.0)
 
 
-@dataclass
-class CollisionEffect:
-    epsilon: float = _f(1.0, "-", "eq 6: factor on the tangential velocity after a collision (1: keep it; "
-                        "friction belongs to effects.friction)", lo=0.0, hi=1.0)
 
 
-@dataclass
-class FrictionEffect:
-    coefficient: float = _f(0.3, "-", "lambda of eq 9: Coulomb ground friction factor (0: none); a particle at rest "
-                            "on an incline of angle theta stays at rest when lambda >= tan(theta)", lo=0.0, hi=10.0)
 
 
-@dataclass
-class SmokeEffect:
-    T_smoke: float = _f(1400.0, "K", "fluid lava at or above this temperature emits smoke (Algorithm 1)", lo=1.0, hi=1e4)
-    rate: float = _f(5.0, "1/s", "expected smoke particles per hot surface lava particle per second", lo=0.0, hi=1e6)
-    radius: float = _f(0.02, "m", "R of eq 10: radius of the emission cylinder", lo=0.0, hi=1e3)
-    alpha: float = _f(0.5, "-", "alpha of eq 11: share of the lava velocity the smoke takes", lo=0.0, hi=10.0)
-    lifetime: float = _f(2.0, "s", "smoke particles older than this are deleted", lo=0.0, lo_open=True, hi=1e6)
-    buoyancy: float = _f(0.5, "-", "buoyant acceleration of smoke in units of |g|, against gravity", lo=0.0, hi=100.0)
-    drag: float = _f(1.0, "1/s", "drag towards still air: a = -drag v", lo=0.0, hi=1e4)
-    vorticity: float = _f(0.02, "m/s", "vorticity confinement strength epsilon, a = epsilon (N x omega) (turbulence "
-                          "driving force, Macklin et al. 2014)", lo=0.0, hi=10.0)
-    rest_density: float = _f(1.0, "kg/m^3", "rest density of smoke (particle mass = rest_density r0^3)", lo=0.0,
-                             lo_open=True, hi=1e4)
-    sound_speed: float = _f(2.0, "m/s", "speed of sound of the smoke's repulsive pressure (limits dt to 0.4 h / c)",
-                            lo=0.0, lo_open=True, hi=1e4)
-    surface_density: float = _f(0.9, "-", "lava counts as free surface below this fraction of rho0", lo=0.1, hi=1.0)
-    max_particles: int = _f(5_000_000, "-", "no new smoke past this many smoke particles", lo=1, hi=10**9)
 
 
-@dataclass
-class XSPHEffect:
-    epsilon: float = _f(0.05, "-", "XSPH blend per time_scale (Monaghan 1989): an artificial viscosity that damps "
-                        "particle-scale relative motion", lo=0.0, hi=1.0, hi_open=True)
-    time_scale: float = _f(0.0, "s", "time over which the blend epsilon acts, so the damping per second does not "
-                           "depend on the step (0: solver.dt_max; the step is limited to it)", lo=0.0, hi=1e3)
 
 
-@dataclass
-class Effects:
-    viscosity: typing.Optional[ViscosityEffect] = None
-    conduction: typing.Optional[ConductionEffect] = None
-    phase: typing.Optional[PhaseEffect] = None
-    cooling: typing.Optional[CoolingEffect] = None
-    collision: typing.Optional[CollisionEffect] = None
-    friction: typing.Optional[FrictionEffect] = None
-    smoke: typing.Optional[SmokeEffect] = None
-    xsph: typing.Optional[XSPHEffect] = None
+def _effects_class():
+    """[effects]: one optional section per registered effect section (volcano_sph/effects.py); each
+    is built from the ``Params`` of the effect class its ``model`` names (physics/<paper>.py)."""
+    from .effects import SECTIONS
+    fs = [(key, typing.Optional[object], field(default=None, metadata=dict(effect=key))) for key in SECTIONS]
+    return dataclasses.make_dataclass("Effects", fs)
+
+
+Effects = _effects_class()
 
 
 @dataclass
@@ -319,7 +231,9 @@ def _build(cls, data, path):
         if typing.get_origin(tp) is typing.Union:  # Optional[X]
             tp = [a for a in typing.get_args(tp) if a is not type(None)][0]
         meta = f.metadata
-        if _is_dc(tp):
+        if "effect" in meta:
+            kwargs[key] = _build_effect(meta["effect"], value, p)
+        elif _is_dc(tp):
             kwargs[key] = _build(tp, value, p)
         elif "item" in meta:
             if isinstance(value, dict):
@@ -358,8 +272,42 @@ def _build(cls, data, path):
     return cls(**kwargs)
 
 
+def _effect_params(key, data, path):
+    """The Params class of the effect that [effects.<key>] names by its ``model`` (or the section's
+    default), checking that every key belongs to that model."""
+    from .effects import SECTIONS, section_default
+    if not isinstance(data, dict):
+        raise SceneError(f"{path}: must be a table (got {type(data).__name__})")
+    models = SECTIONS[key]
+    named = [m for m in models if m]
+    cls = section_default(key)
+    if named and "model" in data:
+        m = data["model"]
+        if not isinstance(m, str) or m not in models:
+            raise SceneError(f"{path}.model: unknown value {m!r}; allowed: {', '.join(named)}")
+        cls = models[m]
+    own = _field_names(cls.Params)
+    for k in data:
+        if k in own:
+            continue
+        others = [m for m, c in models.items() if m and k in _field_names(c.Params)]
+        if others:
+            raise SceneError(f"{path}.{k}: not a key of model {cls.model!r} (it belongs to "
+                             f"{', '.join(others)}); valid keys with this model: {', '.join(sorted(own))}")
+    return cls.Params
+
+
+def _build_effect(key, data, path):
+    return _build(_effect_params(key, data, path), data, path)
+
+
 def _inside(lo, hi, dlo, dhi):
     return all(dlo[k] - 1e-12 <= lo[k] and hi[k] <= dhi[k] + 1e-12 for k in range(3))
+
+
+def _seeton_presets():
+    from .physics.viscosity_seeton2006 import SEETON_PRESETS
+    return SEETON_PRESETS
 
 
 def validate(scene: Scene) -> Scene:
@@ -428,7 +376,7 @@ def validate(scene: Scene) -> Scene:
                              "[effects.conduction]")
         if not v.preset and v.q == 0.0 and v.y == 0.0:
             raise SceneError("effects.viscosity: seeton2006 needs preset (one of "
-                             f"{', '.join(p for p in SEETON_PRESETS if p)}) or q and y")
+                             f"{', '.join(p for p in _seeton_presets() if p)}) or q and y")
         if not v.mu_min < v.mu_max:
             raise SceneError(f"effects.viscosity.mu_min: must be < effects.viscosity.mu_max ({v.mu_max}) "
                              f"(got {v.mu_min})")
@@ -566,6 +514,28 @@ def load(path, overrides: dict | None = None, scale: str | None = None) -> Scene
     return scene
 
 
+def _field_names(cls):
+    return [f.name for f in dataclasses.fields(cls) if not f.metadata.get("internal")]
+
+
+def _describe_effect(section, prefix):
+    """Rows of an [effects.<section>]: the keys of each model; a key only some models have says which."""
+    from .effects import SECTIONS, section_default
+    models = SECTIONS[section]
+    base = set(_field_names(section_default(section).Params))
+    rows, seen = [], set()
+    for m, c in models.items():
+        for r, name in zip(describe(c.Params, prefix), _field_names(c.Params)):
+            if name in seen:
+                continue
+            seen.add(name)
+            if len(models) > 1 and name not in base:
+                cut = r.rindex(" | ", 0, len(r) - 2) + 3  # the meaning column
+                r = r[:cut] + f"[model = \"{m}\"] " + r[cut:]
+            rows.append(r)
+    return rows
+
+
 def describe(cls=Scene, prefix="") -> list[str]:
     """Rows 'key | unit | default | allowed | meaning' for the scene documentation."""
     rows = []
@@ -577,7 +547,9 @@ def describe(cls=Scene, prefix="") -> list[str]:
         if typing.get_origin(tp) is typing.Union:
             tp = [a for a in typing.get_args(tp) if a is not type(None)][0]
         key = f"{prefix}{f.name}"
-        if _is_dc(tp):
+        if "effect" in f.metadata:
+            rows += _describe_effect(f.name, key + ".")
+        elif _is_dc(tp):
             rows += describe(tp, key + ".")
         elif "item" in f.metadata:
             rows += describe(f.metadata["item"], f"[[{key}]].")

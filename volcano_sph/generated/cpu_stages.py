@@ -9,6 +9,7 @@ from numba import njit, prange
 import volcano_sph.physics.collision_ihmsen2010 as m_collision_ihmsen2010
 import volcano_sph.physics.conduction_cleary1999 as m_conduction_cleary1999
 import volcano_sph.physics.cooling_air as m_cooling_air
+import volcano_sph.physics.damping as m_damping
 import volcano_sph.physics.density_akinci2012 as m_density_akinci2012
 import volcano_sph.physics.phase_solenthaler2007 as m_phase_solenthaler2007
 import volcano_sph.physics.pressure_pcisph2009 as m_pressure_pcisph2009
@@ -29,6 +30,7 @@ _bb_weight_i = njit(cache=True)(m_conduction_cleary1999.bb_weight_i)
 _advance_T_i = njit(cache=True)(m_conduction_cleary1999.advance_T_i)
 _advance_Tb_i = njit(cache=True)(m_conduction_cleary1999.advance_Tb_i)
 _cool_i = njit(cache=True)(m_cooling_air.cool_i)
+_damping_i = njit(cache=True)(m_damping.damping_i)
 _density_i = njit(cache=True)(m_density_akinci2012.density_i)
 _kernel_sum_i = njit(cache=True)(m_density_akinci2012.kernel_sum_i)
 _phase_update_i = njit(cache=True)(m_phase_solenthaler2007.phase_update_i)
@@ -124,6 +126,12 @@ def advance_Tb(Tb, qb, rho_b, c_b, dt):
 def cool(T, rho, m, rho0, thr, area, h_c, eps, T_air, c, dt):
     for i_ in prange(T.shape[0]):
         _cool_i(i_, T, rho, m, rho0, thr, area, h_c, eps, T_air, c, dt)
+
+
+@njit(parallel=True, cache=True)
+def damping(v, factor, a_np):
+    for i_ in prange(v.shape[0]):
+        _damping_i(i_, v, factor, a_np)
 
 
 @njit(parallel=True, cache=True)
@@ -384,6 +392,7 @@ META = {
     'advance_T': (0, None, ()),
     'advance_Tb': (0, None, ()),
     'cool': (0, None, ()),
+    'damping': (0, None, ((1, 'float'),)),
     'density': (0, 'W', ()),
     'kernel_sums': (0, 'W', ()),
     'phase_update': (0, None, ()),
@@ -427,4 +436,4 @@ META = {
     'surface_field': (17, 'W', ()),
 }
 
-LAUNCHERS = {'collide': collide, 'heat_rate': heat_rate, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'bb_weights': bb_weights, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'cool': cool, 'density': density, 'kernel_sums': kernel_sums, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'local_delta': local_delta, 'compression': compression, 'pressure_accel': pressure_accel, 'integrate': integrate, 'wall_density': wall_density, 'wall_delta': wall_delta, 'wall_pressure_update': wall_pressure_update, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_density': smoke_density, 'smoke_vorticity': smoke_vorticity, 'smoke_accel': smoke_accel, 'smoke_commit': smoke_commit, 'visc_lap': visc_lap, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'viscosity_var': viscosity_var, 'seeton_mu': seeton_mu, 'xsph': xsph, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column, 'surface_field': surface_field}
+LAUNCHERS = {'collide': collide, 'heat_rate': heat_rate, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'bb_weights': bb_weights, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'cool': cool, 'damping': damping, 'density': density, 'kernel_sums': kernel_sums, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'local_delta': local_delta, 'compression': compression, 'pressure_accel': pressure_accel, 'integrate': integrate, 'wall_density': wall_density, 'wall_delta': wall_delta, 'wall_pressure_update': wall_pressure_update, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_density': smoke_density, 'smoke_vorticity': smoke_vorticity, 'smoke_accel': smoke_accel, 'smoke_commit': smoke_commit, 'visc_lap': visc_lap, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'viscosity_var': viscosity_var, 'seeton_mu': seeton_mu, 'xsph': xsph, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column, 'surface_field': surface_field}

@@ -9,6 +9,7 @@ from numba import cuda
 import volcano_sph.physics.collision_ihmsen2010 as m_collision_ihmsen2010
 import volcano_sph.physics.conduction_cleary1999 as m_conduction_cleary1999
 import volcano_sph.physics.cooling_air as m_cooling_air
+import volcano_sph.physics.damping as m_damping
 import volcano_sph.physics.density_akinci2012 as m_density_akinci2012
 import volcano_sph.physics.phase_solenthaler2007 as m_phase_solenthaler2007
 import volcano_sph.physics.pressure_pcisph2009 as m_pressure_pcisph2009
@@ -29,6 +30,7 @@ _bb_weight_i = cuda.jit(device=True)(m_conduction_cleary1999.bb_weight_i)
 _advance_T_i = cuda.jit(device=True)(m_conduction_cleary1999.advance_T_i)
 _advance_Tb_i = cuda.jit(device=True)(m_conduction_cleary1999.advance_Tb_i)
 _cool_i = cuda.jit(device=True)(m_cooling_air.cool_i)
+_damping_i = cuda.jit(device=True)(m_damping.damping_i)
 _density_i = cuda.jit(device=True)(m_density_akinci2012.density_i)
 _kernel_sum_i = cuda.jit(device=True)(m_density_akinci2012.kernel_sum_i)
 _phase_update_i = cuda.jit(device=True)(m_phase_solenthaler2007.phase_update_i)
@@ -119,6 +121,13 @@ def cool(T, rho, m, rho0, thr, area, h_c, eps, T_air, c, dt):
     i_ = cuda.grid(1)
     if i_ < T.shape[0]:
         _cool_i(i_, T, rho, m, rho0, thr, area, h_c, eps, T_air, c, dt)
+
+
+@cuda.jit
+def damping(v, factor, a_np):
+    i_ = cuda.grid(1)
+    if i_ < v.shape[0]:
+        _damping_i(i_, v, factor, a_np)
 
 
 @cuda.jit
@@ -425,6 +434,7 @@ META = {
     'advance_T': (0, None, ()),
     'advance_Tb': (0, None, ()),
     'cool': (0, None, ()),
+    'damping': (0, None, ((1, 'float'),)),
     'density': (0, 'W', ()),
     'kernel_sums': (0, 'W', ()),
     'phase_update': (0, None, ()),
@@ -468,4 +478,4 @@ META = {
     'surface_field': (17, 'W', ()),
 }
 
-PLAIN = {'collide': collide, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'cool': cool, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'compression': compression, 'integrate': integrate, 'wall_pressure_update': wall_pressure_update, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_commit': smoke_commit, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'seeton_mu': seeton_mu, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column}
+PLAIN = {'collide': collide, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'cool': cool, 'damping': damping, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'compression': compression, 'integrate': integrate, 'wall_pressure_update': wall_pressure_update, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_commit': smoke_commit, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'seeton_mu': seeton_mu, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column}

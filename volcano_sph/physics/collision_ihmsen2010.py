@@ -40,6 +40,9 @@ import numba
 
 from ..neighbors import min_image, wrap_cell
 from ..stages import Stage
+from dataclasses import dataclass
+
+from ..params import param as _f
 
 SOLID = 1
 
@@ -220,6 +223,27 @@ def coulomb_incline_acceleration(theta, lam, g=9.81):
     return a if a > 0.0 else 0.0
 
 
+
+@dataclass
+class CollisionParams:
+    epsilon: float = _f(1.0, "-", "eq 6: factor on the tangential velocity after a collision (1: keep it; "
+                        "friction belongs to effects.friction)", lo=0.0, hi=1.0)
+
+
+@dataclass
+class FrictionParams:
+    coefficient: float = _f(0.3, "-", "lambda of eq 9: Coulomb ground friction factor (0: none); a particle at rest "
+                            "on an incline of angle theta stays at rest when lambda >= tan(theta)", lo=0.0, hi=10.0)
+
+
+class Friction:
+    """Section [effects.friction]: ground friction (eq 8-9), computed by the collision effect below
+    in the same pass; not an effect of its own (never built, no stage)."""
+    key = "friction"
+    Params = FrictionParams
+    part_of = "collision"
+
+
 class Collision:
     """Effect ``[effects.collision]`` (eq 6, Ihmsen et al. 2010), with ground friction (eq 8-9) when
     the scene also has ``[effects.friction]``. Stage "collision", after the pressure solve
@@ -227,6 +251,7 @@ class Collision:
     tangential velocity), friction ``lambda`` [-]. Applies to mountain (boundary) particles and,
     with ``[effects.phase]``, to solid lava. Diagnostics per step: n_contact.
     """
+    Params = CollisionParams
 
     key = "collision"
     stage = "collision"
@@ -259,3 +284,6 @@ class Collision:
 
 #: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
 STAGES = (Stage(collide_i, over="x"),)
+
+#: the effects of this module (volcano_sph/effects.py discovers them)
+EFFECTS = (Collision, Friction,)

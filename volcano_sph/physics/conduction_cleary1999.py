@@ -66,6 +66,9 @@ from ..neighbors import min_image
 
 import numpy as np
 from ..stages import Stage
+from dataclasses import dataclass
+
+from ..params import param as _f
 
 
 def pair_flux(form, ki, kj, Ti, Tj):
@@ -252,6 +255,21 @@ def heat_dt_limit(scene, n_boundary=1):
     return 1.0 / d
 
 
+
+@dataclass
+class ConductionParams:
+    form: str = _f("cleary1999", "-", "SPH heat term: Cleary & Monaghan 1999 harmonic mean, or eq 5 as printed",
+                   choices=("cleary1999", "paper"))
+    boundary_conductivity: float = _f(2.0, "W/m/K", "thermal conductivity of boundary (mountain) particles",
+                                      lo=0.0, hi=1e4)
+    boundary_density: float = _f(2700.0, "kg/m^3", "density of the boundary material (its heat capacity per "
+                                 "volume is boundary_density * boundary_heat_capacity)", lo=0.0, lo_open=True, hi=1e5)
+    boundary_heat_capacity: float = _f(1000.0, "J/kg/K", "specific heat capacity of the boundary material",
+                                       lo=0.0, lo_open=True, hi=1e6)
+    active_set: bool = _f(True, "-", "update only boundary particles near fluid or near a temperature change "
+                          "(false: all of them every step; see physics/conduction_cleary1999.py)")
+
+
 class Conduction:
     """Effect ``[effects.conduction]``: heat transfer between fluid and boundary particles.
 
@@ -261,6 +279,7 @@ class Conduction:
     ``boundary_heat_capacity`` [J/kg/K]; initial temperatures from each fluid block's and boundary's
     ``temperature`` [K]. Stage "heat" (Algorithm 2). Fields: T [K], k [W/m/K].
     """
+    Params = ConductionParams
 
     key = "conduction"
     stage = "heat"
@@ -365,3 +384,6 @@ STAGES = (Stage(heat_rate_i, over="x"), Stage(boundary_heat_rate_i, over="Tb"),
           Stage(boundary_heat_rate_i, name="boundary_heat_rate_active", over="act", count="cnt", index="act"),
           Stage(advance_Tb_active_i, over="act", count="cnt"), Stage(bb_weight_i, name="bb_weights", over="xb"),
           Stage(advance_T_i, over="T"), Stage(advance_Tb_i, over="Tb"))
+
+#: the effects of this module (volcano_sph/effects.py discovers them)
+EFFECTS = (Conduction,)

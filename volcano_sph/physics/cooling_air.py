@@ -13,6 +13,9 @@ cannot overshoot into unphysical temperatures.
 """
 
 from ..stages import Stage
+from dataclasses import dataclass
+
+from ..params import param as _f
 
 SIGMA = 5.670374419e-8  # W m^-2 K^-4
 
@@ -32,9 +35,19 @@ def cool_i(i, T, rho, m, rho0, thr, area, h_c, eps, T_air, c, dt):
     T[i] = Ti - dT
 
 
+
+@dataclass
+class CoolingParams:
+    T_air: float = _f(300.0, "K", "ambient air temperature", lo=1.0, hi=1e4)
+    h_conv: float = _f(10.0, "W/m^2/K", "convective heat-transfer coefficient to the air", lo=0.0, hi=1e6)
+    emissivity: float = _f(0.95, "-", "emissivity of the lava surface for radiation", lo=0.0, hi=1.0)
+    surface_density: float = _f(0.9, "-", "free surface: density below this fraction of rho0", lo=0.1, hi=1.0)
+
+
 class AirCooling:
     """Effect ``[effects.cooling]``: T_air [K], h_conv [W/m^2/K], emissivity [-], surface_density [-].
     Needs ``[effects.conduction]`` (the temperature field) and material.heat_capacity. Stage "cooling"."""
+    Params = CoolingParams
 
     key = "cooling"
     stage = "cooling"
@@ -60,3 +73,6 @@ class AirCooling:
 
 #: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
 STAGES = (Stage(cool_i, over="T"),)
+
+#: the effects of this module (volcano_sph/effects.py discovers them)
+EFFECTS = (AirCooling,)

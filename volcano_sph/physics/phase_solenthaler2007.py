@@ -19,6 +19,9 @@ Units: T [K], k [W/m/K]; phase 0 = fluid, 1 = solid.
 """
 
 from ..stages import Stage
+from dataclasses import dataclass
+
+from ..params import param as _f
 
 FLUID = 0
 SOLID = 1
@@ -69,6 +72,15 @@ def count_phase_i(i, T, phase, T_sol, T_melt, out):
         out[i] = 0
 
 
+
+@dataclass
+class PhaseParams:
+    T_solidify: float = _f(1273.0, "K", "fluid lava turns solid at or below this temperature", lo=1.0, hi=1e4)
+    T_melt: float = _f(1373.0, "K", "solid lava melts at or above this temperature (> T_solidify)", lo=1.0, hi=1e4)
+    k_solid: float = _f(2.5, "W/m/K", "conductivity at and below T_solidify", lo=0.0, hi=1e4)
+    k_liquid: float = _f(1.5, "W/m/K", "conductivity at and above T_melt (linear in T in between)", lo=0.0, hi=1e4)
+
+
 class PhaseTransition:
     """Effect ``[effects.phase]``: Algorithm 1 (intended semantics, module docstring).
 
@@ -77,6 +89,7 @@ class PhaseTransition:
     Fields: phase [-] (0 fluid, 1 solid). Diagnostics per step: n_solid, n_intermediate, n_melted
     (solid particles that melted again this step).
     """
+    Params = PhaseParams
 
     key = "phase"
     stage = "state_transition"
@@ -114,3 +127,6 @@ class PhaseTransition:
 #: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
 STAGES = (Stage(phase_update_i, over="T"), Stage(freeze_i, over="phase"), Stage(count_phase_i, over="T"),
           Stage(mask_solid_i, over="phase"))
+
+#: the effects of this module (volcano_sph/effects.py discovers them)
+EFFECTS = (PhaseTransition,)

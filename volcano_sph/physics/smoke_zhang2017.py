@@ -38,6 +38,9 @@ import math
 import numba
 import numpy as np
 from ..stages import Stage
+from dataclasses import dataclass
+
+from ..params import param as _f
 
 M32 = 0xFFFFFFFF
 
@@ -248,6 +251,26 @@ SMOKE_SCRATCH = {"rho": (1, np.float64, "kg m-3", "smoke density"), "om": (3, np
                  "nb_start": (1, np.int64, "1", "CSR offsets")}
 
 
+
+@dataclass
+class SmokeParams:
+    T_smoke: float = _f(1400.0, "K", "fluid lava at or above this temperature emits smoke (Algorithm 1)", lo=1.0, hi=1e4)
+    rate: float = _f(5.0, "1/s", "expected smoke particles per hot surface lava particle per second", lo=0.0, hi=1e6)
+    radius: float = _f(0.02, "m", "R of eq 10: radius of the emission cylinder", lo=0.0, hi=1e3)
+    alpha: float = _f(0.5, "-", "alpha of eq 11: share of the lava velocity the smoke takes", lo=0.0, hi=10.0)
+    lifetime: float = _f(2.0, "s", "smoke particles older than this are deleted", lo=0.0, lo_open=True, hi=1e6)
+    buoyancy: float = _f(0.5, "-", "buoyant acceleration of smoke in units of |g|, against gravity", lo=0.0, hi=100.0)
+    drag: float = _f(1.0, "1/s", "drag towards still air: a = -drag v", lo=0.0, hi=1e4)
+    vorticity: float = _f(0.02, "m/s", "vorticity confinement strength epsilon, a = epsilon (N x omega) (turbulence "
+                          "driving force, Macklin et al. 2014)", lo=0.0, hi=10.0)
+    rest_density: float = _f(1.0, "kg/m^3", "rest density of smoke (particle mass = rest_density r0^3)", lo=0.0,
+                             lo_open=True, hi=1e4)
+    sound_speed: float = _f(2.0, "m/s", "speed of sound of the smoke's repulsive pressure (limits dt to 0.4 h / c)",
+                            lo=0.0, lo_open=True, hi=1e4)
+    surface_density: float = _f(0.9, "-", "lava counts as free surface below this fraction of rho0", lo=0.1, hi=1.0)
+    max_particles: int = _f(5_000_000, "-", "no new smoke past this many smoke particles", lo=1, hi=10**9)
+
+
 class Smoke:
     """Effect ``[effects.smoke]`` (module docstring). Needs ``[effects.conduction]`` (temperature).
 
@@ -259,6 +282,7 @@ class Smoke:
     Smoke particles live in their own arrays (``solver.smoke``), allocated only when the scene has this effect.
     Diagnostics per step: n_smoke, n_smoke_emitted, n_smoke_deleted.
     """
+    Params = SmokeParams
 
     key = "smoke"
     one_way = True
@@ -373,3 +397,6 @@ class Smoke:
 STAGES = (Stage(smoke_kill_i, over="age"), Stage(smoke_count_i, over="T"), Stage(smoke_spawn_i, over="x"),
           Stage(smoke_density_i, over="xs", out="rho"), Stage(smoke_vorticity_i, over="xs"),
           Stage(smoke_accel_i, over="xs"), Stage(smoke_commit_i, over="xs"))
+
+#: the effects of this module (volcano_sph/effects.py discovers them)
+EFFECTS = (Smoke,)

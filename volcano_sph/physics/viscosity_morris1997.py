@@ -22,6 +22,9 @@ import math
 
 from ..neighbors import min_image
 from ..stages import Stage
+from dataclasses import dataclass
+
+from ..params import param as _f
 
 
 def viscosity_i(i, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx,
@@ -72,6 +75,17 @@ def viscosity_i(i, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi
     a_np[i, 2] += a2
 
 
+
+@dataclass
+class Morris1997Params:
+    """[effects.viscosity] with model = "morris1997"."""
+    model: str = _f("morris1997", "-", "viscosity model: constant mu (morris1997) or mu(T) by eq 3 (seeton2006)",
+                    choices=("morris1997", "seeton2006"))
+    wall: str = _f("", "-", "viscous wall term, required for every model: no_slip (fluid-boundary pairs with "
+                   "mu_i + material.boundary_viscosity, Morris 1997) or free_slip (none: the ground then acts only "
+                   "through collision and friction, where the scene has them)", choices=("no_slip", "free_slip"))
+
+
 class Morris1997Viscosity:
     """Effect ``[effects.viscosity] model = "morris1997"``: constant mu = material.viscosity [Pa s].
 
@@ -79,6 +93,8 @@ class Morris1997Viscosity:
     Fields: none persistent; scratch mu_const (the constant filled once, so the one variable-mu pair
     force serves). Time-step limit: dt <= 0.125 (h/2)^2 rho0 / mu.
     """
+    Params = Morris1997Params
+    default = True  # the model of a [effects.viscosity] section that names none
 
     key = "viscosity"
     model = "morris1997"
@@ -109,3 +125,6 @@ class Morris1997Viscosity:
 
 #: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
 STAGES = (Stage(viscosity_i, name="viscosity_var", over="x"),)
+
+#: the effects of this module (volcano_sph/effects.py discovers them)
+EFFECTS = (Morris1997Viscosity,)

@@ -28,6 +28,10 @@ import math
 
 import numpy as np
 from ..stages import Stage
+from dataclasses import dataclass
+
+from ..params import param as _f
+from .viscosity_morris1997 import Morris1997Params
 
 
 def seeton_mu_i(i, T, q, y, gamma, rho0, mu_min, mu_max, mu):
@@ -135,6 +139,31 @@ def preset(name):
     return q, y, g, float(np.mean(rho[sel]))
 
 
+
+SEETON_PRESETS = ("", "water", "glycerol", "basalt_fuji1707", "shoshonite_vulcanello")
+
+
+@dataclass
+class Seeton2006Params(Morris1997Params):
+    """[effects.viscosity] with model = "seeton2006": the keys of morris1997 and these."""
+    model: str = _f("seeton2006", "-", "viscosity model: constant mu (morris1997) or mu(T) by eq 3 (seeton2006)",
+                    choices=("morris1997", "seeton2006"))
+    preset: str = _f("", "-", "seeton2006: (q, y) fitted to the published data of a preset liquid",
+                     choices=SEETON_PRESETS)
+    q: float = _f(0.0, "-", "seeton2006: q of eq 3 (log10 log10(nu[cSt] + gamma) = q - y log10 T[K])",
+                  lo=-100.0, hi=100.0)
+    y: float = _f(0.0, "-", "seeton2006: y of eq 3", lo=-100.0, hi=100.0)
+    gamma: float = _f(0.7, "-", "seeton2006: additive constant gamma of eq 3 (0.6-0.9 per the paper)",
+                      lo=0.6, hi=0.9)
+    mu_min: float = _f(1e-6, "Pa s", "seeton2006: lower clamp of mu", lo=0.0, lo_open=True, hi=1e12)
+    mu_max: float = _f(1e8, "Pa s", "seeton2006: upper clamp of mu (cold lava)", lo=0.0, lo_open=True, hi=1e12)
+    integration: str = _f("explicit", "-", "seeton2006: explicit (dt <= 0.125 rho (h/2)^2 / mu_max) or implicit "
+                          "(backward Euler, conjugate gradients; no viscous dt limit)", choices=("explicit", "implicit"))
+    cg_tol: float = _f(1e-6, "-", "implicit viscosity: relative residual (mass-weighted norm) to stop at",
+                       lo=0.0, lo_open=True, hi=0.1)
+    cg_max_iterations: int = _f(200, "-", "implicit viscosity: most CG iterations per step", lo=1, hi=100000)
+
+
 class Seeton2006Viscosity:
     """Effect ``[effects.viscosity] model = "seeton2006"``: mu_i = eq (3)(T_i) every step, then the
     variable-mu Morris force. Needs ``[effects.conduction]`` (the temperature field).
@@ -146,6 +175,7 @@ class Seeton2006Viscosity:
     CG, physics/viscosity_implicit.py: no viscous dt limit) with ``cg_tol``, ``cg_max_iterations``.
     Fields: mu [Pa s].
     """
+    Params = Seeton2006Params
 
     key = "viscosity"
     model = "seeton2006"
@@ -246,3 +276,6 @@ class Seeton2006Viscosity:
 
 #: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
 STAGES = (Stage(seeton_mu_i, over="T"),)
+
+#: the effects of this module (volcano_sph/effects.py discovers them)
+EFFECTS = (Seeton2006Viscosity,)

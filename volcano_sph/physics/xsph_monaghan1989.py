@@ -23,6 +23,9 @@ import math
 
 from ..neighbors import min_image
 from ..stages import Stage
+from dataclasses import dataclass
+
+from ..params import param as _f
 
 
 def xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, per, W, coef, a_np):
@@ -47,12 +50,22 @@ def xsph_i(i, x, v, m, rho, nb_start, nb_idx, h, per, W, coef, a_np):
     a_np[i, 2] += coef * a2
 
 
+
+@dataclass
+class XSPHParams:
+    epsilon: float = _f(0.05, "-", "XSPH blend per time_scale (Monaghan 1989): an artificial viscosity that damps "
+                        "particle-scale relative motion", lo=0.0, hi=1.0, hi_open=True)
+    time_scale: float = _f(0.0, "s", "time over which the blend epsilon acts, so the damping per second does not "
+                           "depend on the step (0: solver.dt_max; the step is limited to it)", lo=0.0, hi=1e3)
+
+
 class XSPH:
     """Effect ``[effects.xsph] epsilon = ...``: XSPH velocity smoothing (artificial viscosity).
 
     Stage "xsph", right after "viscosity" (a non-pressure force of Algorithm 2). Fields: none. Time-step
     limit: dt <= tau (``time_scale``), so a step blends at most the fraction eps of the relative velocity.
     """
+    Params = XSPHParams
 
     key = "xsph"
     stage = "xsph"
@@ -73,3 +86,6 @@ class XSPH:
 
 #: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
 STAGES = (Stage(xsph_i, over="x"),)
+
+#: the effects of this module (volcano_sph/effects.py discovers them)
+EFFECTS = (XSPH,)
