@@ -1,8 +1,10 @@
 """The solver: built from the scene, one ``step()`` in the order of Algorithm 2 of Zhang et al. 2017.
 
-Stages (each under a named timer whose totals land in the diagnostics):
-  neighbour_search -> density -> [effects: heat, cooling, state transition, viscosity, xsph] ->
-  pressure (PCISPH loop) -> [smoke] -> [collision] -> integrate.
+Stages (each under a named timer whose totals land in the diagnostics), in the order
+volcano_sph/effects.py's STAGE_ORDER states once:
+  [emission] -> neighbour_search -> density -> [effects: heat, cooling, state transition, viscosity,
+  xsph, ...] -> pressure (physics/pressure_pcisph2009.py: PCISPH) -> [smoke] -> [collision] -> integrate.
+Effects and the pressure stage receive a StepContext (volcano_sph/context.py), not the Solver.
 Smoke sits before PCISPH in Algorithm 2; it reads only the lava's start-of-step state, so running it
 after the solve is the same and lets a rejected step (solve above eta at max_iterations) be redone at
 half the step without advancing the smoke twice. Only stages of effects the scene names are built and timed.
@@ -20,7 +22,8 @@ from . import sampling
 from .backends import get_backend
 from .effects import build_effects
 from .neighbors import Grid
-from .physics.pressure_pcisph2009 import pcisph_delta
+from .context import StepContext
+from .physics.pressure_pcisph2009 import PCISPH, pcisph_delta
 from .emitter import Vent
 from .particles import ParticleArrays
 from .state import FLUID_CORE, FLUID_SCRATCH, ParticleState
@@ -183,7 +186,8 @@ class Solver:
         self.next_pid = int(st.meta.get("next_pid", int(np.max(st.fluid["pid"])) + 1 if n else 0))
         for v, (tr, on, ne, nbk, brun) in zip(self.vents, st.meta.get("vents", [])):
             v.travel, v.was_on, v.n_emitted, v.n_blocked, v.blocked_run = float(tr), bool(on), int(ne), int(nbk), int(brun)
-        self.post_predict = [e for e in self.effects if hasattr(e, "after_predict")]
+        self.ctx = StepContext(self)  # what effects and stages see of the solver
+        self.pcisph = PCISPH(scene, [e for e in self.effects if hasattr(e, "after_predict")])
         # effects that act on the accepted prediction (collision, friction: Algorithm 2 after PCISPH)
         # stages before the pressure solve, redone when a step is rejected; effects that only read the
         # fluid's start-of-step state and feed nothing back (smoke) run once, after the solve is accepted
@@ -209,7 +213,7 @@ class Solver:
         self._v_end = None  # max |v| [m/s] at the end of the last step (reused as the next step's v_max)
         for e in self.effects:  # set-up that needs the solver: fields derived from the initial state (mu
             if hasattr(e, "setup"):  # of T, written at t = 0), the smoke's own particle arrays
-                e.setup(self)
+                e.setup(self.ctx)
 
     # ---------------------------------------------------------------------------- boundary
     def _setup_boundary(self, bnd):
@@ -226,6 +230,7 @@ class Solver:
         self.n_boundary = nbd
         self.use_wall = bool(self.scene.solver.wall_pressure) and nbd > 0
         self.need_bf = False
+        self.wall = None  # the wall constraint's arrays (below), when the scene has boundary particles
         if nbd == 0:  # keep valid (never read) arrays so the launchers have something to bind
             self.bnd_host = {"x": xb, "n": nrm, "V": np.zeros(0), "psi": np.zeros(0), "gamma": gamma,
                              "pb": np.zeros(0)}
@@ -432,7 +437,7 @@ class Solver:
         if gmag > 0:
             dt = min(dt, 0.25 * math.sqrt(self.h / gmag))  # force criterion (Monaghan 1992)
         for e in self.effects:
-            lim = e.dt_limit(self)
+            lim = e.dt_limit(self.ctx)
             if not lim > 0.0:  # NaN (a field of the effect blew up) or a non-positive limit
                 raise SimulationError(f"effects.{e.key}: time-step limit {lim} s at t = {self.t:.6g} s "
                                       f"(step {self.step_count}): a field of this effect is not finite")
@@ -460,119 +465,97 @@ class Solver:
         """One try at the step dt [s] up to integration: the effects that feed the pressure solve, then
         the PCISPH loop. Returns (error tested against eta, mean, max, iterations). ``restart``: a
         redone step starts its pressure from 0, warm_start or not."""
-        b, f, s = self.backend, self.f, self.s
-        sv = self.scene.solver
         self.dt_next = dt  # the step the effects integrate over (heat) [s]
-        b.fill_vec(s["a_np"], self.g * self.gravity_factor(self.t))
-        for eff in self.pre_effects:
-            with self.timer(eff.stage, rec):
-                eff.apply(self)
-        inv_dt2 = 1.0 / (dt * dt)  # delta depends on dt: delta_i = dunit_i / dt^2, rescaled every step
+        self.backend.fill_vec(self.s["a_np"], self.g * self.gravity_factor(self.t))
+        self._run(self.pre_effects, "apply", rec)
         with self.timer("pressure", rec):
-            if sv.warm_start and not restart:
-                b.pressure_accel(f["x"], f["m"], f["p"], self.rho0, self.nb, self.bnd, self.h, s["a_p"])
-            else:
-                b.fill_vec(s["a_p"], (0.0, 0.0, 0.0))
-                b.fill_scalar(f["p"], 0.0)
-                if self.use_wall:
-                    b.fill_scalar(self.bnd["pb"], 0.0)
-            it = 0
-            while True:
-                b.predict(f["x"], f["v"], s["a_np"], s["a_p"], dt, s["x_pred"], s["v_pred"])
-                for e in self.post_predict:  # e.g. solid lava stays where it is
-                    e.after_predict(self)
-                b.density(s["x_pred"], f["m"], self.nb, self.bnd, self.h, s["rho_pred"])
-                if self.use_wall:
-                    b.wall_density(self.bnd, s["x_pred"], f["m"], self.bf, self.h, self.wall["rho"])
-                b.compression(s["rho_pred"], self.rho0, s["err"])
-                e_mean, e_max = b.mean_max(s["err"])
-                e = e_mean if sv.error_norm == "mean" else e_max
-                if (it >= sv.min_iterations and e <= sv.max_density_error) or it >= sv.max_iterations:
-                    break
-                b.pressure_update(s["rho_pred"], self.rho0, s["dunit"], inv_dt2, f["p"], s["err"])
-                if self.use_wall:
-                    b.wall_pressure_update(self.wall["rho"], self.wall["sigma"], self.wall["dunit"], inv_dt2,
-                                           self.bnd["pb"])
-                b.pressure_accel(f["x"], f["m"], f["p"], self.rho0, self.nb, self.bnd, self.h, s["a_p"])
-                it += 1
-        return e, e_mean, e_max, it
+            return self.pcisph.solve(self.ctx, dt, restart)
 
-    def step(self):
-        """Advance one time step; returns the diagnostics record of the step (dict)."""
-        b, f, s = self.backend, self.f, self.s
+    def _solve(self, dt, rec):
+        """Effects before the pressure solve and the solve, at dt [s]; a try whose solve does not reach
+        eta within max_iterations is undone and redone at dt / 2 (at most solver.max_retries times,
+        never with dt_fixed: a forced step is taken as it is). Returns (dt, e, e_mean, e_max, iterations
+        of every try, retries)."""
         sv = self.scene.solver
-        rec = {}
-        t_start = time.perf_counter()
-        if self.vents:
-            with self.timer("emission", rec):
-                rec["n_emitted"] = self._emit()
-            f, s = self.f, self.s
-        with self.timer("neighbour_search", rec):
-            self._neighbour_search()
-        with self.timer("density", rec):
-            b.density(f["x"], f["m"], self.nb, self.bnd, self.h, s["rho"])
-            b.compression(s["rho"], self.rho0, s["err"])
-            rec["rho_err_mean"], rec["rho_err_max"] = b.mean_max(s["err"])
-            if sv.local_delta:
-                b.local_delta(f["x"], f["m"], self.rho0, self.nb, self.bnd, self.h, self.delta_unit,
-                              s["dunit"])
-            else:
-                b.fill_scalar(s["dunit"], self.delta_unit)
-            if self.use_wall:
-                b.wall_delta(self.bnd, f["x"], f["m"], self.rho0, self.bf, self.h, self.delta_unit,
-                             self.wall["dunit"])
-        if self._v_end is not None and not self.vents:
-            v_max = self._v_end  # the velocities have not changed since the end of the last step
-            # (a vent drives its inflow zone's velocities every step, emitting or not: recomputed there)
-        else:
-            v_max = b.max_norm(f["v"])
-        if not math.isfinite(v_max):
-            raise SimulationError(f"non-finite velocity at t = {self.t:.6g} s (step {self.step_count})")
-        dt = self._choose_dt(v_max, self.cap_hit_last)
         retries, it = 0, 0
         while True:
-            # this try may still be undone (never with dt_fixed: a forced step is taken as it is)
             keep = retries < sv.max_retries and sv.dt_fixed == 0 and 0.5 * dt >= sv.dt_min
             if keep:
                 self._save(True)
             e, e_mean, e_max, it_k = self._attempt(dt, rec, retries > 0)
             it += it_k  # iterations of every try: the cost of the step
             if e <= sv.max_density_error or not keep:
-                break
+                return dt, e, e_mean, e_max, it, retries
             # the pressure solve did not converge at dt (e.g. a slam, where PCISPH overshoots when one step
             # must remove a compression of order cfl * r0): undo the stages, redo the step at dt / 2
             self._save(False)
             dt *= 0.5
             retries += 1
-        for eff in self.late_effects:
+
+    def _run(self, effects, hook, rec):
+        for eff in effects:
             with self.timer(eff.stage, rec):
-                eff.apply(self)
-        for eff in self.post_effects:
-            with self.timer(eff.stage, rec):
-                eff.after_pressure(self)
-        with self.timer("integrate", rec):
-            b.integrate(f["x"], f["v"], s["x_pred"], s["v_pred"], self.lo, self.hi, s["clamped"])
-            n_cl = b.count_nonzero(s["clamped"])
+                getattr(eff, hook)(self.ctx)
+
+    def _v_max(self):
+        """max |v| [m/s] at the start of the step."""
+        if self._v_end is not None and not self.vents:
+            return self._v_end  # the velocities have not changed since the end of the last step
+            # (a vent drives its inflow zone's velocities every step, emitting or not: recomputed there)
+        v_max = self.backend.max_norm(self.f["v"])
+        if not math.isfinite(v_max):
+            raise SimulationError(f"non-finite velocity at t = {self.t:.6g} s (step {self.step_count})")
+        return v_max
+
+    def _integrate(self, dt):
+        """Commit the accepted prediction (x, v); returns the number of particles clamped to the domain."""
+        b, f, s = self.backend, self.f, self.s
+        b.integrate(f["x"], f["v"], s["x_pred"], s["v_pred"], self.lo, self.hi, s["clamped"])
+        n_cl = b.count_nonzero(s["clamped"])
         v_end = b.max_norm(f["v"])
         if not math.isfinite(v_end):
             self._v_end = None
             raise SimulationError(f"non-finite velocity after the step at t = {self.t + dt:.6g} s "
                                   f"(step {self.step_count + 1})")
         self._v_end = v_end
+        return n_cl
+
+    def step(self):
+        """Advance one time step in the order of Algorithm 2; returns the step's diagnostics record (dict)."""
+        rec, t_start = {}, time.perf_counter()
+        if self.vents:
+            with self.timer("emission", rec):
+                rec["n_emitted"] = self._emit()
+        with self.timer("neighbour_search", rec):
+            self._neighbour_search()
+        with self.timer("density", rec):
+            self.pcisph.density(self.ctx, rec)
+        v_max = self._v_max()
+        # heat, cooling, state transition, non-pressure forces, then PCISPH (redone at dt/2 if it fails)
+        dt, e, e_mean, e_max, it, retries = self._solve(self._choose_dt(v_max, self.cap_hit_last), rec)
+        self._run(self.late_effects, "apply", rec)  # smoke: reads the start-of-step lava only
+        self._run(self.post_effects, "after_pressure", rec)  # collision and friction on the prediction
+        with self.timer("integrate", rec):
+            n_cl = self._integrate(dt)
+        self._advance(rec, dt, e, e_mean, e_max, it, retries, v_max, n_cl, t_start)
+        return rec
+
+    def _advance(self, rec, dt, e, e_mean, e_max, it, retries, v_max, n_cl, t_start):
+        """Advance time and record the step's diagnostics (the solver's and each effect's)."""
+        eta = self.scene.solver.max_density_error
         self.n_clamped_total += n_cl
-        self.cap_hit_last = e > sv.max_density_error
+        self.cap_hit_last = e > eta
         self.t += dt
         self.dt = dt
         self.step_count += 1
-        rec.update(t=self.t, dt=dt, iterations=it, retries=retries, cap_hit=int(e > sv.max_density_error),
+        rec.update(t=self.t, dt=dt, iterations=it, retries=retries, cap_hit=int(e > eta),
                    pred_err_mean=e_mean, pred_err_max=e_max, v_max=v_max, n_clamped=n_cl,
                    n_fluid=self.n_fluid, time_step=time.perf_counter() - t_start)
-        for e in self.effects:
-            if hasattr(e, "diagnostics"):
-                rec.update(e.diagnostics(self))
+        for eff in self.effects:
+            if hasattr(eff, "diagnostics"):
+                rec.update(eff.diagnostics(self.ctx))
         for k in self.diag:
             self.diag[k].append(rec.get(k, 0.0))
-        return rec
 
 
 def run(scene, out_dir, backend=None, progress=True, resume=None, checkpoint=True, max_steps=None):

@@ -267,19 +267,19 @@ class Collision:
         self.use_phase = scene.effects.phase is not None
         self.r0 = scene.solver.particle_spacing
 
-    def dt_limit(self, solver):
+    def dt_limit(self, ctx):
         return float("inf")
 
-    def after_pressure(self, solver):
-        f, s = solver.f, solver.s
-        g = solver.g * solver.gravity_factor(solver.t)
+    def after_pressure(self, ctx):
+        f, s = ctx.f, ctx.s
+        g = ctx.g * ctx.gravity_factor(ctx.t)
         phase = f["phase"] if self.use_phase else s["contact"]
-        solver.backend.collide(f["x"], s["x_pred"], s["v_pred"], f["v"], solver.bnd, solver.bcell_start, solver.grid,
-                               solver.nb, phase, self.use_phase, self.r0, self.eps, self.lam, g, solver.dt_next,
+        ctx.backend.collide(f["x"], s["x_pred"], s["v_pred"], f["v"], ctx.bnd, ctx.bcell_start, ctx.grid,
+                               ctx.nb, phase, self.use_phase, self.r0, self.eps, self.lam, g, ctx.dt_next,
                                s["contact"])
 
-    def diagnostics(self, solver):
-        return {"n_contact": solver.backend.count_nonzero(solver.s["contact"])}
+    def diagnostics(self, ctx):
+        return {"n_contact": ctx.backend.count_nonzero(ctx.s["contact"])}
 
 
 #: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)

@@ -306,30 +306,30 @@ class Conduction:
         W_py, F_py = KERNELS[scene.solver.kernel]
         self.lap_factor = lattice_laplacian_factor(scene.solver.particle_spacing, scene.h, F_py, W_py)
 
-    def diagnostics(self, solver):
-        if not (self.active_set and solver.n_boundary):
+    def diagnostics(self, ctx):
+        if not (self.active_set and ctx.n_boundary):
             return {"n_heat_boundary": 0} if self.active_set else {}
-        return {"n_heat_boundary": int(solver.backend.to_host(solver.bnd["heat_cnt"])[0])}
+        return {"n_heat_boundary": int(ctx.backend.to_host(ctx.bnd["heat_cnt"])[0])}
 
-    def dt_limit(self, solver):
+    def dt_limit(self, ctx):
         """The Gershgorin bound of the explicit heat operator [s] (module docstring, ``heat_dt_limit``)."""
-        if self._dt_lim is None or self._dt_lim[0] != bool(solver.n_boundary):
-            self._dt_lim = (bool(solver.n_boundary), heat_dt_limit(solver.scene, solver.n_boundary))
+        if self._dt_lim is None or self._dt_lim[0] != bool(ctx.n_boundary):
+            self._dt_lim = (bool(ctx.n_boundary), heat_dt_limit(ctx.scene, ctx.n_boundary))
         return self._dt_lim[1]
 
-    def _bounds(self, solver):
+    def _bounds(self, ctx):
         """(lowest, highest) temperature [K] any source of the scene holds: the initial fluid and
         boundary temperatures, the vents' and the air's."""
-        b = solver.backend
-        vals = [float(e.temperature) for e in solver.scene.emitter]
-        if solver.scene.effects.cooling is not None:
-            vals.append(float(solver.scene.effects.cooling.T_air))
-        for a in ([solver.f["T"]] if solver.n_fluid else []) + ([solver.bnd["T"]] if "T" in solver.bnd else []):
+        b = ctx.backend
+        vals = [float(e.temperature) for e in ctx.scene.emitter]
+        if ctx.scene.effects.cooling is not None:
+            vals.append(float(ctx.scene.effects.cooling.T_air))
+        for a in ([ctx.f["T"]] if ctx.n_fluid else []) + ([ctx.bnd["T"]] if "T" in ctx.bnd else []):
             h = b.to_host(a)
             vals += [float(h.min()), float(h.max())]
         return (min(vals), max(vals)) if vals else (0.0, 0.0)
 
-    def check_bounds(self, solver):
+    def check_bounds(self, ctx):
         """SimulationError when a temperature is non-finite or outside the scene's range widened by that
         range (+ 1 K) on each side, or below 0 K: an explicit-update blow-up, since the maximum principle keeps a stable
         Cleary-Monaghan step inside the range. Eq 5 as printed has no maximum principle (its spurious
@@ -342,41 +342,41 @@ class Conduction:
         if self.model == "paper":
             margin = max(margin, 0.5 * max(abs(lo), abs(hi)))
         lim_lo, lim_hi = max(lo - margin, 0.0), hi + margin  # and never below 0 K
-        b = solver.backend
-        for name, a in (("fluid", solver.f["T"] if solver.n_fluid else None),
-                        ("boundary", solver.bnd.get("T") if solver.n_boundary else None)):
+        b = ctx.backend
+        for name, a in (("fluid", ctx.f["T"] if ctx.n_fluid else None),
+                        ("boundary", ctx.bnd.get("T") if ctx.n_boundary else None)):
             if a is None:
                 continue
             mn, mx = b.min_max(a)
             if not (lim_lo <= mn and mx <= lim_hi):  # also catches NaN
                 from ..solver import SimulationError
                 raise SimulationError(f"{name} temperature left its range [{lo:.6g}, {hi:.6g}] K (min {mn:.6g} K, "
-                                      f"max {mx:.6g} K) at t = {solver.t:.6g} s (step {solver.step_count}): "
+                                      f"max {mx:.6g} K) at t = {ctx.t:.6g} s (step {ctx.step_count}): "
                                       "the explicit heat update is unstable")
 
-    def apply(self, solver):
-        b, f, s = solver.backend, solver.f, solver.s
+    def apply(self, ctx):
+        b, f, s = ctx.backend, ctx.f, ctx.s
         if self._T_range is None:
-            self._T_range = self._bounds(solver)
-        dt = solver.dt_next * self.lap_factor  # the calibration scales every pair term alike
-        nslots = solver.nb[3].shape[0]
+            self._T_range = self._bounds(ctx)
+        dt = ctx.dt_next * self.lap_factor  # the calibration scales every pair term alike
+        nslots = ctx.nb[3].shape[0]
         if self._pairq is None or self._pairq.shape[0] < nslots:  # grows with the boundary lists
             self._pairq = b.zeros(max(nslots, 1), np.float64)
-        b.heat_rate(f["x"], f["m"], s["rho"], f["T"], f["k"], solver.nb, solver.bnd, solver.h, self.form, s["q"],
+        b.heat_rate(f["x"], f["m"], s["rho"], f["T"], f["k"], ctx.nb, ctx.bnd, ctx.h, self.form, s["q"],
                     self._pairq)
-        if solver.n_boundary:
-            bnd = solver.bnd
+        if ctx.n_boundary:
+            bnd = ctx.bnd
             if self.active_set:
-                b.heat_active(bnd["heat_flag"], solver.bf, bnd["heat_act"], bnd["heat_cnt"])
-                b.boundary_heat_rate_active(bnd, solver.bb_heat, f["m"], s["rho"], solver.bf, self._pairq, self.form,
+                b.heat_active(bnd["heat_flag"], ctx.bf, bnd["heat_act"], bnd["heat_cnt"])
+                b.boundary_heat_rate_active(bnd, ctx.bb_heat, f["m"], s["rho"], ctx.bf, self._pairq, self.form,
                                             bnd["q"], bnd["heat_act"], bnd["heat_cnt"])
                 b.advance_Tb_active(bnd["T"], bnd["q"], self.rho_b, self.c_b, dt, bnd["heat_act"], bnd["heat_cnt"],
-                                    solver.bb_heat, bnd["heat_flag"])
+                                    ctx.bb_heat, bnd["heat_flag"])
             else:
-                b.boundary_heat_rate(bnd, solver.bb_heat, f["m"], s["rho"], solver.bf, self._pairq, self.form, bnd["q"])
+                b.boundary_heat_rate(bnd, ctx.bb_heat, f["m"], s["rho"], ctx.bf, self._pairq, self.form, bnd["q"])
                 b.advance_Tb(bnd["T"], bnd["q"], self.rho_b, self.c_b, dt)
         b.advance_T(f["T"], s["q"], s["rho"], self.c, dt)
-        self.check_bounds(solver)
+        self.check_bounds(ctx)
 
 
 #: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)

@@ -62,13 +62,13 @@ class AirCooling:
         self.rho0 = scene.material.rest_density
         self.area = scene.solver.particle_spacing ** 2
 
-    def dt_limit(self, solver):
+    def dt_limit(self, ctx):
         return float("inf")
 
-    def apply(self, solver):
-        f, s = solver.f, solver.s
-        solver.backend.cool(f["T"], s["rho"], f["m"], self.rho0, self.thr, self.area, self.h_c, self.eps,
-                            self.T_air, self.c, solver.dt_next)
+    def apply(self, ctx):
+        f, s = ctx.f, ctx.s
+        ctx.backend.cool(f["T"], s["rho"], f["m"], self.rho0, self.thr, self.area, self.h_c, self.eps,
+                            self.T_air, self.c, ctx.dt_next)
 
 
 #: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)

@@ -46,14 +46,14 @@ class Damping:
     def __init__(self, scene, params):
         self.c, self.until = params.rate, params.until
 
-    def dt_limit(self, solver):
+    def dt_limit(self, ctx):
         return math.inf  # exact decay factor: stable and step-independent at any dt
 
-    def apply(self, solver):
-        if self.until > 0 and solver.t >= self.until:
+    def apply(self, ctx):
+        if self.until > 0 and ctx.t >= self.until:
             return
-        dt = solver.dt_next
-        solver.backend.run("damping", solver.f["v"], -math.expm1(-self.c * dt) / dt, solver.s["a_np"])
+        dt = ctx.dt_next
+        ctx.backend.run("damping", ctx.f["v"], -math.expm1(-self.c * dt) / dt, ctx.s["a_np"])
 
 
 STAGES = (Stage(damping_i, over="v"),)

@@ -104,21 +104,21 @@ class PhaseTransition:
         self.T_sol, self.T_melt = params.T_solidify, params.T_melt
         self.k_sol, self.k_liq = params.k_solid, params.k_liquid
 
-    def dt_limit(self, solver):
+    def dt_limit(self, ctx):
         return float("inf")
 
-    def apply(self, solver):
-        f = solver.f
-        solver.backend.phase_update(f["T"], f["phase"], f["k"], self.T_sol, self.T_melt, self.k_sol, self.k_liq,
-                                    solver.s["melted"])
+    def apply(self, ctx):
+        f = ctx.f
+        ctx.backend.phase_update(f["T"], f["phase"], f["k"], self.T_sol, self.T_melt, self.k_sol, self.k_liq,
+                                    ctx.s["melted"])
 
-    def after_predict(self, solver):
-        f, s = solver.f, solver.s
-        solver.backend.freeze(f["phase"], f["x"], s["x_pred"], s["v_pred"])
+    def after_predict(self, ctx):
+        f, s = ctx.f, ctx.s
+        ctx.backend.freeze(f["phase"], f["x"], s["x_pred"], s["v_pred"])
 
-    def diagnostics(self, solver):
-        f, s = solver.f, solver.s
-        b = solver.backend
+    def diagnostics(self, ctx):
+        f, s = ctx.f, ctx.s
+        b = ctx.backend
         b.count_phase(f["T"], f["phase"], self.T_sol, self.T_melt, s["phase_class"])
         n1, n2 = b.count_values(s["phase_class"])
         return {"n_solid": n1, "n_intermediate": n2, "n_melted": b.count_nonzero(s["melted"])}

@@ -262,6 +262,64 @@ def integrate_i(i, x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, per, clam
     clamped[i] = c
 
 
+class PCISPH:
+    """The pressure stage of Algorithm 2 (density and the PCISPH loop), run by the solver like an
+    effect's stage on a StepContext (volcano_sph/context.py). Its parameters are the scene's
+    [solver] keys (max_density_error, min/max_iterations, error_norm, warm_start, local_delta,
+    wall_pressure); ``after_predict`` are the effects that correct each prediction (solid lava)."""
+    stage = "pressure"
+
+    def __init__(self, scene, after_predict=()):
+        self.sv = scene.solver
+        self.after_predict = list(after_predict)
+
+    def density(self, ctx, rec):
+        """Density at the start of the step (eq 7), its compression error, and the per-particle
+        stiffness delta_i dt^2 the corrections use."""
+        b, f, s, sv = ctx.backend, ctx.f, ctx.s, self.sv
+        b.density(f["x"], f["m"], ctx.nb, ctx.bnd, ctx.h, s["rho"])
+        b.compression(s["rho"], ctx.rho0, s["err"])
+        rec["rho_err_mean"], rec["rho_err_max"] = b.mean_max(s["err"])
+        if sv.local_delta:
+            b.local_delta(f["x"], f["m"], ctx.rho0, ctx.nb, ctx.bnd, ctx.h, ctx.delta_unit, s["dunit"])
+        else:
+            b.fill_scalar(s["dunit"], ctx.delta_unit)
+        if ctx.use_wall:
+            b.wall_delta(ctx.bnd, f["x"], f["m"], ctx.rho0, ctx.bf, ctx.h, ctx.delta_unit, ctx.wall["dunit"])
+
+    def solve(self, ctx, dt, restart):
+        """The PCISPH loop at step dt [s] on the fixed a_np. Returns (error tested against eta, mean,
+        max, corrections). ``restart``: start the pressure from 0 (a redone step), warm_start or not."""
+        b, f, s, sv = ctx.backend, ctx.f, ctx.s, self.sv
+        rho0, nb, bnd, h, wall, use_wall = ctx.rho0, ctx.nb, ctx.bnd, ctx.h, ctx.wall, ctx.use_wall
+        inv_dt2 = 1.0 / (dt * dt)  # delta depends on dt: delta_i = dunit_i / dt^2, rescaled every step
+        if sv.warm_start and not restart:
+            b.pressure_accel(f["x"], f["m"], f["p"], rho0, nb, bnd, h, s["a_p"])
+        else:
+            b.fill_vec(s["a_p"], (0.0, 0.0, 0.0))
+            b.fill_scalar(f["p"], 0.0)
+            if use_wall:
+                b.fill_scalar(bnd["pb"], 0.0)
+        it = 0
+        while True:
+            b.predict(f["x"], f["v"], s["a_np"], s["a_p"], dt, s["x_pred"], s["v_pred"])
+            for e in self.after_predict:  # e.g. solid lava stays where it is
+                e.after_predict(ctx)
+            b.density(s["x_pred"], f["m"], nb, bnd, h, s["rho_pred"])
+            if use_wall:
+                b.wall_density(bnd, s["x_pred"], f["m"], ctx.bf, h, wall["rho"])
+            b.compression(s["rho_pred"], rho0, s["err"])
+            e_mean, e_max = b.mean_max(s["err"])
+            e = e_mean if sv.error_norm == "mean" else e_max
+            if (it >= sv.min_iterations and e <= sv.max_density_error) or it >= sv.max_iterations:
+                return e, e_mean, e_max, it
+            b.pressure_update(s["rho_pred"], rho0, s["dunit"], inv_dt2, f["p"], s["err"])
+            if use_wall:
+                b.wall_pressure_update(wall["rho"], wall["sigma"], wall["dunit"], inv_dt2, bnd["pb"])
+            b.pressure_accel(f["x"], f["m"], f["p"], rho0, nb, bnd, h, s["a_p"])
+            it += 1
+
+
 #: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
 STAGES = (Stage(predict_i, over="x"), Stage(pressure_update_i, over="p"),
           Stage(delta_i, name="local_delta", over="x", out="dunit"), Stage(compression_i, over="rho"),

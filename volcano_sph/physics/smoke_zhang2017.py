@@ -301,18 +301,18 @@ class Smoke:
         self.arr = None
         self.last = (0, 0)
 
-    def setup(self, solver):
+    def setup(self, ctx):
         from ..particles import ParticleArrays
-        b = solver.backend
-        st = solver.state0
+        b = ctx.backend
+        st = ctx.state0
         init = getattr(st, "smoke", None) or {}
         n = len(init["x"]) if init else 0
         self.arr = ParticleArrays(b, SMOKE_FIELDS, n, capacity=max(n, 1024), buffers=True, init=init or None)
         self.sc = ParticleArrays(b, SMOKE_SCRATCH, n, capacity=max(n, 1024), extra_rows={"nb_start": 1})
-        self.cell_start = b.zeros(solver.grid.n_cells + 2, np.int64)  # + the cell of the dead
+        self.cell_start = b.zeros(ctx.grid.n_cells + 2, np.int64)  # + the cell of the dead
         self.nb_idx = b.zeros(max(1, 40 * n), np.int64)
-        gm = float(np.linalg.norm(solver.g))
-        gh = -solver.g / gm if gm > 0 else np.array([0.0, 0.0, 1.0])
+        gm = float(np.linalg.norm(ctx.g))
+        gh = -ctx.g / gm if gm > 0 else np.array([0.0, 0.0, 1.0])
         self.a_buo = self.p.buoyancy * gm * gh
         self.seed = int(self.scene.solver.seed)
 
@@ -320,76 +320,76 @@ class Smoke:
     def n(self):
         return self.arr.n if self.arr is not None else 0
 
-    def dt_limit(self, solver):
+    def dt_limit(self, ctx):
         """Sound speed, CFL on the smoke speed, and the force criterion on the last smoke accelerations."""
-        lim = 0.4 * solver.h / self.p.sound_speed
+        lim = 0.4 * ctx.h / self.p.sound_speed
         if self.arr is None or self.arr.n == 0:
             return lim
-        b = solver.backend
+        b = ctx.backend
         vmax = b.max_norm(self.arr["v"])
         amax = b.max_norm(self.sc["a"])
         if not (math.isfinite(vmax) and math.isfinite(amax)):
             return float("nan")  # the solver stops with a SimulationError naming effects.smoke
-        lim = min(lim, solver.scene.solver.cfl * self.r0 / max(vmax, 1e-12))
-        return min(lim, 0.25 * math.sqrt(solver.h / max(amax, 1e-12)))
+        lim = min(lim, ctx.scene.solver.cfl * self.r0 / max(vmax, 1e-12))
+        return min(lim, 0.25 * math.sqrt(ctx.h / max(amax, 1e-12)))
 
     def host_arrays(self):
         if self.arr is None:
             return {}
         return {k: self.arr.b.to_host(v) for k, v in self.arr.items()}
 
-    def apply(self, solver):
-        b, f, s = solver.backend, solver.f, solver.s
+    def apply(self, ctx):
+        b, f, s = ctx.backend, ctx.f, ctx.s
         p = self.p
-        dt = solver.dt_next
+        dt = ctx.dt_next
         A, S = self.arr, self.sc
         # -- generation from hot surface lava (eq 10-11), appended at the end
         n_new = 0
-        if solver.n_fluid:
+        if ctx.n_fluid:
             prob = min(1.0, p.rate * dt)
             phase = f["phase"] if self.use_phase else s["smoke_offs"]
-            n_new = b.smoke_count(f["T"], s["rho"], solver.rho0, p.surface_density, phase, self.use_phase,
-                                  p.T_smoke, prob, self.seed, solver.step_count, f["pid"], s["smoke_offs"])
+            n_new = b.smoke_count(f["T"], s["rho"], ctx.rho0, p.surface_density, phase, self.use_phase,
+                                  p.T_smoke, prob, self.seed, ctx.step_count, f["pid"], s["smoke_offs"])
             if n_new and A.n + n_new > p.max_particles:  # cap reached: no new smoke this step
                 n_new = 0
             if n_new:
                 n0 = A.n
                 A.set_n(n0 + n_new)
                 S.set_n(n0 + n_new)
-                b.smoke_spawn(f["x"], f["v"], s["smoke_offs"], f["pid"], self.seed, solver.step_count, p.radius,
+                b.smoke_spawn(f["x"], f["v"], s["smoke_offs"], f["pid"], self.seed, ctx.step_count, p.radius,
                               p.alpha, self.a_buo, dt, A["x"], A["v"], A["age"], n0)
         n_del = 0
         if A.n:
             # -- sort by cell; the dead go to the extra cell at the end and are cut off (compaction)
-            b.smoke_sort(A["x"], A["age"], p.lifetime, solver.grid, S["cell"], S["perm"], self.cell_start)
+            b.smoke_sort(A["x"], A["age"], p.lifetime, ctx.grid, S["cell"], S["perm"], self.cell_start)
             for k in SMOKE_FIELDS:
                 b.gather(A[k], S["perm"], A.bviews[k])
                 A.swap(k)
-            live = b.read_int(self.cell_start, solver.grid.n_cells)
+            live = b.read_int(self.cell_start, ctx.grid.n_cells)
             n_del = A.n - live
             A.set_n(live)
             S.set_n(live)
         if A.n:
             x = A["x"]
-            total = b.neighbour_counts(x, True, x, self.cell_start, solver.grid, solver.h, S["nb_start"])
+            total = b.neighbour_counts(x, True, x, self.cell_start, ctx.grid, ctx.h, S["nb_start"])
             if total > self.nb_idx.shape[0]:
                 self.nb_idx = b.zeros(int(total * 1.25) + 1, np.int64)
-            b.neighbour_fill(x, True, x, self.cell_start, solver.grid, solver.h, S["nb_start"], self.nb_idx)
+            b.neighbour_fill(x, True, x, self.cell_start, ctx.grid, ctx.h, S["nb_start"], self.nb_idx)
             nb = (S["nb_start"], self.nb_idx)
-            b.smoke_density(x, self.mass, nb, solver.h, S["rho"])
-            b.smoke_vorticity(x, A["v"], S["rho"], self.mass, nb, solver.h, S["om"])
+            b.smoke_density(x, self.mass, nb, ctx.h, S["rho"])
+            b.smoke_vorticity(x, A["v"], S["rho"], self.mass, nb, ctx.h, S["om"])
             b.smoke_accel(x, A["v"], S["rho"], S["om"], self.mass, p.rest_density, p.sound_speed ** 2, p.vorticity,
-                          p.drag, self.a_buo, nb, solver.h, S["a"])
+                          p.drag, self.a_buo, nb, ctx.h, S["a"])
             b.fill_vec(S["zero"], (0.0, 0.0, 0.0))
             b.predict(x, A["v"], S["a"], S["zero"], dt, S["x_pred"], S["v_pred"])
-            if solver.n_boundary:
-                b.collide(x, S["x_pred"], S["v_pred"], A["v"], solver.bnd, solver.bcell_start, solver.grid,
+            if ctx.n_boundary:
+                b.collide(x, S["x_pred"], S["v_pred"], A["v"], ctx.bnd, ctx.bcell_start, ctx.grid,
                           (S["nb_start"], self.nb_idx), S["contact"], 0, self.r0, 1.0, 0.0,
                           np.zeros(3), dt, S["contact"])
-            b.smoke_commit(x, A["v"], S["x_pred"], S["v_pred"], A["age"], dt, solver.lo, solver.hi)
+            b.smoke_commit(x, A["v"], S["x_pred"], S["v_pred"], A["age"], dt, ctx.lo, ctx.hi)
         self.last = (n_new, n_del)
 
-    def diagnostics(self, solver):
+    def diagnostics(self, ctx):
         return {"n_smoke": self.n, "n_smoke_emitted": self.last[0], "n_smoke_deleted": self.last[1]}
 
 

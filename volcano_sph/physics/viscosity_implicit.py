@@ -129,18 +129,19 @@ def accel_from_i(i, v, u, dt, a_np):
         a_np[i, d] = (u[i, d] - v[i, d]) / dt
 
 
-def solve(solver, mu, mu_b, wall, tol, max_iter):
-    """Backward-Euler viscosity step on the solver's current state; overwrites s["a_np"].
+def solve(ctx, mu, mu_b, wall, tol, max_iter, work):
+    """Backward-Euler viscosity step on the current state (a StepContext); overwrites s["a_np"].
+    ``work``: a dict the calling effect owns, holding the per-pair slot factors between steps.
     Returns (CG iterations, relative M-norm residual)."""
-    b, f, s = solver.backend, solver.f, solver.s
-    dt = solver.dt_next
-    nf, nbd = solver.nb[1].shape[0], solver.nb[3].shape[0]
-    lap = getattr(solver, "_visc_lap", None)  # slot factors, grown with the neighbour lists
+    b, f, s = ctx.backend, ctx.f, ctx.s
+    dt = ctx.dt_next
+    nf, nbd = ctx.nb[1].shape[0], ctx.nb[3].shape[0]
+    lap = work.get("lap")  # slot factors, grown with the neighbour lists
     if lap is None or lap[0].shape[0] < nf or lap[1].shape[0] < nbd:
         lap = (b.zeros(max(nf, 1), np.float64), b.zeros(max(nbd, 1), np.float64))
-        solver._visc_lap = lap
-    b.visc_lap(f["x"], solver.nb, solver.bnd, solver.h, wall, lap)
-    args = (f["m"], s["rho"], mu, mu_b, wall, solver.rho0, solver.nb, solver.bnd, lap, dt)
+        work["lap"] = lap
+    b.visc_lap(f["x"], ctx.nb, ctx.bnd, ctx.h, wall, lap)
+    args = (f["m"], s["rho"], mu, mu_b, wall, ctx.rho0, ctx.nb, ctx.bnd, lap, dt)
     u, r, z, p, Ap, diag, w = (s["cg_u"], s["cg_r"], s["cg_z"], s["cg_p"], s["cg_Ap"], s["cg_diag"], s["cg_w"])
     b.cg_rhs(f["v"], s["a_np"], dt, u)  # u = v + dt a_np, the first guess
     b.cg_copy(u, r)  # r = b - A u, with b = rhs = u0

@@ -16,7 +16,7 @@ plane sat r0/2 inside each wall: exactly (1 + r0/L)^2 too fast), cap 1.5 4.0 %, 
 terms is (n_b, 7): position, unit normal into the fluid, depth d_b [m].
 Units: mu [Pa s], rho [kg/m^3], m [kg], v [m/s] -> a [m/s^2].
 The explicit form needs dt <= 0.125 l^2 rho / mu (Morris 1997, eq 23) with l the smoothing length;
-our h is the support radius, l = h / 2. Enforced by the solver.
+our h is the support radius, l = h / 2. Enforced by the ctx.
 """
 import math
 
@@ -109,17 +109,17 @@ class Morris1997Viscosity:
         self.wall = 1 if params.wall == "no_slip" else 0  # an explicit scene choice (effects.viscosity.wall)
         self._filled = -1
 
-    def dt_limit(self, solver):
+    def dt_limit(self, ctx):
         mu = max(self.mu, self.mu_b) if self.wall else self.mu
-        return 0.125 * (0.5 * solver.h) ** 2 * self.rho0 / mu if mu > 0 else float("inf")
+        return 0.125 * (0.5 * ctx.h) ** 2 * self.rho0 / mu if mu > 0 else float("inf")
 
-    def apply(self, solver):
-        f, s = solver.f, solver.s
-        if self._filled != solver.n_fluid:  # refilled when emission or deletion changed the count
-            solver.backend.fill_scalar(s["mu_const"], self.mu)
-            self._filled = solver.n_fluid
-        solver.backend.viscosity_var(f["x"], f["v"], f["m"], s["rho"], s["mu_const"], self.mu_b,
-                                     self.wall, self.rho0, solver.nb, solver.bnd, solver.h,
+    def apply(self, ctx):
+        f, s = ctx.f, ctx.s
+        if self._filled != ctx.n_fluid:  # refilled when emission or deletion changed the count
+            ctx.backend.fill_scalar(s["mu_const"], self.mu)
+            self._filled = ctx.n_fluid
+        ctx.backend.viscosity_var(f["x"], f["v"], f["m"], s["rho"], s["mu_const"], self.mu_b,
+                                     self.wall, self.rho0, ctx.nb, ctx.bnd, ctx.h,
                                      s["a_np"])
 
 

@@ -195,6 +195,7 @@ class Seeton2006Viscosity:
         self._mu_max_now = params.mu_max
         self.implicit = params.integration == "implicit"
         self.cg_tol, self.cg_max = params.cg_tol, params.cg_max_iterations
+        self._cg_work = {}  # the implicit solve's slot factors (physics/viscosity_implicit.py), kept between steps
         if self.implicit:
             from .viscosity_implicit import SCRATCH
             self.scratch = dict(SCRATCH)
@@ -210,51 +211,51 @@ class Seeton2006Viscosity:
         """mu [Pa s] at temperature(s) T [K] (host helper for reports and tests)."""
         return seeton_mu(T, self.q, self.y, self.gamma, self.rho0, self.mu_min, self.mu_max)
 
-    def _update_mu(self, solver):
-        f, b = solver.f, solver.backend
+    def _update_mu(self, ctx):
+        f, b = ctx.f, ctx.backend
         b.seeton_mu(f["T"], self.q, self.y, self.gamma, self.rho0, self.mu_min, self.mu_max, f["mu"])
         if "phase" in f:  # frozen solid lava: see phase_solenthaler2007.mask_solid_i
             b.mask_solid(f["phase"], f["mu"])
 
-    def _limit(self, solver, mu_max):
+    def _limit(self, ctx, mu_max):
         """Morris 1997 eq 23 [s] with the largest pair viscosity: mu_max, or mu_b at a no-slip wall if larger.
         NaN when mu is not finite (the solver then stops with a SimulationError)."""
         if not math.isfinite(mu_max):
             return float("nan")
-        mu = max(mu_max, self.mu_b) if self.wall and solver.n_boundary else mu_max
-        return 0.125 * self.rho0 * (0.5 * solver.h) ** 2 / max(mu, 1e-300)
+        mu = max(mu_max, self.mu_b) if self.wall and ctx.n_boundary else mu_max
+        return 0.125 * self.rho0 * (0.5 * ctx.h) ** 2 / max(mu, 1e-300)
 
-    def dt_limit(self, solver):
-        if self.implicit or "mu" not in solver.f or "T" not in solver.f:
+    def dt_limit(self, ctx):
+        if self.implicit or "mu" not in ctx.f or "T" not in ctx.f:
             return float("inf")
-        self._update_mu(solver)
-        self._mu_max_now = solver.backend.min_max(solver.f["mu"])[1] if solver.n_fluid else 0.0  # NaN kept
-        return self._limit(solver, self._mu_max_now)
+        self._update_mu(ctx)
+        self._mu_max_now = ctx.backend.min_max(ctx.f["mu"])[1] if ctx.n_fluid else 0.0  # NaN kept
+        return self._limit(ctx, self._mu_max_now)
 
-    def setup(self, solver):
+    def setup(self, ctx):
         """mu of the initial temperatures, so that the fields written at t = 0 hold it."""
-        if "mu" in solver.f and "T" in solver.f and solver.n_fluid:
-            self._update_mu(solver)
+        if "mu" in ctx.f and "T" in ctx.f and ctx.n_fluid:
+            self._update_mu(ctx)
 
-    def apply(self, solver):
-        f, s = solver.f, solver.s
-        b = solver.backend
-        self._update_mu(solver)  # from the temperature after this step's heat transfer (Algorithm 2)
+    def apply(self, ctx):
+        f, s = ctx.f, ctx.s
+        b = ctx.backend
+        self._update_mu(ctx)  # from the temperature after this step's heat transfer (Algorithm 2)
         if self.implicit:
             from .viscosity_implicit import solve
-            self._cg = solve(solver, f["mu"], self.mu_b, self.wall, self.cg_tol, self.cg_max)
+            self._cg = solve(ctx, f["mu"], self.mu_b, self.wall, self.cg_tol, self.cg_max, self._cg_work)
             return
-        dt = solver.dt_next
-        mu_applied = b.min_max(f["mu"])[1] if solver.n_fluid else 0.0  # NaN kept (mean_max skips it on the CPU)
-        lim = self._limit(solver, mu_applied)
+        dt = ctx.dt_next
+        mu_applied = b.min_max(f["mu"])[1] if ctx.n_fluid else 0.0  # NaN kept (mean_max skips it on the CPU)
+        lim = self._limit(ctx, mu_applied)
         if not lim > 0.0:
             from ..solver import SimulationError
-            raise SimulationError(f"effects.viscosity: viscosity {mu_applied} Pa s is not finite at t = {solver.t:.6g} s "
-                                  f"(step {solver.step_count}): the temperature field blew up")
+            raise SimulationError(f"effects.viscosity: viscosity {mu_applied} Pa s is not finite at t = {ctx.t:.6g} s "
+                                  f"(step {ctx.step_count}): the temperature field blew up")
         self._substeps = n = max(1, math.ceil(dt / lim * (1.0 - 1e-12))) if dt > 0 else 1
         if n == 1:
-            b.viscosity_var(f["x"], f["v"], f["m"], s["rho"], f["mu"], self.mu_b, self.wall, self.rho0, solver.nb,
-                            solver.bnd, solver.h, s["a_np"])
+            b.viscosity_var(f["x"], f["v"], f["m"], s["rho"], f["mu"], self.mu_b, self.wall, self.rho0, ctx.nb,
+                            ctx.bnd, ctx.h, s["a_np"])
             return
         # n explicit substeps of dt / n on the velocity: u <- u + dt/n (a_visc(u) + a_np), u starting at v,
         # so n = 1 would be exactly the branch above (the viscous term evaluated at the step's velocity)
@@ -262,13 +263,13 @@ class Seeton2006Viscosity:
         b.cg_copy(f["v"], u)
         for _ in range(n):
             b.fill_vec(a, (0.0, 0.0, 0.0))
-            b.viscosity_var(f["x"], u, f["m"], s["rho"], f["mu"], self.mu_b, self.wall, self.rho0, solver.nb,
-                            solver.bnd, solver.h, a)
+            b.viscosity_var(f["x"], u, f["m"], s["rho"], f["mu"], self.mu_b, self.wall, self.rho0, ctx.nb,
+                            ctx.bnd, ctx.h, a)
             b.axpy(dt / n, a, u)
             b.axpy(dt / n, s["a_np"], u)
         b.cg_accel(f["v"], u, dt, s["a_np"])  # a_np = (u - v) / dt
 
-    def diagnostics(self, solver):
+    def diagnostics(self, ctx):
         if self.implicit:
             return {"cg_iterations": self._cg[0], "cg_residual": self._cg[1]}
         return {"visc_substeps": self._substeps}

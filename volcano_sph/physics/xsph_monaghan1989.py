@@ -76,12 +76,12 @@ class XSPH:
         self.eps = params.epsilon
         self.tau = params.time_scale if params.time_scale > 0 else scene.solver.dt_max  # [s]
 
-    def dt_limit(self, solver):
+    def dt_limit(self, ctx):
         return self.tau
 
-    def apply(self, solver):
-        f, s = solver.f, solver.s
-        solver.backend.xsph(f["x"], f["v"], f["m"], s["rho"], solver.nb, solver.h, self.eps / self.tau, s["a_np"])
+    def apply(self, ctx):
+        f, s = ctx.f, ctx.s
+        ctx.backend.xsph(f["x"], f["v"], f["m"], s["rho"], ctx.nb, ctx.h, self.eps / self.tau, s["a_np"])
 
 
 #: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
