@@ -220,7 +220,7 @@ def test_morris_limit_damps_particle_noise_at_the_enforced_step():
         return np.array(ke), dts, s
 
     ke, dts, s = run(0.0)
-    lim = s.effects[0].dt_limit(s)
+    lim = s.effects[0].dt_limit(s.ctx)
     assert math.isclose(dts[-1], lim, rel_tol=1e-12)  # the viscous limit binds
     assert np.all(np.diff(ke) < 0)
     ke3, _, _ = run(3.0 * lim)
@@ -415,12 +415,12 @@ def _smoke_box(steps, factor=1.0, monkeypatch=None):
     st.smoke = {"x": x, "v": np.zeros_like(x), "age": np.zeros(len(x))}
     if factor != 1.0:
         orig = smz.Smoke.dt_limit
-        monkeypatch.setattr(smz.Smoke, "dt_limit", lambda self, solver: factor * orig(self, solver))
+        monkeypatch.setattr(smz.Smoke, "dt_limit", lambda self, ctx: factor * orig(self, ctx))
     s = Solver(scene, None, st)
     smoke = next(e for e in s.effects if e.key == "smoke")
     dts, lims, energy = [], [], []
     for _ in range(steps):
-        lims.append(smoke.dt_limit(s))
+        lims.append(smoke.dt_limit(s.ctx))
         dts.append(s.step()["dt"])
         v = smoke.arr["v"]
         energy.append(0.5 * smoke.mass * float(np.sum(v * v))

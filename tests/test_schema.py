@@ -60,7 +60,8 @@ BAD = [{"solver.viscosty": 1.0}, {"effects.viscosty": {}}, {"solver.max_density_
        {"solver.warm_start": 1}, {"effects.viscosity": {"model": "magic", "wall": "no_slip"}},
        {"effects.viscosity": {"model": "morris1997", "wall": "no_slip", "q": 5.0}},
        {"effects.viscosity": {"wall": "no_slip", "integration": "implicit"}},
-       {"effects.phase": {"T_solidify": 1e5}}, {"boundary": [{"type": "box", "lyers": 2}]}]
+       {"effects.phase": {"T_solidify": 1e5}}, {"boundary": [{"type": "box", "lyers": 2}]},
+       {"effects.viscosity": {"model": "morris1997"}}, {"effects.viscosity": {"model": "seeton2006", "preset": "water"}}]
 
 
 @pytest.mark.parametrize("over", GOOD)

@@ -122,13 +122,13 @@ def _run(r0, dt, t_end, form, times):
     b.fill_vec(s.s["a_np"], (F, 0.0, 0.0))
     b.viscosity_var(f["x"], f["v"], f["m"], s.s["rho"], mu, MU, 1, RHO, s.nb, s.bnd, s.h, s.s["a_np"])
     if form == "implicit":
-        solve(s, mu, MU, 1, 1e-8, 500)
+        solve(s.ctx, mu, MU, 1, 1e-8, 500)
     f["v"][:] = 0.0
     t0 = time.perf_counter()
     for k in range(1, n + 1):
         b.fill_vec(s.s["a_np"], (F, 0.0, 0.0))
         if form == "implicit":
-            solve(s, mu, MU, 1, 1e-8, 500)
+            solve(s.ctx, mu, MU, 1, 1e-8, 500)
         else:
             b.viscosity_var(f["x"], f["v"], f["m"], s.s["rho"], mu, MU, 1, RHO, s.nb, s.bnd, s.h, s.s["a_np"])
         f["v"][:] += dt * s.s["a_np"]

@@ -1,7 +1,7 @@
 """The narrow view of the solver that effects and stages receive: ``StepContext``.
 
-An effect's hooks (``setup``, ``dt_limit``, ``apply``, ``after_predict``, ``after_pressure``,
-``diagnostics``; volcano_sph/effects.py) get a StepContext, not the Solver. It reads through to
+An effect's hooks (``setup``, ``dt_limit``, ``apply``, ``after_predict``, ``diagnostics``;
+volcano_sph/effects.py) get a StepContext, not the Solver. It reads through to
 the solver for the names in ``StepContext.READ`` only and cannot set anything: an effect keeps its
 own state on itself, and the only solver data it changes are the particle arrays it is handed
 (fields ``f``, scratch ``s``, boundary arrays ``bnd``). Asking for another name fails with the

@@ -6,15 +6,22 @@ An effect is a small class in the physics module named after its paper: ``key`` 
 scene loader builds it from the section and rejects keys of another model), ``stage`` (its place in
 Algorithm 2 of Zhang et al. 2017: its timer's name and, unless the class names another ``slot`` of
 STAGE_ORDER to run in, its slot), ``fields`` (extra per-particle fields:
-name -> (components, dtype, unit, long name)), ``apply(solver)`` and ``dt_limit(solver)`` [s].
+name -> (components, dtype, unit, long name)), ``apply(ctx)`` (the work of its slot) and
+``dt_limit(ctx)`` [s]; optional ``setup(ctx)``, ``after_predict(ctx)`` (inside the PCISPH loop, on
+each prediction) and ``diagnostics(ctx)``. ``ctx`` is a StepContext (volcano_sph/context.py).
 A physics module lists its effect classes in ``EFFECTS``. An effect the scene does not name is
 never built, allocated or timed.
 """
 import importlib
 import pkgutil
 
-#: Algorithm 2 order of the stages that effects plug into (after neighbour search and density).
-STAGE_ORDER = ("heat", "cooling", "state_transition", "viscosity", "xsph", "smoke", "pressure", "collision")
+#: The order of the stages, stated once (Algorithm 2 of Zhang et al. 2017; neighbour search and density
+#: come first, integration last). An effect's slot before "pressure" runs on every try of a step (a
+#: try the pressure solve rejects is undone and redone at dt/2); after "pressure" it runs once, on the
+#: accepted prediction. Smoke is listed after "pressure" although Algorithm 2 puts it before: it reads
+#: only the lava's start-of-step state and feeds nothing back, so the result is the same and a
+#: rejected try never advances the smoke twice (physics/smoke_zhang2017.py).
+STAGE_ORDER = ("heat", "cooling", "state_transition", "viscosity", "xsph", "pressure", "smoke", "collision")
 
 
 def _discover():
@@ -40,7 +47,11 @@ def section_default(key):
     models = SECTIONS[key]
     if len(models) == 1:
         return next(iter(models.values()))
-    return next(c for c in models.values() if getattr(c, "default", False))
+    marked = [c for c in models.values() if getattr(c, "default", False)]
+    if len(marked) != 1 or None in models:
+        raise ValueError(f"effects.{key}: {len(models)} models ({', '.join(map(str, models))}): each needs a "
+                         f"class-level model name and exactly one needs default = True")
+    return marked[0]
 
 
 def effect_class(key, params):
@@ -48,8 +59,13 @@ def effect_class(key, params):
     return models.get(getattr(params, "model", None), None) or section_default(key)
 
 
+def before_pressure(effect):
+    """True when the effect's slot comes before the pressure solve in STAGE_ORDER."""
+    return STAGE_ORDER.index(getattr(effect, "slot", effect.stage)) < STAGE_ORDER.index("pressure")
+
+
 def build_effects(scene):
-    """Instantiate the effects named in the scene, in Algorithm 2 order."""
+    """Instantiate the effects named in the scene, in STAGE_ORDER."""
     out = []
     for key in SECTIONS:
         params = getattr(scene.effects, key)

@@ -514,6 +514,20 @@ def load(path, overrides: dict | None = None, scale: str | None = None) -> Scene
     return scene
 
 
+def public_fields(cls, ns=None):
+    """(dataclass field, its type with Optional[X] read as X) for the fields a scene file may set."""
+    hints = typing.get_type_hints(cls, ns)
+    out = []
+    for f in dataclasses.fields(cls):
+        if f.metadata.get("internal"):
+            continue
+        tp = hints[f.name]
+        if typing.get_origin(tp) is typing.Union:  # Optional[X]
+            tp = [a for a in typing.get_args(tp) if a is not type(None)][0]
+        out.append((f, tp))
+    return out
+
+
 def _field_names(cls):
     return [f.name for f in dataclasses.fields(cls) if not f.metadata.get("internal")]
 
@@ -539,13 +553,7 @@ def _describe_effect(section, prefix):
 def describe(cls=Scene, prefix="") -> list[str]:
     """Rows 'key | unit | default | allowed | meaning' for the scene documentation."""
     rows = []
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        if f.metadata.get("internal"):
-            continue
-        tp = hints[f.name]
-        if typing.get_origin(tp) is typing.Union:
-            tp = [a for a in typing.get_args(tp) if a is not type(None)][0]
+    for f, tp in public_fields(cls):
         key = f"{prefix}{f.name}"
         if "effect" in f.metadata:
             rows += _describe_effect(f.name, key + ".")

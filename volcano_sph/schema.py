@@ -11,12 +11,15 @@ Why not pydantic: the typed parameters already live in dataclasses whose metadat
 meaning and bounds, the loader's one-line errors (key path, allowed range, value) are tested, and
 the GPU machine's image has no pydantic (it would travel as a wheel); this module gives the schema
 export, the part pydantic would have added, in ~100 lines without a new dependency.
+
+What the schema cannot say and only the loader checks: finiteness (TOML has nan and inf, JSON
+Schema bounds do not exclude them), integer versus float (JSON Schema counts 3.0 as an integer; the
+loader wants an integer literal), and every cross-field rule.
 """
 from __future__ import annotations
 
 import dataclasses
 import json
-import typing
 
 from . import scene as sc
 
@@ -54,19 +57,20 @@ def _field(tp, f):
     unit = m.get("unit", "")
     out["description"] = m.get("doc", "") + (f" [{unit}]" if unit and unit != "-" else "")
     default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-    out["default"] = default
+    if not _required(f):
+        out["default"] = default
     return out
 
 
+def _required(f):
+    """A choice whose default is not one of its choices must be given (e.g. effects.viscosity.wall)."""
+    ch = f.metadata.get("choices")
+    return bool(ch) and f.default not in ch
+
+
 def _object(cls, const_model=None, require_model=False):
-    hints = typing.get_type_hints(cls, vars(sc))
     props = {}
-    for f in dataclasses.fields(cls):
-        if f.metadata.get("internal"):
-            continue
-        tp = hints[f.name]
-        if typing.get_origin(tp) is typing.Union:
-            tp = [a for a in typing.get_args(tp) if a is not type(None)][0]
+    for f, tp in sc.public_fields(cls, vars(sc)):
         if "effect" in f.metadata:
             props[f.name] = _effect(f.name)
         elif sc._is_dc(tp):
@@ -76,8 +80,9 @@ def _object(cls, const_model=None, require_model=False):
     if const_model is not None:
         props["model"] = {**props["model"], "const": const_model}
     out = {"type": "object", "properties": props, "additionalProperties": False}
-    if require_model:
-        out["required"] = ["model"]
+    req = (["model"] if require_model else []) + [f.name for f, _ in sc.public_fields(cls, vars(sc)) if _required(f)]
+    if req:
+        out["required"] = req
     return out
 
 

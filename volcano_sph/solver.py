@@ -20,7 +20,7 @@ import numpy as np
 from . import kernels as _kernels
 from . import sampling
 from .backends import get_backend
-from .effects import build_effects
+from .effects import before_pressure, build_effects
 from .neighbors import Grid
 from .context import StepContext
 from .physics.pressure_pcisph2009 import PCISPH, pcisph_delta
@@ -191,9 +191,8 @@ class Solver:
         # effects that act on the accepted prediction (collision, friction: Algorithm 2 after PCISPH)
         # stages before the pressure solve, redone when a step is rejected; effects that only read the
         # fluid's start-of-step state and feed nothing back (smoke) run once, after the solve is accepted
-        self.pre_effects = [e for e in self.effects if hasattr(e, "apply") and not getattr(e, "one_way", False)]
-        self.late_effects = [e for e in self.effects if hasattr(e, "apply") and getattr(e, "one_way", False)]
-        self.post_effects = [e for e in self.effects if hasattr(e, "after_pressure")]
+        self.pre_effects = [e for e in self.effects if before_pressure(e)]
+        self.post_effects = [e for e in self.effects if not before_pressure(e)]
         self.cell_start = b.zeros(self.grid.n_cells + 1, np.int64)
         self.nb_idx = b.zeros(max(1, 40 * n), np.int64)
         self.bnb_idx = b.zeros(max(1, 10 * n), np.int64)
@@ -205,7 +204,7 @@ class Solver:
         # write them. x, v, m, pid change only at integration, p and pb are restarted by each solve,
         # and fields an effect recomputes before reading (mu, a_np, q) need nothing.
         self.undo_fields = sorted({k for e in self.pre_effects for k in getattr(e, "writes", ())})
-        self.undo_bnd = {k: b.zeros(self.bnd[k].shape[0], self.bnd[k].dtype) for k in
+        self.undo_bnd = {k: b.zeros(self.bnd[k].shape, self.bnd[k].dtype) for k in
                          sorted({k for e in self.pre_effects for k in getattr(e, "bnd_writes", ())})
                          if k in self.bnd and s.max_retries > 0 and s.dt_fixed == 0}
         self.diag = {k: [] for k in self.diag_names()}
@@ -308,16 +307,13 @@ class Solver:
         bh = dict(self.bnd_host)
         if self.n_boundary:
             bh["pb"] = self.backend.to_host(self.bnd["pb"])
-            if "T" in self.bnd:
-                bh["T"] = self.backend.to_host(self.bnd["T"])
-                bh["heat_flag"] = self.backend.to_host(self.bnd["heat_flag"])
         st = ParticleState(fl, bh, self.t, self.step_count, self.dt,
                            meta={"cap_hit_last": self.cap_hit_last, "next_pid": self.next_pid,
                                  "vents": [[v.travel, v.was_on, v.n_emitted, v.n_blocked, v.blocked_run] for v in self.vents]})
         st.rng = self.rng
-        sm = self.smoke
-        if sm is not None:
-            st.smoke = sm.host_arrays()
+        for e in self.effects:  # each effect writes its own entries (boundary temperatures, smoke particles ...)
+            if hasattr(e, "checkpoint"):
+                e.checkpoint(self.ctx, st)
         return st
 
     @property
@@ -412,13 +408,13 @@ class Solver:
         return added
 
     def _start_value(self, name, e):
-        """Start value of a persistent field for a freshly emitted lava particle."""
+        """Start value of a persistent field for a freshly emitted lava particle (vent ``e``): the mass,
+        or what the effect that owns the field says (its ``start_value``), else 0."""
         if name == "m":
             return self.mass
-        if name == "T":
-            return e.temperature
-        if name == "k":
-            return self.scene.material.conductivity
+        for eff in self.effects:
+            if name in eff.fields and hasattr(eff, "start_value"):
+                return eff.start_value(name, e)
         return 0
 
     def gravity_factor(self, t):
@@ -507,18 +503,20 @@ class Solver:
             raise SimulationError(f"non-finite velocity at t = {self.t:.6g} s (step {self.step_count})")
         return v_max
 
-    def _integrate(self, dt):
+    def _integrate(self):
         """Commit the accepted prediction (x, v); returns the number of particles clamped to the domain."""
         b, f, s = self.backend, self.f, self.s
         b.integrate(f["x"], f["v"], s["x_pred"], s["v_pred"], self.lo, self.hi, s["clamped"])
-        n_cl = b.count_nonzero(s["clamped"])
-        v_end = b.max_norm(f["v"])
+        return b.count_nonzero(s["clamped"])
+
+    def _check_v_end(self, dt):
+        """max |v| after the step (the next step's v_max); a non-finite one ends the run."""
+        v_end = self.backend.max_norm(self.f["v"])
         if not math.isfinite(v_end):
             self._v_end = None
             raise SimulationError(f"non-finite velocity after the step at t = {self.t + dt:.6g} s "
                                   f"(step {self.step_count + 1})")
         self._v_end = v_end
-        return n_cl
 
     def step(self):
         """Advance one time step in the order of Algorithm 2; returns the step's diagnostics record (dict)."""
@@ -533,10 +531,10 @@ class Solver:
         v_max = self._v_max()
         # heat, cooling, state transition, non-pressure forces, then PCISPH (redone at dt/2 if it fails)
         dt, e, e_mean, e_max, it, retries = self._solve(self._choose_dt(v_max, self.cap_hit_last), rec)
-        self._run(self.late_effects, "apply", rec)  # smoke: reads the start-of-step lava only
-        self._run(self.post_effects, "after_pressure", rec)  # collision and friction on the prediction
+        self._run(self.post_effects, "apply", rec)  # smoke, then collision and friction on the prediction
         with self.timer("integrate", rec):
-            n_cl = self._integrate(dt)
+            n_cl = self._integrate()
+        self._check_v_end(dt)
         self._advance(rec, dt, e, e_mean, e_max, it, retries, v_max, n_cl, t_start)
         return rec
 

@@ -94,6 +94,8 @@ class Stage:
                 raise ValueError(f"stage {self.launcher}: {a!r} is not an argument of {self.fn.__name__}")
         if self.out and self.out in self.fn_params:
             raise ValueError(f"stage {self.launcher}: out={self.out!r} is also an argument of {self.fn.__name__}")
+        if self.out and self.index:
+            raise ValueError(f"stage {self.launcher}: out with index is not supported (store inside the function)")
 
 
 def stage_modules() -> list[str]:

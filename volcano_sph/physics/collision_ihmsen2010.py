@@ -270,13 +270,13 @@ class Collision:
     def dt_limit(self, ctx):
         return float("inf")
 
-    def after_pressure(self, ctx):
+    def apply(self, ctx):
         f, s = ctx.f, ctx.s
         g = ctx.g * ctx.gravity_factor(ctx.t)
         phase = f["phase"] if self.use_phase else s["contact"]
         ctx.backend.collide(f["x"], s["x_pred"], s["v_pred"], f["v"], ctx.bnd, ctx.bcell_start, ctx.grid,
-                               ctx.nb, phase, self.use_phase, self.r0, self.eps, self.lam, g, ctx.dt_next,
-                               s["contact"])
+                            ctx.nb, phase, self.use_phase, self.r0, self.eps, self.lam, g, ctx.dt_next,
+                            s["contact"])
 
     def diagnostics(self, ctx):
         return {"n_contact": ctx.backend.count_nonzero(ctx.s["contact"])}

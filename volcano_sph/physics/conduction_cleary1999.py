@@ -306,6 +306,16 @@ class Conduction:
         W_py, F_py = KERNELS[scene.solver.kernel]
         self.lap_factor = lattice_laplacian_factor(scene.solver.particle_spacing, scene.h, F_py, W_py)
 
+    def start_value(self, name, vent):
+        """T [K] and k [W/m/K] of lava a vent emits: the vent's temperature, the material's conductivity."""
+        return vent.temperature if name == "T" else self.k_fluid
+
+    def checkpoint(self, ctx, st):
+        """The boundary temperatures and the active set's flags go into checkpoints (st: ParticleState)."""
+        if ctx.n_boundary and "T" in ctx.bnd:
+            st.boundary["T"] = ctx.backend.to_host(ctx.bnd["T"])
+            st.boundary["heat_flag"] = ctx.backend.to_host(ctx.bnd["heat_flag"])
+
     def diagnostics(self, ctx):
         if not (self.active_set and ctx.n_boundary):
             return {"n_heat_boundary": 0} if self.active_set else {}

@@ -11,8 +11,8 @@ momentum of a periodic body decays as exp(-c t) exactly (the pair forces conserv
 tests/test_damping.py). ``until`` = 0 damps for the whole run.
 
 It is off unless a scene names ``[effects.damping]``, and a scene that uses it says so. It runs in
-the slot of the non-pressure forces (after viscosity and XSPH's slot order, before the pressure
-solve), under its own timer "damping".
+the slot of the non-pressure forces ("xsph" in volcano_sph/effects.py: after viscosity, before the
+pressure solve; within the slot in module-name order, so before XSPH), under its own timer "damping".
 """
 import math
 from dataclasses import dataclass

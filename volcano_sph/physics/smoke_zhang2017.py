@@ -275,17 +275,17 @@ class Smoke:
     """Effect ``[effects.smoke]`` (module docstring). Needs ``[effects.conduction]`` (temperature).
 
     Stage "smoke" (Algorithm 2: after the lava's viscosity, before PCISPH). The smoke reads the lava's
-    start-of-step state (x, v, rho, and T after this step's heat transfer) and feeds nothing back
-    (``one_way``), so the solver runs it once per step right after the pressure solve is accepted,
+    start-of-step state (x, v, rho, and T after this step's heat transfer) and feeds nothing back,
+    so it sits after "pressure" in STAGE_ORDER (volcano_sph/effects.py): it runs once per step right
+    after the pressure solve is accepted,
     before anything moves the lava: the same result as before PCISPH, and a step the solver rejects
     and redoes at half the step (``solver.max_retries``) never advances the smoke twice.
-    Smoke particles live in their own arrays (``solver.smoke``), allocated only when the scene has this effect.
+    Smoke particles live in their own arrays (``.arr``), allocated only when the scene has this effect.
     Diagnostics per step: n_smoke, n_smoke_emitted, n_smoke_deleted.
     """
     Params = SmokeParams
 
     key = "smoke"
-    one_way = True
     stage = "smoke"
     fields = {}
     scratch = {"smoke_offs": (1, np.int64, "1", "smoke emission offsets")}
@@ -388,6 +388,10 @@ class Smoke:
                           np.zeros(3), dt, S["contact"])
             b.smoke_commit(x, A["v"], S["x_pred"], S["v_pred"], A["age"], dt, ctx.lo, ctx.hi)
         self.last = (n_new, n_del)
+
+    def checkpoint(self, ctx, st):
+        """The smoke particles (x, v, age) go into checkpoints (st: ParticleState)."""
+        st.smoke = self.host_arrays()
 
     def diagnostics(self, ctx):
         return {"n_smoke": self.n, "n_smoke_emitted": self.last[0], "n_smoke_deleted": self.last[1]}

@@ -129,11 +129,12 @@ def accel_from_i(i, v, u, dt, a_np):
         a_np[i, d] = (u[i, d] - v[i, d]) / dt
 
 
-def solve(ctx, mu, mu_b, wall, tol, max_iter, work):
+def solve(ctx, mu, mu_b, wall, tol, max_iter, work=None):
     """Backward-Euler viscosity step on the current state (a StepContext); overwrites s["a_np"].
-    ``work``: a dict the calling effect owns, holding the per-pair slot factors between steps.
-    Returns (CG iterations, relative M-norm residual)."""
+    ``work``: a dict the calling effect owns, holding the per-pair slot factors between steps
+    (None: allocated for this call only). Returns (CG iterations, relative M-norm residual)."""
     b, f, s = ctx.backend, ctx.f, ctx.s
+    work = {} if work is None else work
     dt = ctx.dt_next
     nf, nbd = ctx.nb[1].shape[0], ctx.nb[3].shape[0]
     lap = work.get("lap")  # slot factors, grown with the neighbour lists

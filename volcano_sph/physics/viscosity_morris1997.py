@@ -16,7 +16,7 @@ plane sat r0/2 inside each wall: exactly (1 + r0/L)^2 too fast), cap 1.5 4.0 %, 
 terms is (n_b, 7): position, unit normal into the fluid, depth d_b [m].
 Units: mu [Pa s], rho [kg/m^3], m [kg], v [m/s] -> a [m/s^2].
 The explicit form needs dt <= 0.125 l^2 rho / mu (Morris 1997, eq 23) with l the smoothing length;
-our h is the support radius, l = h / 2. Enforced by the ctx.
+our h is the support radius, l = h / 2. Enforced by the solver.
 """
 import math
 
