@@ -56,9 +56,10 @@ PRESENT_ON_GPU = ("numba", "numba_cuda", "numpy", "scipy", "xarray", "matplotlib
 # simulator is too slow for. Every scene is a tests/scenes.py scene (~100 fluid particles).
 CONTACT = {"effects.collision": {"epsilon": 0.9}, "effects.friction": {"coefficient": 0.3}}
 XSPH = {"effects.xsph": {"epsilon": 0.05}}
-PHASE = {"effects.phase": {"T_solidify": 1449.9, "T_melt": 1460.0}}  # near-wall lava solidifies at once
+PHASE = {"effects.phase": {"T_solidify": 1449.99, "T_melt": 1460.0}}  # near-wall lava solidifies in step 1
 SMOKE = {"effects.smoke": {"T_smoke": 1300.0, "rate": 50.0, "vorticity": 0.5}, "effects.collision": {}}
-IMPLICIT = {"effects.viscosity": {"model": "seeton2006", "preset": "basalt_fuji1707", "integration": "implicit"}}
+IMPLICIT = {"effects.viscosity": {"model": "seeton2006", "preset": "basalt_fuji1707", "integration": "implicit",
+                                  "wall": "no_slip"}}
 
 
 def _ts():

@@ -42,6 +42,7 @@ def test_scene_list_and_tolerances_are_importable_and_consistent():
     for s in g.PARITY_SCENES:
         assert set(s.fields) <= set(g.RTOL) | set(g.EXACT), s.name
         assert {"x", "v", "p", "rho"} <= set(s.fields), s.name
+        s.build()  # every scene loads (lava_phase_implicit lacked effects.viscosity.wall and would fail on the GPU)
     assert all(0 < tol < 1e-6 for tol, _ in g.RTOL.values())
     # importing the module must not block netCDF4 & co. for the rest of this process
     assert all(sys.modules.get(m, True) is not None for m in g.MISSING_ON_GPU)
