@@ -9,37 +9,7 @@ import pytest
 from volcano_sph import scene as sc
 from volcano_sph.solver import Solver
 
-BOX = """
-name = "periodic_box"
-[domain]
-lower = [0.0, 0.0, 0.0]
-upper = [0.3, 0.3, 0.3]
-periodic = [true, true, true]
-gravity = [0.0, 0.0, 0.0]
-[solver]
-particle_spacing = 0.05
-max_density_error = 0.01
-dt_max = 0.004
-end_time = 0.2
-jitter = 0.1
-[material]
-viscosity = 0.01
-[effects.viscosity]
-model = "morris1997"
-wall = "free_slip"
-[effects.damping]
-rate = 5.0
-until = 0.1
-[[fluid]]
-lower = [0.0, 0.0, 0.0]
-upper = [0.3, 0.3, 0.3]
-velocity = [0.3, -0.2, 0.1]
-"""
-
-
-def momentum(s):
-    h = s.fluid_host(["v", "m"])
-    return (h["m"][:, None] * h["v"]).sum(axis=0)
+from validation.damping_settle import BOX, momentum  # the validation case's scene
 
 
 @pytest.mark.parametrize("dt_max", [0.004, 0.001])

@@ -42,6 +42,8 @@ WHAT = {
                      "leaks",
     "xsph_tank_rest": "XSPH eps in {0, 0.01, 0.05, 0.1} in the hydrostatic tank: residual speed, floor "
                       "pressure, wall time per eps",
+    "damping_settle": "[effects.damping] on a periodic box vs P0 exp(-c t), dt 0.5-4 ms, c = 5 and 1e4 1/s "
+                      "(c dt up to 40: the hard case); error and wall time per (c, dt)",
     "stress_hydrostatic_long": "`cases/stress_hydrostatic_long.toml` held at rest (XSPH, jittered start): "
                                "residual speed, compression, clamping, leaks",
     "eruption_table2": "`cases/eruption.toml` (Fig 8, every effect): the paper's Table 2 (counts and times per "

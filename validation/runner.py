@@ -14,7 +14,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 CASES = ["pcisph_density_error", "heat_vs_fipy", "seeton_curves", "slope_viscosity", "surface_accuracy",
-         "poiseuille_morris1997", "friction_slowdown", "casa_friction", "xsph_tank_rest",
+         "poiseuille_morris1997", "friction_slowdown", "casa_friction", "xsph_tank_rest", "damping_settle",
          "stress_hydrostatic_long", "eruption_table2"]
 
 
