@@ -253,7 +253,7 @@ def test_xsph_damping_per_second_does_not_depend_on_the_step(monkeypatch):
     assert abs(math.log(a) / math.log(b) - 1.0) < 0.05  # same decay per second (measured 0.99)
     # the per-step form (blend eps per step whatever the step) decays twice as fast at half the step
     from volcano_sph.physics import xsph_monaghan1989 as xm
-    monkeypatch.setattr(xm.XSPH, "apply", lambda self, s: s.backend.xsph(
+    monkeypatch.setattr(xm.XSPH, "correct_velocity", lambda self, s: s.backend.xsph(
         s.f["x"], s.f["v"], s.f["m"], s.s["rho"], s.nb, s.h, self.eps / s.dt_next, s.s["a_np"]))
     a2, b2 = _xsph_decay(1e-3), _xsph_decay(5e-4)
     assert math.log(b2) / math.log(a2) > 1.4  # measured 1.63 (the noise spectrum: not quite 2)

@@ -11,6 +11,7 @@ from volcano_sph import io
 from volcano_sph import scene as sc
 from volcano_sph.cli import main
 from volcano_sph.solver import Solver, run
+from volcano_sph.effects import SLOTS, slot_of
 
 HEAT_STAGES = ("heat", "cooling", "state_transition")
 
@@ -48,11 +49,13 @@ def test_table2_counts_and_times_match_the_live_run(tmp_path, capsys, monkeypatc
         if not steps:  # first step: wrap the stage functions of the heat + state group with a clock
             for e in self.effects:
                 if e.stage in HEAT_STAGES:
-                    def timed(solver, _apply=e.apply):
+                    name = SLOTS[slot_of(e)]
+
+                    def timed(ctx, _work=getattr(e, name)):
                         t0 = time.perf_counter()
-                        _apply(solver)
+                        _work(ctx)
                         stage_wall[0] += time.perf_counter() - t0
-                    e.apply = timed
+                    setattr(e, name, timed)
         stage_wall[0] = 0.0
         t0 = time.perf_counter()
         rec = orig_step(self)

@@ -85,3 +85,30 @@ def test_every_effect_section_is_declared_by_its_physics_module():
     s = tiny_dam(**{"effects.viscosity": {"model": "seeton2006", "preset": "water", "wall": "no_slip"},
                     "effects.conduction": {}, "fluid[0].temperature": 300.0})
     assert type(s.effects.viscosity).__name__ == "Seeton2006Params" and s.effects.viscosity.preset == "water"
+
+
+def test_an_effect_does_its_work_in_the_method_named_after_its_slot(monkeypatch):
+    # every effect class implements the hook of its Algorithm 2 slot; a class that names a slot
+    # without that method (here: one with the old generic apply) is refused when the registry loads
+    from volcano_sph import effects as ef
+    for models in ef.SECTIONS.values():
+        for cls in models.values():
+            if not getattr(cls, "part_of", None):
+                assert callable(getattr(cls, ef.SLOTS[ef.slot_of(cls)])), cls
+
+    class Wrong:
+        key, stage, Params = "wrong", "viscosity", object
+
+        def apply(self, ctx):
+            pass
+    import types
+    mod = types.ModuleType("volcano_sph.physics.zz_wrong")
+    mod.EFFECTS = (Wrong,)
+    import pkgutil
+    real = pkgutil.iter_modules
+    monkeypatch.setattr(pkgutil, "iter_modules", lambda path: list(real(path)) + [types.SimpleNamespace(name="zz_wrong")])
+    import importlib
+    real_imp = importlib.import_module
+    monkeypatch.setattr(importlib, "import_module", lambda n: mod if n.endswith("zz_wrong") else real_imp(n))
+    with pytest.raises(ValueError, match="obtain_viscosity"):
+        ef._discover()

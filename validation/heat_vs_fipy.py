@@ -90,12 +90,12 @@ def _run_heat(scene, state, t_end, T0_fluid, T0_bnd=None):
     lim = eff.dt_limit(s.ctx) * 0.25  # ~0.04 rho c r0^2 / k (as before the Gershgorin limit): time error well below the spatial one
     n = max(1, math.ceil(t_end / lim))
     s.dt_next = 0.0
-    eff.apply(s.ctx)  # JIT warm-up outside the timer (dt = 0: no change)
+    eff.transfer_heat(s.ctx)  # JIT warm-up outside the timer (dt = 0: no change)
     s.dt_next = t_end / n
     b.sync()
     t0 = time.perf_counter()
     for _ in range(n):
-        eff.apply(s.ctx)
+        eff.transfer_heat(s.ctx)
     b.sync()
     wall = time.perf_counter() - t0
     xb = s.bnd_host["x"] if T0_bnd is not None else np.zeros((0, 3))

@@ -1,6 +1,7 @@
 """The narrow view of the solver that effects and stages receive: ``StepContext``.
 
-An effect's hooks (``setup``, ``dt_limit``, ``apply``, ``after_predict``, ``diagnostics``;
+An effect's hooks (``setup``, ``setup_boundary``, ``dt_limit``, the method of its slot,
+``after_predict``, ``diagnostics``, ``checkpoint``;
 volcano_sph/effects.py) get a StepContext, not the Solver. It reads through to
 the solver for the names in ``StepContext.READ`` only and cannot set anything: an effect keeps its
 own state on itself, and the only solver data it changes are the particle arrays it is handed
@@ -13,9 +14,9 @@ class StepContext:
     READ = frozenset({
         # backend and arrays
         "backend", "f", "s", "bnd", "n_fluid", "n_boundary",
-        # neighbour lists: fluid-fluid/fluid-boundary (nb), boundary-fluid (bf), boundary-boundary (bb_heat),
-        # the grid and the boundary particles' cell offsets
-        "nb", "bf", "bb_heat", "grid", "bcell_start",
+        # neighbour lists: fluid-fluid/fluid-boundary (nb), boundary-fluid (bf), the grid and the
+        # boundary particles' cell offsets
+        "nb", "bf", "grid", "bcell_start",
         # constants of the run [SI]: support h, spacing r0, rest density, particle mass, gravity, domain box
         "scene", "h", "r0", "rho0", "mass", "g", "lo", "hi", "gravity_factor",
         # the pressure stage's wall constraint (physics/pressure_pcisph2009.py)

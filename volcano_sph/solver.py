@@ -20,7 +20,7 @@ import numpy as np
 from . import kernels as _kernels
 from . import sampling
 from .backends import get_backend
-from .effects import before_pressure, build_effects
+from .effects import before_pressure, build_effects, hook_of, scene_effects
 from .neighbors import Grid
 from .context import StepContext
 from .physics.pressure_pcisph2009 import PCISPH, pcisph_delta
@@ -57,13 +57,14 @@ def initial_state(scene) -> ParticleState:
         vs.append(np.repeat(np.asarray(b.velocity, float)[None, :], len(pts), axis=0))
     x = np.concatenate(xs) if xs else np.zeros((0, 3))
     v = np.concatenate(vs) if vs else np.zeros((0, 3))
-    block_T = np.concatenate([np.full(len(p), b.temperature) for p, b in zip(xs, scene.fluid)] + [np.zeros(0)])
+    block_of = np.concatenate([np.full(len(p), i, np.int64) for i, p in enumerate(xs)] + [np.zeros(0, np.int64)])
     rng = np.random.default_rng(s.seed)
     if s.jitter > 0:
         x = x + rng.uniform(-s.jitter * r0, s.jitter * r0, size=x.shape)
     from .physics.density_akinci2012 import akinci_gamma
-    xb, nb, gam, bT, dep = [np.zeros((0, 3))], [np.zeros((0, 3))], [np.zeros(0)], [np.zeros(0)], [np.zeros(0)]
-    for b in scene.boundary:
+    xb, nb, gam, dep = [np.zeros((0, 3))], [np.zeros((0, 3))], [np.zeros(0)], [np.zeros(0)]
+    bsrc = [np.zeros(0, np.int64)]
+    for ib, b in enumerate(scene.boundary):
         if b.type == "box":
             p, n = sampling.box_walls(b.lower, b.upper, r0, b.layers, b.open_top)
         elif b.type == "terrain":
@@ -75,13 +76,7 @@ def initial_state(scene) -> ParticleState:
         xb.append(p)
         nb.append(n)
         gam.append(np.full(len(p), akinci_gamma(r0, h, b.layers, W_py)))
-        Tb_ = np.full(len(p), b.temperature)
-        if b.type == "terrain" and not b.file and b.crater_temperature > 0:  # the hot conduit of the volcano
-            from .terrain import volcano_centre
-            cx, cy = volcano_centre(b.size, b.cell_size)
-            Tb_[np.hypot(p[:, 0] - b.origin[0] - cx, p[:, 1] - b.origin[1] - cy) < b.crater_radius] = \
-                b.crater_temperature
-        bT.append(Tb_)
+        bsrc.append(np.full(len(p), ib, np.int64))
         if b.type == "box":  # depth behind the inner face [m] (Euclidean distance to the inner box)
             lo_, hi_ = np.asarray(b.lower, float), np.asarray(b.upper, float)
             dep.append(np.linalg.norm(np.maximum(lo_ - p, 0.0) + np.maximum(p - hi_, 0.0), axis=1))
@@ -113,12 +108,12 @@ def initial_state(scene) -> ParticleState:
     }
     boundary = {"x": np.ascontiguousarray(xb[keep]), "n": np.ascontiguousarray(np.concatenate(nb)[keep]),
                 "gamma": np.concatenate(gam)[keep], "depth": np.concatenate(dep)[keep]}
-    cond = scene.effects.conduction
-    if cond is not None:  # thermal fields only when the scene asks for heat transfer
-        fluid["T"] = block_T.astype(np.float64)
-        fluid["k"] = np.full(len(x), scene.material.conductivity)
-        boundary["T"] = np.concatenate(bT)[keep].astype(np.float64)
-        boundary["k"] = np.full(len(boundary["x"]), cond.boundary_conductivity)
+    # effect fields of the initial state (conduction: T and k), only for the effects the scene names;
+    # src says where each particle came from: its fluid block, its boundary (indices into the scene's lists)
+    src = {"fluid_block": block_of, "boundary": np.concatenate(bsrc)[keep]}
+    for cls, params in scene_effects(scene):
+        if hasattr(cls, "initial_fields"):
+            cls.initial_fields(scene, params, fluid, boundary, src)
     st = ParticleState(fluid, boundary, seed=s.seed)
     st.rng = rng
     return st
@@ -244,7 +239,6 @@ class Solver:
         ksum = b.zeros(nbd, np.float64)
         b.kernel_sums(dx, start, idx, self.h, ksum)
         V = 1.0 / b.to_host(ksum)  # Akinci 2012 eq 4: V_b = 1 / sum_k W_bk [m^3]
-        self.bb = (start, idx)  # static boundary-boundary lists (heat conduction inside the mountain)
         psi = gamma * self.rho0 * V  # multi-layer calibration, see physics/density_akinci2012.py
         pb = np.asarray(bnd.get("pb", np.zeros(nbd)), dtype=np.float64)[order]
         depth = np.asarray(bnd.get("depth", np.full(nbd, 0.5 * self.r0)), dtype=np.float64)[order]
@@ -255,23 +249,12 @@ class Solver:
                          "depth": depth}
         xnd = np.ascontiguousarray(np.concatenate([xb, nrm, depth[:, None]], axis=1))  # viscous wall terms
         self.bnd = {"x": dx, "psi": b.asarray(psi), "pb": b.asarray(pb), "xnd": b.asarray(xnd)}
-        if "T" in bnd:  # thermal boundary (effects.conduction)
-            # heat volume of a boundary particle: its sampling cell r0^3 [m^3], not the Akinci volume:
-            # V_b = 1/sum W_bk is right for the density sum but too large (x1.2-1.6) wherever the
-            # boundary has a face (solid-fluid interface), which biased the interface flux and the
-            # wall's heat capacity (measured in validation/heat_vs_fipy.py, two_media)
-            self.bnd_host["T"] = np.asarray(bnd["T"], np.float64)[order]
-            self.bnd_host["k"] = np.asarray(bnd["k"], np.float64)[order]
-            self.bnd.update(T=b.asarray(self.bnd_host["T"]), k=b.asarray(self.bnd_host["k"]),
-                            Vb=b.asarray(np.full(nbd, self.r0 ** 3)), q=b.zeros(nbd, np.float64))
-            # heat-stage active set (physics/conduction_cleary1999.py): flags carried in checkpoints,
-            # all set at a fresh start
-            flag = (np.asarray(bnd["heat_flag"], np.uint8)[order] if "heat_flag" in bnd else np.ones(nbd, np.uint8))
-            self.bnd.update(heat_flag=b.asarray(flag), heat_act=b.zeros(nbd, np.int64), heat_cnt=b.zeros(1, np.int64))
-            w = b.zeros(max(int(b.to_host(start)[-1]), 1), np.float64)  # static boundary-boundary heat weights
-            b.bb_weights(dx, self.bnd["Vb"], start, idx, self.h, w)
-            self.bb_heat = (start, idx, w)
-        self.need_bf = self.use_wall or "T" in bnd
+        self.bb = (start, idx)  # static boundary-boundary lists
+        for e in self.effects:  # effects' own boundary arrays (conduction: temperatures, heat weights)
+            if hasattr(e, "setup_boundary"):
+                self.bnd_host.update(e.setup_boundary(self.ctx, bnd, order, self.bb))
+        # boundary-fluid lists: for the wall constraint and the effects that need them (conduction)
+        self.need_bf = self.use_wall or any(getattr(e, "needs_bf", False) for e in self.effects)
         if self.need_bf:
             self.wall = {"sigma": b.asarray(sigma), "dunit": b.zeros(nbd, np.float64),
                          "rho": b.zeros(nbd, np.float64), "start": b.zeros(nbd + 1, np.int64),
@@ -463,7 +446,7 @@ class Solver:
         redone step starts its pressure from 0, warm_start or not."""
         self.dt_next = dt  # the step the effects integrate over (heat) [s]
         self.backend.fill_vec(self.s["a_np"], self.g * self.gravity_factor(self.t))
-        self._run(self.pre_effects, "apply", rec)
+        self._run(self.pre_effects, rec)
         with self.timer("pressure", rec):
             return self.pcisph.solve(self.ctx, dt, restart)
 
@@ -488,10 +471,11 @@ class Solver:
             dt *= 0.5
             retries += 1
 
-    def _run(self, effects, hook, rec):
+    def _run(self, effects, rec):
+        """Each effect's work in its slot (effects.SLOTS), under its stage's timer."""
         for eff in effects:
             with self.timer(eff.stage, rec):
-                getattr(eff, hook)(self.ctx)
+                hook_of(eff)(self.ctx)
 
     def _v_max(self):
         """max |v| [m/s] at the start of the step."""
@@ -531,7 +515,7 @@ class Solver:
         v_max = self._v_max()
         # heat, cooling, state transition, non-pressure forces, then PCISPH (redone at dt/2 if it fails)
         dt, e, e_mean, e_max, it, retries = self._solve(self._choose_dt(v_max, self.cap_hit_last), rec)
-        self._run(self.post_effects, "apply", rec)  # smoke, then collision and friction on the prediction
+        self._run(self.post_effects, rec)  # smoke, then collision and friction on the prediction
         with self.timer("integrate", rec):
             n_cl = self._integrate()
         self._check_v_end(dt)

@@ -270,7 +270,7 @@ class Collision:
     def dt_limit(self, ctx):
         return float("inf")
 
-    def apply(self, ctx):
+    def handle_collision(self, ctx):
         f, s = ctx.f, ctx.s
         g = ctx.g * ctx.gravity_factor(ctx.t)
         phase = f["phase"] if self.use_phase else s["contact"]

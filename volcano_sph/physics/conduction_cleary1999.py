@@ -284,7 +284,7 @@ class Conduction:
     key = "conduction"
     stage = "heat"
     fields = {"T": (1, "float64", "K", "temperature"), "k": (1, "float64", "W m-1 K-1", "thermal conductivity")}
-    writes = ("T",)  # what apply changes and a later step reads (undone when the solver redoes a step)
+    writes = ("T",)  # what transfer_heat changes and a later step reads (undone when the solver redoes a step)
     bnd_writes = ("T", "heat_flag")
     scratch = {"q": (1, "float64", "W m-3", "heat power per volume")}
 
@@ -305,6 +305,57 @@ class Conduction:
         from ..kernels import KERNELS
         W_py, F_py = KERNELS[scene.solver.kernel]
         self.lap_factor = lattice_laplacian_factor(scene.solver.particle_spacing, scene.h, F_py, W_py)
+
+    needs_bf = True  # the boundary side of the heat term walks the boundary-fluid lists
+
+    @staticmethod
+    def initial_fields(scene, params, fluid, boundary, src):
+        """T [K] and k [W/m/K] of the initial state, in place in the ``fluid`` and ``boundary`` dicts:
+        each fluid block's and boundary's ``temperature``, the ``crater_temperature`` inside
+        ``crater_radius`` of a generated volcano (its hot conduit); k from ``material.conductivity``
+        and ``boundary_conductivity``. ``src``: each particle's fluid block / boundary (indices)."""
+        T_block = np.array([float(b.temperature) for b in scene.fluid] + [0.0])
+        fluid["T"] = T_block[src["fluid_block"]]
+        fluid["k"] = np.full(len(fluid["x"]), scene.material.conductivity)
+        xb, ib = boundary["x"], src["boundary"]
+        Tb = np.array([float(b.temperature) for b in scene.boundary] + [0.0])[ib]
+        for j, b in enumerate(scene.boundary):
+            if b.type == "terrain" and not b.file and b.crater_temperature > 0:  # the hot conduit
+                from ..terrain import volcano_centre
+                cx, cy = volcano_centre(b.size, b.cell_size)
+                Tb[(ib == j) & (np.hypot(xb[:, 0] - b.origin[0] - cx, xb[:, 1] - b.origin[1] - cy)
+                                < b.crater_radius)] = b.crater_temperature
+        boundary["T"] = Tb
+        boundary["k"] = np.full(len(xb), params.boundary_conductivity)
+
+    def setup_boundary(self, ctx, src, order, bb):
+        """Conduction's boundary arrays, built once into ``ctx.bnd``: T [K], k [W/m/K], the heat volume
+        Vb [m^3], the heat power q [W/m^3], the active set's flags (from a checkpoint, else all set) and
+        the static boundary-boundary heat weights (``self.bb_heat``). ``src``: the boundary of the
+        initial state or checkpoint, ``order``: the solver's static boundary order, ``bb``: the
+        boundary-boundary lists (start, idx). Returns the host copies of T and k (output, checkpoints).
+
+        Heat volume of a boundary particle: its sampling cell r0^3, not the Akinci volume. V_b =
+        1/sum W_bk is right for the density sum but too large (x1.2-1.6) wherever the boundary has a
+        face (solid-fluid interface), which biased the interface flux and the wall's heat capacity
+        (measured in validation/heat_vs_fipy.py, two_media)."""
+        from ..scene import SceneError
+        b, nbd = ctx.backend, ctx.n_boundary
+        missing = [k for k in ("T", "k") if k not in src]
+        if missing:
+            raise SceneError(f"effects.conduction: the start state has no boundary {' or '.join(missing)} "
+                             f"(a checkpoint of a scene without [effects.conduction]?)")
+        T = np.asarray(src["T"], np.float64)[order]
+        k = np.asarray(src["k"], np.float64)[order]
+        bnd = ctx.bnd
+        bnd.update(T=b.asarray(T), k=b.asarray(k), Vb=b.asarray(np.full(nbd, ctx.r0 ** 3)), q=b.zeros(nbd, np.float64))
+        flag = np.asarray(src["heat_flag"], np.uint8)[order] if "heat_flag" in src else np.ones(nbd, np.uint8)
+        bnd.update(heat_flag=b.asarray(flag), heat_act=b.zeros(nbd, np.int64), heat_cnt=b.zeros(1, np.int64))
+        start, idx = bb
+        w = b.zeros(max(int(b.to_host(start)[-1]), 1), np.float64)
+        b.bb_weights(bnd["x"], bnd["Vb"], start, idx, ctx.h, w)
+        self.bb_heat = (start, idx, w)
+        return {"T": T, "k": k}
 
     def start_value(self, name, vent):
         """T [K] and k [W/m/K] of lava a vent emits: the vent's temperature, the material's conductivity."""
@@ -364,7 +415,7 @@ class Conduction:
                                       f"max {mx:.6g} K) at t = {ctx.t:.6g} s (step {ctx.step_count}): "
                                       "the explicit heat update is unstable")
 
-    def apply(self, ctx):
+    def transfer_heat(self, ctx):
         b, f, s = ctx.backend, ctx.f, ctx.s
         if self._T_range is None:
             self._T_range = self._bounds(ctx)
@@ -378,12 +429,12 @@ class Conduction:
             bnd = ctx.bnd
             if self.active_set:
                 b.heat_active(bnd["heat_flag"], ctx.bf, bnd["heat_act"], bnd["heat_cnt"])
-                b.boundary_heat_rate_active(bnd, ctx.bb_heat, f["m"], s["rho"], ctx.bf, self._pairq, self.form,
+                b.boundary_heat_rate_active(bnd, self.bb_heat, f["m"], s["rho"], ctx.bf, self._pairq, self.form,
                                             bnd["q"], bnd["heat_act"], bnd["heat_cnt"])
                 b.advance_Tb_active(bnd["T"], bnd["q"], self.rho_b, self.c_b, dt, bnd["heat_act"], bnd["heat_cnt"],
-                                    ctx.bb_heat, bnd["heat_flag"])
+                                    self.bb_heat, bnd["heat_flag"])
             else:
-                b.boundary_heat_rate(bnd, ctx.bb_heat, f["m"], s["rho"], ctx.bf, self._pairq, self.form, bnd["q"])
+                b.boundary_heat_rate(bnd, self.bb_heat, f["m"], s["rho"], ctx.bf, self._pairq, self.form, bnd["q"])
                 b.advance_Tb(bnd["T"], bnd["q"], self.rho_b, self.c_b, dt)
         b.advance_T(f["T"], s["q"], s["rho"], self.c, dt)
         self.check_bounds(ctx)

@@ -65,7 +65,7 @@ class AirCooling:
     def dt_limit(self, ctx):
         return float("inf")
 
-    def apply(self, ctx):
+    def transfer_heat(self, ctx):
         f, s = ctx.f, ctx.s
         ctx.backend.cool(f["T"], s["rho"], f["m"], self.rho0, self.thr, self.area, self.h_c, self.eps,
                             self.T_air, self.c, ctx.dt_next)

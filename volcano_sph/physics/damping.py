@@ -49,7 +49,7 @@ class Damping:
     def dt_limit(self, ctx):
         return math.inf  # exact decay factor: stable and step-independent at any dt
 
-    def apply(self, ctx):
+    def correct_velocity(self, ctx):
         if self.until > 0 and ctx.t >= self.until:
             return
         dt = ctx.dt_next

@@ -107,7 +107,7 @@ class PhaseTransition:
     def dt_limit(self, ctx):
         return float("inf")
 
-    def apply(self, ctx):
+    def handle_state_transition(self, ctx):
         f = ctx.f
         ctx.backend.phase_update(f["T"], f["phase"], f["k"], self.T_sol, self.T_melt, self.k_sol, self.k_liq,
                                     ctx.s["melted"])

@@ -338,7 +338,7 @@ class Smoke:
             return {}
         return {k: self.arr.b.to_host(v) for k, v in self.arr.items()}
 
-    def apply(self, ctx):
+    def update_smoke(self, ctx):
         b, f, s = ctx.backend, ctx.f, ctx.s
         p = self.p
         dt = ctx.dt_next

@@ -113,7 +113,7 @@ class Morris1997Viscosity:
         mu = max(self.mu, self.mu_b) if self.wall else self.mu
         return 0.125 * (0.5 * ctx.h) ** 2 * self.rho0 / mu if mu > 0 else float("inf")
 
-    def apply(self, ctx):
+    def obtain_viscosity(self, ctx):
         f, s = ctx.f, ctx.s
         if self._filled != ctx.n_fluid:  # refilled when emission or deletion changed the count
             ctx.backend.fill_scalar(s["mu_const"], self.mu)

@@ -18,7 +18,7 @@ Force: the Morris, Fox & Zhu 1997 laminar term with per-particle mu (``viscosity
 boundary particles at rest entering with psi_b / rho0 and (mu_i + mu_b). Explicit: stable for
 dt <= 0.125 rho l^2 / mu_max (Morris 1997 eq 23, l = h/2 the smoothing length). The solver picks the
 step before this step's heat transfer, so ``dt_limit`` can only see mu of the temperatures before it;
-cooling in the heat stage then raises mu. So ``apply`` checks the limit again with the mu it applies
+cooling in the heat stage then raises mu. So ``obtain_viscosity`` checks the limit again with the mu it applies
 (from the temperatures after the heat stage, as Algorithm 2 orders it) and, where the step exceeds
 it, sub-cycles the viscous term: n = ceil(dt / limit) explicit substeps of dt / n on the velocity
 (positions held), the result handed on as the non-pressure acceleration. The diagnostic
@@ -237,7 +237,7 @@ class Seeton2006Viscosity:
         if "mu" in ctx.f and "T" in ctx.f and ctx.n_fluid:
             self._update_mu(ctx)
 
-    def apply(self, ctx):
+    def obtain_viscosity(self, ctx):
         f, s = ctx.f, ctx.s
         b = ctx.backend
         self._update_mu(ctx)  # from the temperature after this step's heat transfer (Algorithm 2)

@@ -79,7 +79,7 @@ class XSPH:
     def dt_limit(self, ctx):
         return self.tau
 
-    def apply(self, ctx):
+    def correct_velocity(self, ctx):
         f, s = ctx.f, ctx.s
         ctx.backend.xsph(f["x"], f["v"], f["m"], s["rho"], ctx.nb, ctx.h, self.eps / self.tau, s["a_np"])
 
