@@ -214,7 +214,7 @@ def test_run_writes_readable_netcdf(tmp_path):
     run(scene, tmp_path, progress=False)
     p = xr.open_dataset(tmp_path / "particles.nc")
     d = xr.open_dataset(tmp_path / "diagnostics.nc")
-    assert p.sizes["frame"] >= 3 and p["x"].attrs["units"] == "m" and p["p"].attrs["units"] == "Pa"
+    assert p.sizes["time"] >= 3 and p["x"].attrs["units"] == "m" and p["p"].attrs["units"] == "Pa"
     assert "kind" in p and "scene" in p.attrs and "versions" in p.attrs
     assert d.sizes["step"] == len(d["t"]) and "time_pressure" in d and d["dt"].attrs["units"] == "s"
     assert float(d["iterations"].min()) >= 3

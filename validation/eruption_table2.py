@@ -55,9 +55,9 @@ def run(quick=False, backend="cpu") -> xr.Dataset:
         H, cell, origin = terrain_of(b, scene)
         with xr.open_dataset(tmp / "particles.nc") as p:
             leaks = []
-            for f in range(p.sizes["frame"]):
-                x = p["x"].isel(frame=f).values
-                ok = np.all(np.isfinite(x), axis=1) & (p["kind"].isel(frame=f).values == 0)
+            for f in range(p.sizes["time"]):
+                x = p["x"].isel(time=f).values
+                ok = np.all(np.isfinite(x), axis=1) & (p["kind"].isel(time=f).values == 0)
                 x = x[ok]
                 leaks.append(int(np.sum(depth_below(H, cell, origin, x, 2 * s.r0) > s.r0)) if len(x) else 0)
         ds["leaks"] = ("frame", np.array(leaks), {"units": "1", "long_name": "lava particles > r0 inside the rock"})

@@ -1,6 +1,10 @@
-"""Command line: ``volcano-sph run | surface | render | plan | report | validate | bench | schema``.
+"""Command line: ``volcano-sph run | combine | surface | render | plan | report | validate | bench | schema``.
 
-Bad scene input ends with one line ``error: <key path>: <what is allowed>`` and exit status 2.
+Exit status: 0 done; 2 bad input (scene, options, --out, --resume), one line
+``error: <key path>: <what is allowed>``; 3 the simulation failed (NaN, time step collapse; the
+frames and checkpoint before it are kept); 4 output could not be written (full disk, I/O error; every
+completed frame is kept); 130 Ctrl-C and 143 SIGTERM (after writing the state reached as the last
+frame and checkpoint).
 """
 from __future__ import annotations
 
@@ -13,7 +17,8 @@ def _overrides(pairs):
     out = {}
     for item in pairs or []:
         if "=" not in item:
-            raise SystemExit(f"error: --set expects KEY=VALUE (got {item!r})")
+            from .scene import SceneError
+            raise SceneError(f"--set: expects KEY=VALUE (got {item!r})")
         k, v = item.split("=", 1)
         try:
             out[k] = tomllib.loads(f"v = {v}")["v"]
@@ -32,11 +37,11 @@ def cmd_run(args):
         overrides["solver.end_time"] = args.end_time
     scene = load(args.scene, overrides, scale=args.scale)
     solver = run(scene, args.out, progress=not args.no_progress, resume=args.resume,
-                 max_steps=args.max_steps)
+                 max_steps=args.max_steps, overwrite=args.overwrite)
     tot = sum(solver.timers.values())
     print(f"{scene.name}: {solver.step_count} steps to t = {solver.t:.4f} s, {solver.n_fluid} fluid + "
           f"{solver.n_boundary} boundary particles on {solver.backend.device}; "
-          f"{tot:.2f} s in stages; wrote {args.out}/particles.nc, diagnostics.nc")
+          f"{tot:.2f} s in stages; wrote {args.out}/particles.nc, diagnostics.nc, checkpoint.npz")
     if args.surface:  # on the run's own backend: a CUDA run extracts with the CUDA field pass
         _surface(args.out, backend=solver.backend)
     return 0
@@ -50,13 +55,33 @@ def _surface(run_dir, dx_factor=0.5, backend=None):
           f"(VTU) to {run_dir}/surface/ (field pass on {name})")
 
 
+def _no_run(run_dir):
+    """True (after printing the error line) when run_dir holds no run's frames."""
+    from pathlib import Path
+
+    from .io import frame_files
+    run = Path(run_dir)
+    if frame_files(run) or (run / "particles.nc").is_file():
+        return False
+    print(f"error: {run}: run not found (no frames/ or particles.nc; run a scene with --out {run} first)",
+          file=sys.stderr)
+    return True
+
+
+def cmd_combine(args):
+    from .io import combine, frame_files
+    if not frame_files(args.run_dir):
+        return 0 if not _no_run(args.run_dir) else 2
+    n = combine(args.run_dir)
+    print(f"combined {n} frames into {args.run_dir}/particles.nc and diagnostics.nc")
+    return 0
+
+
 def cmd_render(args):
     from pathlib import Path
 
     from .surface import render_run
-    if not (Path(args.run_dir) / "particles.nc").exists():
-        print(f"error: {args.run_dir}/particles.nc not found (run a scene with --out {args.run_dir} first)",
-              file=sys.stderr)
+    if _no_run(args.run_dir):
         return 2
     files = render_run(args.run_dir, args.dx_factor)
     print(f"wrote {len(files)} files to {args.run_dir}/render/ "
@@ -66,9 +91,7 @@ def cmd_render(args):
 
 def cmd_surface(args):
     from pathlib import Path
-    if not (Path(args.run_dir) / "particles.nc").exists():
-        print(f"error: {args.run_dir}/particles.nc not found (run a scene with --out {args.run_dir} first)",
-              file=sys.stderr)
+    if _no_run(args.run_dir):
         return 2
     from .backends import get_backend
     _surface(args.run_dir, args.dx_factor, backend=get_backend(args.backend))
@@ -80,9 +103,7 @@ def cmd_report(args):
 
     from .report import report
     run = Path(args.run_dir)
-    if not (run / "particles.nc").exists() or not (run / "diagnostics.nc").exists():
-        print(f"error: {run}/particles.nc or diagnostics.nc not found (run a scene with --out {run} first)",
-              file=sys.stderr)
+    if _no_run(run):
         return 2
     ds, table = report(run, args.every)
     print(table)
@@ -131,12 +152,16 @@ def main(argv=None):
     r.add_argument("--backend", choices=("cpu", "cuda", "auto"))
     r.add_argument("--end-time", type=float, help="override solver.end_time [s]")
     r.add_argument("--max-steps", type=int)
-    r.add_argument("--resume", help="checkpoint.npz to continue from")
+    r.add_argument("--resume", help="checkpoint.npz to continue from (a run's own checkpoint appends to its --out)")
+    r.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key")
     r.add_argument("--no-progress", action="store_true")
     r.add_argument("--surface", action="store_true", help="also extract the lava surface of every frame")
     r.add_argument("--scale", help="apply the scene's [scale.NAME] table (e.g. paper)")
     r.set_defaults(func=cmd_run)
+    cb = sub.add_parser("combine", help="(re)write particles.nc and diagnostics.nc from a run's frames")
+    cb.add_argument("run_dir")
+    cb.set_defaults(func=cmd_combine)
     sf = sub.add_parser("surface", help="surface meshes (PLY) and particle files (VTU) of a finished run")
     sf.add_argument("run_dir")
     sf.add_argument("--dx-factor", type=float, default=0.5, help="grid spacing as a fraction of r0")
@@ -174,8 +199,9 @@ def main(argv=None):
     sc_.set_defaults(func=cmd_schema)
     args = p.parse_args(argv)
     from .backends import BackendError
+    from .io import OutputError
     from .scene import SceneError
-    from .solver import SimulationError
+    from .solver import SimulationError, Terminated
     try:
         return args.func(args)
     except SceneError as e:
@@ -187,9 +213,16 @@ def main(argv=None):
     except SimulationError as e:
         print(f"error: simulation failed: {e}", file=sys.stderr)
         return 3
-    except KeyboardInterrupt:
-        print("interrupted: completed frames are in the output files", file=sys.stderr)
-        return 130
+    except OutputError as e:
+        print(f"error: output: {e}", file=sys.stderr)
+        return 4
+    except (KeyboardInterrupt, Terminated) as e:
+        sig = "SIGTERM" if isinstance(e, Terminated) else "interrupted (SIGINT)"
+        out = getattr(args, "out", None)
+        where = (f": the state reached is the last frame of {out} and its checkpoint; continue with "
+                 f"--resume {out}/checkpoint.npz --out {out}") if out and args.cmd == "run" else ""
+        print(f"{sig}{where}", file=sys.stderr)
+        return 143 if isinstance(e, Terminated) else 130
 
 
 if __name__ == "__main__":

@@ -1,12 +1,29 @@
-"""Run output: particles.nc (frames), diagnostics.nc (per step), checkpoints.
+"""Run output: DIR/frames/ (one self-contained file per frame), particles.nc and diagnostics.nc
+(combined from the frames), checkpoint.npz.
 
-Both netCDF files are written incrementally and synced after every frame, so an interrupted run
-leaves readable files holding every completed frame. Variables carry CF-style ``units`` and
-``long_name``; the scene text and package versions are global attributes.
+Crash safety. Each frame is committed on its own: ``frames/frame_NNNNNN.nc`` holds the frame's
+particles and the diagnostics of the steps since the frame before, is written to a temporary name,
+flushed to disk (fsync) and renamed, so a frame file either exists whole or not at all, whatever
+happens mid-write (kill -9, power loss, a full disk: a failed write removes its temporary file and
+leaves every earlier frame as it was). The checkpoint is committed the same way after its frame.
+One growing netCDF/HDF5 file cannot give this guarantee (an HDF error mid-write can leave the whole
+file unreadable), which is why the frames are separate pieces. ``particles.nc`` and
+``diagnostics.nc`` are combined from the pieces when the run ends (also written to a temporary name
+and renamed), and again by any reader of a run whose combined files are missing or older than its
+frames (``combine``, ``open_particles``): after a crash the run reads as if it had ended at its
+last frame.
+
+Layout (CF-1.8): ``time`` is the frame dimension and a coordinate [s]; rows past a frame's particle
+count (counts change with vents and smoke) are NaN / -1; ``kind`` has flag_values/flag_meanings.
+Every variable carries ``units`` and ``long_name``. Compression is lossless on every variable (zlib
+level 4 with the shuffle filter, one chunk per frame and variable, so a file is within a few per cent
+of its compressed data); no quantisation, so values read back bit for bit.
 """
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -73,113 +90,374 @@ def git_rev() -> str:
         return "unknown"
 
 
-class RunWriter:
-    """Writes DIR/particles.nc and DIR/diagnostics.nc for a solver, frame by frame."""
+#: what a run directory holds that RunWriter owns (--overwrite removes exactly these)
+RUN_FILES = ("frames", "particles.nc", "diagnostics.nc", "checkpoint.npz", "surface", "render")
+COMPRESS = dict(zlib=True, complevel=4, shuffle=True)
 
-    def __init__(self, out_dir, solver, fields=None):
+
+class OutputError(RuntimeError):
+    """Output cannot be written (full disk, permissions); the message says what survived."""
+
+
+def _fsync_dir(path):
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:  # pragma: no cover - platforms without directory fds
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def commit(path, write):
+    """Write a file atomically: ``write(tmp_path)`` fills a temporary file beside ``path``, which is
+    flushed to disk and renamed over ``path``. On any failure the temporary file is removed and
+    ``path`` is left as it was; the error is re-raised."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+    _fsync_dir(path.parent)
+
+
+def frame_files(run_dir):
+    """The committed frame files of a run, in order."""
+    d = Path(run_dir) / "frames"
+    return sorted(d.glob("frame_*.nc")) if d.is_dir() else []
+
+
+def run_info(run_dir):
+    """(frames, last time [s]) of the run in ``run_dir``, or None when it holds no run."""
+    run = Path(run_dir)
+    fr = frame_files(run)
+    if fr:
+        with netCDF4.Dataset(fr[-1]) as d:
+            return len(fr), float(d.getncattr("time_s"))
+    if (run / "particles.nc").exists() or (run / "checkpoint.npz").exists():
+        try:
+            with netCDF4.Dataset(run / "particles.nc") as d:
+                t = d["time"][:]
+                return len(t), float(t[-1]) if len(t) else 0.0
+        except Exception:
+            return 0, float("nan")
+    return None
+
+
+def _read(var):
+    """A variable's values as a plain array (fill values kept as stored: NaN / -1)."""
+    var.set_auto_mask(False)
+    return np.asarray(var[:])
+
+
+def _var_attrs(var, unit, long):
+    var.units, var.long_name = unit, long
+
+
+class RunWriter:
+    """Writes a run directory frame by frame (module docstring): DIR/frames/frame_NNNNNN.nc per frame,
+    DIR/checkpoint.npz after it, and the combined DIR/particles.nc and diagnostics.nc at ``close``.
+
+    ``append``: continue the run already in DIR (a resume from its own checkpoint, which names the
+    last frame it covers): later frames (written after that checkpoint) are dropped, numbering goes on.
+    """
+
+    def __init__(self, out_dir, solver, fields=None, append=False):
         self.dir = Path(out_dir)
-        self.dir.mkdir(parents=True, exist_ok=True)
+        self.frames_dir = self.dir / "frames"
+        try:
+            self.frames_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise OutputError(f"--out {self.dir}: cannot create the run directory ({e.strerror or e})") from None
         self.solver = solver
         self.fields = list(fields or solver.scene.output.fields)
         for name in solver.field_spec:  # every enabled effect's fields (T, k, mu, phase) are written too
             if name not in self.fields and name not in ("m", "pid"):
                 self.fields.append(name)
-        attrs = {"scene": solver.scene.source_text, "scene_name": solver.scene.name,
-                 "backend": solver.backend.name, "device": solver.backend.device,
-                 "versions": json.dumps(versions()), "git_rev": git_rev(),
-                 "Conventions": "CF-1.8", "particle_spacing_m": solver.r0, "support_radius_m": solver.h,
-                 "n_boundary": solver.n_boundary,
-                 "rest_density_kg_m3": solver.rho0, "particle_mass_kg": solver.mass,
-                 "kernel": solver.scene.solver.kernel}
-        self.pf = netCDF4.Dataset(self.dir / "particles.nc", "w", format="NETCDF4")
-        self.pf.setncatts({k: v for k, v in attrs.items()})
-        self.pf.createDimension("frame", None)
-        self.pf.createDimension("particle", None)
-        self.pf.createDimension("vec", 3)
-        self.pf.createDimension("boundary_particle", max(solver.n_boundary, 1))
-        t = self.pf.createVariable("time", "f8", ("frame",))
-        t.units, t.long_name = "s", "simulated time"
-        # rows past a frame's particle count (counts change with vents and smoke) read as NaN / -1
-        k = self.pf.createVariable("kind", "i1", ("frame", "particle"), fill_value=np.int8(-1))
-        k.long_name, k.flag_values, k.flag_meanings = "particle kind", np.int8(LAVA_KINDS), "lava_fluid lava_solid"
-        spec = {**FLUID_CORE, **FLUID_SCRATCH, **solver.field_spec}
-        for name in self.fields:
-            comps, dtype, unit, long = spec[name]
-            dims = ("frame", "particle", "vec") if comps == 3 else ("frame", "particle")
-            isf = np.dtype(dtype) == np.float64
-            var = self.pf.createVariable(name, "f8" if isf else "i8", dims, zlib=False,
-                                         fill_value=np.nan if isf else np.int64(-1))
-            var.units, var.long_name = unit, long
+        from .scene import scene_hash
+        self.attrs = {"scene": solver.scene.source_text, "scene_name": solver.scene.name,
+                      "scene_hash": scene_hash(solver.scene),
+                      "backend": solver.backend.name, "device": solver.backend.device,
+                      "versions": json.dumps(versions()), "git_rev": git_rev(),
+                      "Conventions": "CF-1.8", "title": f"volcano-sph run of scene {solver.scene.name}",
+                      "particle_spacing_m": solver.r0, "support_radius_m": solver.h,
+                      "n_boundary": solver.n_boundary,
+                      "rest_density_kg_m3": solver.rho0, "particle_mass_kg": solver.mass,
+                      "kernel": solver.scene.solver.kernel}
         self.smoke = solver.smoke
-        if self.smoke is not None:  # smoke particles only when the scene has [effects.smoke]
-            self.pf.createDimension("smoke_particle", None)
-            ns = self.pf.createVariable("n_smoke", "i8", ("frame",))
-            ns.units, ns.long_name = "1", "number of smoke particles in the frame"
-            for name, comps, unit, long in (("smoke_x", 3, "m", "smoke particle position"),
-                                            ("smoke_v", 3, "m s-1", "smoke particle velocity"),
-                                            ("smoke_age", 1, "s", "time since the smoke particle was generated")):
-                dims = ("frame", "smoke_particle", "vec") if comps == 3 else ("frame", "smoke_particle")
-                var = self.pf.createVariable(name, "f8", dims, fill_value=np.nan)
-                var.units, var.long_name = unit, long
-        bh = solver.bnd_host
-        for name, data, unit, long in (("boundary_x", bh["x"], "m", "boundary particle position"),
-                                       ("boundary_n", bh["n"], "1", "boundary particle normal"),
-                                       ("boundary_volume", bh["V"], "m3", "Akinci boundary volume V_b")):
-            dims = ("boundary_particle", "vec") if data.ndim == 2 else ("boundary_particle",)
-            var = self.pf.createVariable(name, "f8", dims)
-            var.units, var.long_name = unit, long
-            if len(data):
-                var[:] = data
-        self.pf.sync()
-        self.df = netCDF4.Dataset(self.dir / "diagnostics.nc", "w", format="NETCDF4")
-        self.df.setncatts(attrs)
-        self.df.createDimension("step", None)
-        for name in solver.diag_names():
-            if name in DIAG_UNITS:
-                unit, long = DIAG_UNITS[name]
-            elif name.startswith("time_"):
-                unit, long = "s", f"wall time of stage {name[5:]}"
-            else:  # pragma: no cover - every diagnostic must be described above
-                raise KeyError(f"diagnostic {name!r} has no unit in io.DIAG_UNITS")
-            var = self.df.createVariable(name, "f8", ("step",))
-            var.units, var.long_name = unit, long
-        self.n_frames = 0
+        spec = {**FLUID_CORE, **FLUID_SCRATCH, **solver.field_spec}
+        self.spec = {name: spec[name] for name in self.fields}
+        existing = frame_files(self.dir)
+        if append:
+            keep = int(solver.state0.meta.get("frame", len(existing) - 1)) + 1
+            for f in existing[keep:]:  # written after the checkpoint we resume from: redone identically
+                f.unlink()
+            self.n_frames = min(keep, len(existing))
+        else:
+            for f in existing:
+                f.unlink()
+            self.n_frames = 0
         self.n_steps_written = 0
+        self.last_t = None  # time [s] of the last frame written
+        self.ckpt_frame = self.n_frames - 1 if append else None  # the frame the checkpoint covers
+        self._write_header()
+
+    # -------------------------------------------------------------------------- pieces
+    def _write_header(self):
+        """frames/header.nc: attributes and the static boundary particles (written once per run)."""
+        s = self.solver
+        bh = s.bnd_host
+
+        def write(tmp):
+            with netCDF4.Dataset(tmp, "w", format="NETCDF4") as d:
+                d.setncatts(self.attrs)
+                d.createDimension("vec", 3)
+                d.createDimension("boundary_particle", s.n_boundary)
+                for name, data, unit, long in (("boundary_x", bh["x"], "m", "boundary particle position"),
+                                               ("boundary_n", bh["n"], "1", "boundary particle normal"),
+                                               ("boundary_volume", bh["V"], "m3", "Akinci boundary volume V_b")):
+                    dims = ("boundary_particle", "vec") if data.ndim == 2 else ("boundary_particle",)
+                    var = d.createVariable(name, "f8", dims, **(COMPRESS if len(data) else {}))
+                    _var_attrs(var, unit, long)
+                    if len(data):
+                        var[:] = data
+        self._commit(self.frames_dir / "header.nc", write, "the run header")
+
+    def _commit(self, path, write, what):
+        try:
+            commit(path, write)
+        except (OSError, RuntimeError) as e:
+            done = self.n_frames
+            last = f" (t = 0 to {self.last_t:.6g} s)" if self.last_t is not None and done else ""
+            raise OutputError(f"cannot write {what} to {path.parent} ({getattr(e, 'strerror', None) or e}); "
+                              f"{done} earlier frame(s){last} are complete in {self.frames_dir}"
+                              + (f" and {self.dir / 'checkpoint.npz'}" if (self.dir / 'checkpoint.npz').exists() else "")
+                              + ": free space or fix the path, then resume from the checkpoint") from None
 
     def frame(self):
-        """Append the current state as a frame and flush the diagnostics so far."""
+        """Commit the current state as the next frame, with the diagnostics of the steps since the last one."""
         s = self.solver
         data = s.fluid_host(self.fields)
-        i = self.n_frames
-        self.pf["time"][i] = s.t
+        n = s.n_fluid
         kind = (np.asarray(s.fluid_host(["phase"])["phase"]).astype(np.int8) if "phase" in s.f  # 0 fluid, 1 solid
-                else np.full(s.n_fluid, KIND_FLUID, np.int8))
-        self.pf["kind"][i, : s.n_fluid] = kind
-        for name in self.fields:
-            self.pf[name][i, : s.n_fluid] = data[name]
-        if self.smoke is not None:
-            h = self.smoke.host_arrays()
-            n = len(h.get("x", ()))
-            self.pf["n_smoke"][i] = n
-            if n:
-                self.pf["smoke_x"][i, :n] = h["x"]
-                self.pf["smoke_v"][i, :n] = h["v"]
-                self.pf["smoke_age"][i, :n] = h["age"]
-        self.pf.sync()
-        self.n_frames += 1
-        self.flush_diagnostics()
-
-    def flush_diagnostics(self):
-        s = self.solver
+                else np.full(n, KIND_FLUID, np.int8))
+        smoke = self.smoke.host_arrays() if self.smoke is not None else None
         n0, n1 = self.n_steps_written, len(s.diag["t"])
-        if n1 > n0:
-            for name, values in s.diag.items():
-                self.df[name][n0:n1] = np.asarray(values[n0:n1], float)
-            self.n_steps_written = n1
-        self.df.setncattr("stage_time_totals_s", json.dumps(s.timers))
-        self.df.sync()
+        diag = {name: np.asarray(values[n0:n1], float) for name, values in s.diag.items()}
+        i = self.n_frames
+
+        def write(tmp):
+            with netCDF4.Dataset(tmp, "w", format="NETCDF4") as d:
+                d.setncatts({"frame": i, "time_s": s.t, "step": s.step_count, "scene_hash": self.attrs["scene_hash"]})
+                d.createDimension("particle", n)
+                d.createDimension("vec", 3)
+                z = COMPRESS if n else {}
+                k = d.createVariable("kind", "i1", ("particle",), **z)
+                k[:] = kind
+                for name, (comps, dtype, unit, long) in self.spec.items():
+                    dims = ("particle", "vec") if comps == 3 else ("particle",)
+                    isf = np.dtype(dtype) == np.float64
+                    var = d.createVariable(name, "f8" if isf else "i8", dims, **z)
+                    _var_attrs(var, unit, long)
+                    if n:
+                        var[:] = data[name]
+                if smoke is not None:
+                    ns = len(smoke.get("x", ()))
+                    d.createDimension("smoke_particle", ns)
+                    for name, key, unit, long in (("smoke_x", "x", "m", "smoke particle position"),
+                                                  ("smoke_v", "v", "m s-1", "smoke particle velocity"),
+                                                  ("smoke_age", "age", "s", "time since the smoke particle was generated")):
+                        arr = np.asarray(smoke[key]) if ns else np.zeros((0, 3) if key != "age" else 0)
+                        dims = ("smoke_particle", "vec") if arr.ndim == 2 else ("smoke_particle",)
+                        var = d.createVariable(name, "f8", dims, **(COMPRESS if ns else {}))
+                        _var_attrs(var, unit, long)
+                        if ns:
+                            var[:] = arr
+                # the steps since the last frame, one row each (one variable: small per-frame overhead)
+                d.createDimension("step", n1 - n0)
+                d.createDimension("diagnostic", len(diag))
+                var = d.createVariable("diagnostics", "f8", ("step", "diagnostic"), **(COMPRESS if n1 > n0 else {}))
+                var.names = json.dumps(list(diag))
+                if n1 > n0:
+                    var[:] = np.stack([diag[k] for k in diag], axis=1)
+                d.setncattr("stage_time_totals_s", json.dumps(s.timers))
+        self._commit(self.frames_dir / f"frame_{i:06d}.nc", write, f"frame {i} (t = {s.t:.6g} s)")
+        self.n_frames += 1
+        self.n_steps_written = n1
+        self.last_t = s.t
+
+    def checkpoint(self, next_out):
+        """Commit the solver state as DIR/checkpoint.npz, naming the last frame it covers."""
+        st = self.solver.state()
+        from .scene import scene_plain
+        plain = json.loads(json.dumps(scene_plain(self.solver.scene), default=str))
+        st.meta.update(frame=self.n_frames - 1, next_out=next_out, scene_hash=self.attrs["scene_hash"],
+                       scene_plain=plain)
+        self._commit(self.dir / "checkpoint.npz", st.save, "the checkpoint")
+        self.ckpt_frame = self.n_frames - 1
 
     def close(self):
-        self.flush_diagnostics()
-        self.pf.close()
-        self.df.close()
+        """Combine the frames into particles.nc and diagnostics.nc."""
+        try:
+            combine(self.dir)
+        except (OSError, RuntimeError) as e:
+            raise OutputError(f"cannot combine the frames into {self.dir}/particles.nc, diagnostics.nc "
+                              f"({getattr(e, 'strerror', None) or e}); the {self.n_frames} frames are complete in "
+                              f"{self.frames_dir}: `volcano-sph combine {self.dir}` once there is space") from None
+
+
+def diag_unit(name):
+    if name in DIAG_UNITS:
+        return DIAG_UNITS[name]
+    if name.startswith("time_"):
+        return "s", f"wall time of stage {name[5:]}"
+    raise KeyError(f"diagnostic {name!r} has no unit in io.DIAG_UNITS")  # pragma: no cover
+
+
+def _stale(run):
+    """True when the combined files are missing or older than the frames."""
+    fr = frame_files(run)
+    if not fr:
+        return False
+    newest = max(f.stat().st_mtime_ns for f in fr + [run / "frames" / "header.nc"] if f.exists())
+    for name in ("particles.nc", "diagnostics.nc"):
+        p = run / name
+        if not p.exists() or p.stat().st_mtime_ns < newest:
+            return True
+    with netCDF4.Dataset(run / "particles.nc") as d:
+        return d.dimensions["time"].size != len(fr)
+
+
+def combine(run_dir):
+    """(Re)write RUN/particles.nc and RUN/diagnostics.nc from the committed frames (atomically, one
+    frame in memory at a time). Returns the number of frames."""
+    run = Path(run_dir)
+    fr = frame_files(run)
+    header = run / "frames" / "header.nc"
+    if not fr or not header.exists():
+        raise OutputError(f"{run}: no committed frames (frames/frame_*.nc) to combine")
+    n_max, ns_max, n_steps = 0, 0, 0
+    for f in fr:  # sizes first: one chunk per frame and variable, exactly the largest frame
+        with netCDF4.Dataset(f) as d:
+            n_max = max(n_max, d.dimensions["particle"].size)
+            if "smoke_particle" in d.dimensions:
+                ns_max = max(ns_max, d.dimensions["smoke_particle"].size)
+            n_steps += d.dimensions["step"].size
+    with netCDF4.Dataset(header) as h, netCDF4.Dataset(fr[0]) as d0:
+        attrs = {k: h.getncattr(k) for k in h.ncattrs()}
+        bnd = {k: (_read(h[k]), h[k].units, h[k].long_name, h[k].dimensions) for k in h.variables}
+        nb = h.dimensions["boundary_particle"].size
+        fvars = {k: (d0[k].dtype, d0[k].dimensions, getattr(d0[k], "units", "1"), getattr(d0[k], "long_name", k))
+                 for k in d0.variables if k != "diagnostics"}
+        dnames = json.loads(d0["diagnostics"].names)
+    has_smoke = any(k.startswith("smoke_") for k in fvars)
+
+    def write_particles(tmp):
+        with netCDF4.Dataset(tmp, "w", format="NETCDF4") as p:
+            p.setncatts(attrs)
+            p.createDimension("time", len(fr))
+            p.createDimension("particle", n_max)
+            p.createDimension("vec", 3)
+            p.createDimension("boundary_particle", nb)
+            t = p.createVariable("time", "f8", ("time",))
+            t.units, t.long_name, t.standard_name, t.axis = "s", "simulated time", "time", "T"
+            c = p.createVariable("n_particles", "i8", ("time",))
+            _var_attrs(c, "1", "number of lava particles in the frame")
+            if has_smoke:
+                p.createDimension("smoke_particle", ns_max)
+                ns = p.createVariable("n_smoke", "i8", ("time",))
+                _var_attrs(ns, "1", "number of smoke particles in the frame")
+            for k, (dtype, dims, unit, long) in fvars.items():
+                full = ("time",) + dims
+                size = {"particle": n_max, "smoke_particle": ns_max, "vec": 3}
+                shape = [1] + [size[x] for x in dims]
+                isf = np.dtype(dtype).kind == "f"
+                fill = np.nan if isf else (np.int8(-1) if np.dtype(dtype) == np.int8 else np.int64(-1))
+                z = dict(COMPRESS, chunksizes=shape) if all(shape) else {}
+                var = p.createVariable(k, dtype, full, fill_value=fill, **z)
+                if k == "kind":
+                    var.long_name, var.units = "particle kind", "1"
+                    var.flag_values, var.flag_meanings = np.int8(LAVA_KINDS), "lava_fluid lava_solid"
+                else:
+                    _var_attrs(var, unit, long)
+            for k, (data, unit, long, dims) in bnd.items():
+                var = p.createVariable(k, "f8", dims, **(COMPRESS if nb else {}))
+                _var_attrs(var, unit, long)
+                if nb:
+                    var[:] = data
+            for i, f in enumerate(fr):
+                with netCDF4.Dataset(f) as d:
+                    p["time"][i] = d.getncattr("time_s")
+                    n = d.dimensions["particle"].size
+                    p["n_particles"][i] = n
+                    if has_smoke:
+                        p["n_smoke"][i] = d.dimensions["smoke_particle"].size
+                    for k in fvars:
+                        m = d[k].shape[0]
+                        if m:
+                            p[k][i, :m] = _read(d[k])
+    commit(run / "particles.nc", write_particles)
+
+    def write_diag(tmp):
+        with netCDF4.Dataset(tmp, "w", format="NETCDF4") as p:
+            p.setncatts(attrs)
+            p.createDimension("step", n_steps)
+            with netCDF4.Dataset(fr[-1]) as last:
+                p.setncattr("stage_time_totals_s", last.getncattr("stage_time_totals_s"))
+            for k in dnames:
+                var = p.createVariable(k, "f8", ("step",), **(dict(COMPRESS, chunksizes=(n_steps,)) if n_steps else {}))
+                _var_attrs(var, *diag_unit(k))
+            rows = []
+            for f in fr:
+                with netCDF4.Dataset(f) as d:
+                    if d.dimensions["step"].size:
+                        rows.append(_read(d["diagnostics"]))
+            if rows:
+                allr = np.concatenate(rows)
+                for c, k in enumerate(dnames):
+                    p[k][:] = allr[:, c]
+    commit(run / "diagnostics.nc", write_diag)
+    return len(fr)
+
+
+def ensure_combined(run_dir):
+    """Combine a run's frames into particles.nc / diagnostics.nc when those are missing or older (a
+    run that crashed or is still going). Returns the run directory as a Path."""
+    run = Path(run_dir)
+    if _stale(run):
+        combine(run)
+    return run
+
+
+def open_particles(run_dir):
+    """particles.nc of a run as an xarray Dataset (combined first if needed)."""
+    import xarray as xr
+    return xr.open_dataset(ensure_combined(run_dir) / "particles.nc")
+
+
+def open_diagnostics(run_dir):
+    """diagnostics.nc of a run as an xarray Dataset (combined first if needed)."""
+    import xarray as xr
+    return xr.open_dataset(ensure_combined(run_dir) / "diagnostics.nc")
+
+
+def clear_run(run_dir):
+    """Remove what a run wrote in DIR (RUN_FILES), nothing else."""
+    run = Path(run_dir)
+    for name in RUN_FILES:
+        p = run / name
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        elif p.exists() or p.is_symlink():
+            p.unlink()

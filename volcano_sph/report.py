@@ -20,7 +20,8 @@ def table2(run_dir):
     """xarray Dataset indexed by frame (module docstring)."""
     import xarray as xr
     run = Path(run_dir)
-    with xr.open_dataset(run / "particles.nc") as p:
+    from .io import open_diagnostics, open_particles
+    with open_particles(run) as p:
         t_frame = p["time"].values.astype(float)
         kind = p["kind"].values
         n_lava = np.sum((kind == 0) | (kind == 1), axis=1)  # lava fluid + lava solid (io.LAVA_KINDS)
@@ -28,7 +29,7 @@ def table2(run_dir):
         n_smoke = p["n_smoke"].values.astype(int) if "n_smoke" in p else np.zeros(len(t_frame), int)
         n_mountain = int(p.attrs.get("n_boundary", p.sizes.get("boundary_particle", 0)))
         name = p.attrs.get("scene_name", run.name)
-    with xr.open_dataset(run / "diagnostics.nc") as d:
+    with open_diagnostics(run) as d:
         t_step = d["t"].values
         heat = sum((d[k].values for k in HEAT_STAGES if k in d), np.zeros(len(t_step)))
         total = d["time_step"].values

@@ -574,3 +574,50 @@ def describe(cls=Scene, prefix="") -> list[str]:
             default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
             rows.append(f"| `{key}` | {m.get('unit', '')} | `{default}` | {allowed} | {m.get('doc', '')} |")
     return rows
+
+
+#: scene keys a resumed run may change against its checkpoint (everything else must match the
+#: checkpoint's scene: geometry, resolution, physics, seed): when to stop, how often to write, what
+#: to write, and where to compute
+RESUME_MAY_CHANGE = ("solver.end_time", "solver.output_interval", "solver.backend", "output.fields")
+
+
+def scene_plain(scene: Scene) -> dict:
+    """The resolved scene as plain JSON-able data, without RESUME_MAY_CHANGE and internal fields."""
+    def plain(obj):
+        if dataclasses.is_dataclass(obj):
+            return {f.name: plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                    if not f.metadata.get("internal")}
+        if isinstance(obj, (list, tuple)):
+            return [plain(v) for v in obj]
+        return obj
+    d = plain(scene)
+    for key in RESUME_MAY_CHANGE:
+        sec, name = key.split(".")
+        d.get(sec, {}).pop(name, None)
+    return d
+
+
+def scene_hash(scene: Scene) -> str:
+    """SHA-256 (16 hex digits) of scene_plain: equal for the scenes a checkpoint may be resumed under."""
+    import hashlib
+    import json
+    return hashlib.sha256(json.dumps(scene_plain(scene), sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def plain_diff(a: dict, b: dict) -> list[str]:
+    """Dotted keys whose values differ between two scene_plain dicts."""
+    def flat(obj, prefix):
+        if isinstance(obj, dict):
+            out = {}
+            for k, v in obj.items():
+                out.update(flat(v, f"{prefix}.{k}" if prefix else k))
+            return out
+        if isinstance(obj, list) and obj and isinstance(obj[0], dict):
+            out = {}
+            for i, v in enumerate(obj):
+                out.update(flat(v, f"{prefix}[{i}]"))
+            return out
+        return {prefix: obj}
+    fa, fb = flat(a, ""), flat(b, "")
+    return sorted(k for k in set(fa) | set(fb) if fa.get(k) != fb.get(k))

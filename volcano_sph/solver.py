@@ -540,21 +540,131 @@ class Solver:
             self.diag[k].append(rec.get(k, 0.0))
 
 
-def run(scene, out_dir, backend=None, progress=True, resume=None, checkpoint=True, max_steps=None):
-    """Run a scene to its end time, writing DIR/particles.nc, DIR/diagnostics.nc and (if
-    ``checkpoint``) DIR/checkpoint.npz at every frame. ``resume``: a checkpoint .npz to continue from.
-    Returns the Solver."""
+class Terminated(Exception):
+    """SIGTERM arrived: the run stops after writing its state (as for Ctrl-C)."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+@contextmanager
+def _signals(mode):
+    """mode "stop": SIGTERM raises Terminated (SIGINT raises KeyboardInterrupt as always); "defer":
+    both are ignored (while the final frame and checkpoint are written). Only in the main thread."""
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    if mode == "stop":
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    else:
+        for sig in old:
+            signal.signal(sig, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
+def prepare_out(out_dir, resume=None, overwrite=False):
+    """Check --out before anything is computed; returns True when the run appends to the run already
+    in the directory (a resume from that run's own checkpoint). Refuses (SceneError: one line, exit 2)
+    a path that is a file or cannot be written, and a directory that already holds a run unless the
+    run resumes it or ``overwrite`` (then the run's own files, io.RUN_FILES, are removed)."""
+    import os
+    from pathlib import Path
+
+    from .io import RUN_FILES, clear_run, frame_files, run_info
+    from .scene import SceneError
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise SceneError(f"--out {out}: exists and is not a directory")
+    info = run_info(out) if out.is_dir() else None
+    append = bool(resume) and info is not None and bool(frame_files(out)) and \
+        Path(resume).resolve().parent == out.resolve()
+    if info is not None and not append:
+        if not overwrite:
+            n, t = info
+            how = (f"resume it with --resume {out / 'checkpoint.npz'}, " if (out / "checkpoint.npz").exists()
+                   and frame_files(out) else "")
+            raise SceneError(f"--out {out}: already holds a run ({n} frame(s), to t = {t:.6g} s); {how}"
+                             f"pass --overwrite to replace it, or choose another --out")
+        if resume and Path(resume).resolve().parent == out.resolve():
+            raise SceneError(f"--out {out}: --overwrite would delete the checkpoint being resumed ({resume}); "
+                             f"resume into another --out")
+        clear_run(out)
+    for name in RUN_FILES[:4]:
+        p = out / name
+        if name != "frames" and p.is_dir():
+            raise SceneError(f"--out {out}: {p} is a directory; it must be free for the run's {name}")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".volcano_sph_write_test"
+        with open(probe, "wb") as fh:
+            fh.write(b"0")
+        probe.unlink()
+    except OSError as e:
+        raise SceneError(f"--out {out}: cannot write there ({e.strerror or e})") from None
+    if not os.access(out, os.W_OK):  # pragma: no cover - caught by the probe above
+        raise SceneError(f"--out {out}: not writable")
+    return append
+
+
+def check_resume(scene, state):
+    """Refuse a checkpoint of another scene (SceneError naming the keys that differ)."""
+    import json
+
+    from .scene import RESUME_MAY_CHANGE, SceneError, plain_diff, scene_hash, scene_plain
+    h = state.meta.get("scene_hash")
+    if h is None or h == scene_hash(scene):
+        return
+    old = state.meta.get("scene_plain", {})
+    now = json.loads(json.dumps(scene_plain(scene), default=str))
+    keys = plain_diff(old, now) if old else []
+    shown = ", ".join(keys[:6]) + (f" and {len(keys) - 6} more" if len(keys) > 6 else "")
+    raise SceneError(f"--resume: the checkpoint is of another scene (differs in {shown or 'its scene hash'}); "
+                     f"only {', '.join(RESUME_MAY_CHANGE)} may change on resume")
+
+
+def run(scene, out_dir, backend=None, progress=True, resume=None, checkpoint=True, max_steps=None,
+        overwrite=False):
+    """Run a scene to its end time (or ``max_steps`` more steps), writing a run directory (volcano_sph/io.py):
+    one committed frame file per output interval, DIR/checkpoint.npz after each, and the combined
+    DIR/particles.nc, diagnostics.nc at the end. The state the run ends in is always written as the last
+    frame and checkpoint: at the end time, after max_steps, on Ctrl-C (KeyboardInterrupt is re-raised)
+    and on SIGTERM (Terminated is raised). ``resume``: a checkpoint .npz to continue from; a run's own
+    checkpoint resumes into its directory by appending. A directory that holds another run is refused
+    unless ``overwrite``. Returns the Solver."""
     from pathlib import Path
 
     from .io import RunWriter
-
+    from .scene import SceneError
+    if max_steps is not None and max_steps < 1:
+        raise SceneError(f"--max-steps: must be >= 1 (got {max_steps})")
     state = ParticleState.load(resume) if resume else None
+    if state is not None:
+        check_resume(scene, state)
+    append = prepare_out(out_dir, resume, overwrite)
     solver = Solver(scene, backend, state)
     out = Path(out_dir)
-    writer = RunWriter(out, solver)
+    writer = RunWriter(out, solver, append=append)
     sv = scene.solver
-    writer.frame()
-    next_out = solver.t + sv.output_interval
+
+    def commit_state():
+        writer.frame()
+        if checkpoint:
+            writer.checkpoint(next_out)
+
+    if not append:
+        writer.frame()
+    else:
+        writer.last_t = solver.t
+    next_out = float(solver.state0.meta.get("next_out", solver.t + sv.output_interval)) if state is not None \
+        else solver.t + sv.output_interval
     bar = None
     if progress:
         from tqdm import tqdm
@@ -562,22 +672,38 @@ def run(scene, out_dir, backend=None, progress=True, resume=None, checkpoint=Tru
                    bar_format="{l_bar}{bar}| {n:.4f}/{total:.3f} s [{elapsed}<{remaining}{postfix}]")
     t_wall0 = time.perf_counter()
     steps0 = solver.step_count
+    stop, failed = None, True
     try:
-        while solver.t < sv.end_time - 1e-12:
-            rec = solver.step()
-            if bar is not None:
-                bar.update(min(rec["dt"], max(sv.end_time - bar.n, 0.0)))
-                rate = (solver.step_count - steps0) / max(time.perf_counter() - t_wall0, 1e-9)
-                bar.set_postfix_str(f"{rate:.1f} steps/s, dt={rec['dt']:.2e} s, it={rec['iterations']}", refresh=False)
-            if solver.t >= next_out - 1e-12:
-                writer.frame()
-                if checkpoint:
-                    solver.state().save(out / "checkpoint.npz")
-                next_out += sv.output_interval
-            if max_steps is not None and solver.step_count - steps0 >= max_steps:
-                break
+        try:
+            with _signals("stop"):
+                while solver.t < sv.end_time - 1e-12:
+                    rec = solver.step()
+                    if bar is not None:
+                        bar.update(min(rec["dt"], max(sv.end_time - bar.n, 0.0)))
+                        rate = (solver.step_count - steps0) / max(time.perf_counter() - t_wall0, 1e-9)
+                        bar.set_postfix_str(f"{rate:.1f} steps/s, dt={rec['dt']:.2e} s, it={rec['iterations']}",
+                                            refresh=False)
+                    if solver.t >= next_out - 1e-12:
+                        next_out += sv.output_interval
+                        commit_state()
+                    if max_steps is not None and solver.step_count - steps0 >= max_steps:
+                        break
+        except (KeyboardInterrupt, Terminated) as e:
+            stop = e
+        with _signals("defer"):  # the state the run ends in, always (frame and checkpoint)
+            if writer.last_t is None or solver.t > writer.last_t:
+                commit_state()
+            elif checkpoint and writer.ckpt_frame != writer.n_frames - 1:
+                writer.checkpoint(next_out)
+        failed = False
     finally:
         if bar is not None:
             bar.close()
-        writer.close()
+        try:
+            writer.close()
+        except Exception:
+            if not failed:
+                raise
+    if stop is not None:
+        raise stop
     return solver

@@ -66,12 +66,27 @@ class ParticleState:
         arrays.update({f"boundary__{k}": v for k, v in self.boundary.items()})
         arrays.update({f"smoke__{k}": v for k, v in self.smoke.items()})
         rng = self.rng.bit_generator.state
-        np.savez(path, t=self.t, step=self.step, dt=self.dt,
-                 rng_state=np.array(json.dumps(rng)),
-                 meta=np.array(json.dumps(self.meta)), **arrays)
+        with open(path, "wb") as fh:  # the name as given (np.savez would append .npz to a temporary name)
+            np.savez(fh, t=self.t, step=self.step, dt=self.dt, rng_state=np.array(json.dumps(rng)),
+                     meta=np.array(json.dumps(self.meta)), **arrays)
 
     @classmethod
     def load(cls, path) -> "ParticleState":
+        """Read a checkpoint; anything that is not one (missing, a directory, another file, a truncated
+        or foreign .npz) raises SceneError naming ``--resume`` and what is wrong."""
+        import zipfile
+
+        from .scene import SceneError
+        try:
+            return cls._load(path)
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as e:
+            what = ("no such file" if not __import__("os").path.exists(path) else
+                    "a directory" if __import__("os").path.isdir(path) else
+                    f"not a volcano-sph checkpoint ({type(e).__name__}: {e})")
+            raise SceneError(f"--resume {path}: {what}") from None
+
+    @classmethod
+    def _load(cls, path) -> "ParticleState":
         with np.load(path, allow_pickle=False) as z:
             fluid = {k[7:]: z[k].copy() for k in z.files if k.startswith("fluid__")}
             boundary = {k[10:]: z[k].copy() for k in z.files if k.startswith("boundary__")}

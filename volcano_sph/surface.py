@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -229,7 +230,8 @@ def surface_run(run_dir, dx_factor=0.5, iso=0.5, frames=None, backend=None):
 
     import xarray as xr
     run = Path(run_dir)
-    ds = xr.open_dataset(run / "particles.nc")
+    from .io import open_particles
+    ds = open_particles(run)
     r0 = float(ds.attrs["particle_spacing_m"])
     h = float(ds.attrs["support_radius_m"])
     kernel = ds.attrs.get("kernel", "cubic_spline")
@@ -240,9 +242,10 @@ def surface_run(run_dir, dx_factor=0.5, iso=0.5, frames=None, backend=None):
     import time
     times_file = out / "surface_times.json"
     times = json.loads(times_file.read_text()) if times_file.exists() else {}
-    for fr in (range(ds.sizes["frame"]) if frames is None else frames):
+    steps = {}
+    for fr in (range(ds.sizes["time"]) if frames is None else frames):
         t0 = time.perf_counter()
-        d = ds.isel(frame=fr)
+        d = ds.isel(time=fr)
         fluid = np.isin(d["kind"].values, (0, 1))  # lava, fluid and solid (io.LAVA_KINDS)
         x = d["x"].values[fluid]
         ok = np.all(np.isfinite(x), axis=1)
@@ -265,8 +268,20 @@ def surface_run(run_dir, dx_factor=0.5, iso=0.5, frames=None, backend=None):
         q = out / f"particles_{fr:04d}.vtu"
         write_vtu(q, x, fields)
         written += [p, q]
+        steps[fr] = float(ds["time"].values[fr])
     times_file.write_text(json.dumps(times, indent=1))
+    # ParaView collections: File > Open surface/particles.pvd (or surface.pvd) plays the run as a time series
+    for name, pattern in (("particles.pvd", "particles_{:04d}.vtu"), ("surface.pvd", "frame_{:04d}.ply")):
+        write_pvd(out / name, [(t, pattern.format(fr)) for fr, t in sorted(steps.items())])
+        written.append(out / name)
     return written
+
+
+def write_pvd(path, entries):
+    """A ParaView collection file: (time [s], file name relative to the .pvd) per frame."""
+    rows = "\n".join(f'    <DataSet timestep="{t:.17g}" group="" part="0" file="{f}"/>' for t, f in entries)
+    Path(path).write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
+                          f"  <Collection>\n{rows}\n  </Collection>\n</VTKFile>\n")
 
 
 def render_run(run_dir, dx_factor=0.5, frames=None, elev=25.0, azim=-60.0, dpi=100):
@@ -283,7 +298,8 @@ def render_run(run_dir, dx_factor=0.5, frames=None, elev=25.0, azim=-60.0, dpi=1
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     run = Path(run_dir)
-    ds = xr.open_dataset(run / "particles.nc")
+    from .io import open_particles
+    ds = open_particles(run)
     r0, h = float(ds.attrs["particle_spacing_m"]), float(ds.attrs["support_radius_m"])
     mass = float(ds.attrs.get("particle_mass_kg", 0.0))
     kernel = ds.attrs.get("kernel", "cubic_spline")
@@ -306,8 +322,8 @@ def render_run(run_dir, dx_factor=0.5, frames=None, elev=25.0, azim=-60.0, dpi=1
         xb = xb[np.all((xb >= lo) & (xb <= hi), axis=1)]
         lo[2] = min(lo[2], xb[:, 2].min()) if len(xb) else lo[2]
     files = []
-    for fr in (range(ds.sizes["frame"]) if frames is None else frames):
-        d = ds.isel(frame=fr)
+    for fr in (range(ds.sizes["time"]) if frames is None else frames):
+        d = ds.isel(time=fr)
         x = d["x"].values
         ok = np.all(np.isfinite(x), axis=1) & np.isin(d["kind"].values, (0, 1))  # lava (io.LAVA_KINDS)
         x = x[ok]
