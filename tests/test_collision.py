@@ -56,7 +56,7 @@ def test_fast_particles_do_not_leak_through_a_two_layer_wall(cfl):
     assert sum(s.diag["n_contact"]) > 0  # the collision stage actually acted
 
 
-HARSH = "wall_pressure = false\ndt_fixed = 0.001"  # Akinci pressure only, steps of up to 5 r0
+HARSH = "wall_pressure = false\ndt_fixed = 0.001\ndt_fixed_unchecked = true"  # Akinci pressure only, steps of up to 5 r0
 
 
 @pytest.mark.parametrize("speed", [30.0, 100.0])

@@ -131,7 +131,7 @@ def test_old_heat_limit_lets_the_checkerboard_explode_and_the_run_stops(text):
         if scene.boundary else []))
     old = 0.1 * rc * scene.h ** 2 / k
     assert old > 2.0 * heat_dt_limit(scene, len(scene.boundary))
-    s = Solver(sc.loads(text, {"solver.dt_fixed": old}))
+    s = Solver(sc.loads(text, {"solver.dt_fixed": old, "solver.dt_fixed_unchecked": True}))  # above the limit, on purpose
     _perturb(s)
     lo, hi = _spread(s)
     with pytest.raises(SimulationError, match="temperature left its range"):
@@ -209,7 +209,7 @@ def test_morris_limit_damps_particle_noise_at_the_enforced_step():
     from volcano_sph.physics.viscosity_morris1997 import Morris1997Viscosity  # noqa: F401 (the effect under test)
 
     def run(dt_fixed):
-        s = Solver(sc.loads(MORRIS_BOX, {"solver.dt_fixed": dt_fixed} if dt_fixed else None))
+        s = Solver(sc.loads(MORRIS_BOX, {"solver.dt_fixed": dt_fixed, "solver.dt_fixed_unchecked": True} if dt_fixed else None))
         rng = np.random.default_rng(1)
         s.f["v"][:] = rng.normal(0.0, 0.01, s.f["v"].shape)
         ke = [float(np.sum(s.f["v"] ** 2))]
@@ -335,7 +335,8 @@ HEAVY_COLUMN = _edit(SLAM, ('name = "cfl_slam"', 'name = "force_limit_column"'),
 
 
 def _heavy(steps, dt_fixed=0.0):
-    s = Solver(sc.loads(HEAVY_COLUMN, {"solver.dt_fixed": dt_fixed, "solver.jitter": 0.0}))
+    s = Solver(sc.loads(HEAVY_COLUMN, {"solver.dt_fixed": dt_fixed, "solver.dt_fixed_unchecked": True,
+                                        "solver.jitter": 0.0}))
     return [s.step() for _ in range(steps)], s
 
 

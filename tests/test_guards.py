@@ -4,6 +4,7 @@ A NaN anywhere in the velocities, a temperature far below (or above) every sourc
 viscosity each stop the step that meets them; a field derived from the initial state (mu of T) is
 written at t = 0 already, not after the first step.
 """
+import re
 import math
 
 import numpy as np
@@ -100,3 +101,58 @@ def test_seeton_viscosity_is_set_before_the_first_step():
     mu = s.fluid_host(["mu", "T"])
     assert np.all(mu["mu"] > 0)
     np.testing.assert_allclose(mu["mu"], eff.mu_of(mu["T"]), rtol=1e-12)
+
+
+# --- issue 14: inputs that used to run silently wrong ----------------------------------------------
+@pytest.mark.parametrize("dt,msg", [(1.0, "solver.dt_fixed: 1 s exceeds the"), (1e30, "solver.dt_fixed: must be"),
+                                    (1e-300, r"must be 0 \(adaptive\) or >= 1e-12 s")])
+def test_a_forced_step_above_the_stability_limits_is_refused(dt, msg):
+    from tests.scenes import tiny_dam
+    from volcano_sph.scene import SceneError
+    from volcano_sph.solver import Solver
+    with pytest.raises(SceneError, match=msg):
+        Solver(tiny_dam(**{"solver.dt_fixed": dt})).step()
+    # within the limits it runs; forcing it past them is explicit
+    Solver(tiny_dam(**{"solver.dt_fixed": 1e-3})).step()
+    Solver(tiny_dam(**{"solver.dt_fixed": 0.03, "solver.dt_fixed_unchecked": True})).step()
+
+
+@pytest.mark.parametrize("case,over,msg", [
+    ("dam_break", {"fluid[0].lower": [-0.05, 0.0, -0.05]}, r"fluid\[0\]: 992 of its particles lie inside the walls of boundary\[0\]"),
+    ("dam_break", {"boundary[0].upper": [0.3, 0.2, 1.2]}, r"fluid\[0\]: \d+ of its particles lie inside the walls"),
+    ("eruption", {"emitter[0].position": [3.0, 3.0, 0.2]}, r"emitter\[0\].position: .* inside the rock of boundary\[0\]"),
+    ("eruption", {"boundary[0].lower": [0.0, 0.0, 0.0]}, r'boundary\[0\].lower: does not apply to type = "terrain"'),
+    ("dam_break", {"boundary[0].height": 2.0}, r'boundary\[0\].height: does not apply to type = "box"'),
+    ("dam_break", {"solver.particle_spacing": 1e-5}, r"scene size: about .* GB .* raise solver.particle_spacing"),
+    ("eruption", {"emitter[0].rate": 1e6}, r"scene size: .* the vents"),
+    ("eruption", {"domain.upper": [1e300, 10.0, 10.0]}, r"scene size: .* the grid"),
+    ("eruption", {"boundary[0].cell_size": 1e-5}, r"boundary\[0\].cell_size: the generated heightfield would have"),
+])
+def test_geometry_and_size_are_checked_before_anything_runs(case, over, msg, capsys):
+    # the checks run in `plan` as in `run` (one line, exit 2), before any large allocation
+    from volcano_sph.cli import main
+    args = ["plan", f"cases/{case}.toml"] + [a for k, v in over.items() for a in ("--set", f"{k}={v}")]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(msg, err[0]), err
+
+
+@pytest.mark.parametrize("content", [b"", b"garbage", b"\x93NUMPY\x01\x00"])
+@pytest.mark.parametrize("suffix", [".npy", ".png"])
+def test_a_corrupt_heightfield_is_one_line(tmp_path, capsys, content, suffix):
+    from volcano_sph.cli import main
+    f = tmp_path / f"h{suffix}"
+    f.write_bytes(content)
+    assert main(["plan", "cases/stress_steep_slope.toml", "--set", f'boundary[0].file="{f}"']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: boundary[0].file:"), err
+
+
+def test_non_utf8_and_deeply_nested_scene_files_are_one_line(tmp_path, capsys):
+    from volcano_sph.cli import main
+    (tmp_path / "a.toml").write_bytes(b'name = "x"\n# \xff\n')
+    (tmp_path / "b.toml").write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
+    for name, msg in (("a.toml", "is not UTF-8 text (byte 0xff"), ("b.toml", "nested too deeply")):
+        assert main(["plan", str(tmp_path / name)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and msg in err[0], err

@@ -61,8 +61,11 @@ class Solver:
     dt_max: float = _f(2e-3, "s", "largest time step", lo=0.0, lo_open=True)
     dt_min: float = _f(1e-7, "s", "smallest time step; the run stops with an error below it",
                        lo=0.0, lo_open=True)
-    dt_fixed: float = _f(0.0, "s", "if > 0: force this time step (stress tests), ignoring the CFL rule",
-                         lo=0.0)
+    dt_fixed: float = _f(0.0, "s", "if > 0: force this time step (stress tests) instead of the adaptive one; "
+                         "refused where it exceeds a stability limit the solver knows (Courant number 1, force "
+                         "criterion, the effects' limits) unless dt_fixed_unchecked", lo=0.0, hi=1e6)
+    dt_fixed_unchecked: bool = _f(False, "-", "take dt_fixed even above the stability limits (stress tests that "
+                                  "show what happens there)")
     end_time: float = _f(1.0, "s", "simulated end time", lo=0.0, lo_open=True)
     output_interval: float = _f(0.02, "s", "simulated time between output frames", lo=0.0, lo_open=True)
     seed: int = _f(0, "-", "random seed (jitter, emitters)", lo=0)
@@ -120,6 +123,25 @@ class Boundary:
     vent_depth: float = _f(0.2, "m", "volcano: vent pipe depth below the crater floor", lo=0.0, hi=1e5)
     crater_temperature: float = _f(0.0, "K", "volcano: temperature of the rock inside the crater rim (the hot "
                                    "conduit; 0: the boundary's temperature)", lo=0.0, hi=1e4)
+
+    #: the types a key applies to ("volcano": a terrain without file); keys not listed apply to all
+    APPLIES = {"lower": ("box",), "upper": ("box",), "open_top": ("box",), "point": ("plane",),
+               "normal": ("plane",), "size": ("plane", "volcano"), "file": ("terrain",), "origin": ("terrain",),
+               "cell_size": ("terrain",), "vertical_scale": ("terrain",),
+               **{k: ("volcano",) for k in ("height", "radius", "crater_radius", "crater_depth", "vent_radius",
+                                           "vent_depth", "crater_temperature")}}
+
+    @staticmethod
+    def check_keys(b, data, path):
+        kind = "volcano" if b.type == "terrain" and not b.file else b.type
+        for key in data:
+            allowed = Boundary.APPLIES.get(key)
+            if allowed and kind not in allowed and not (kind == "volcano" and "terrain" in allowed):
+                what = {"volcano": 'type = "terrain" without file (the procedural volcano)',
+                        "terrain": f'type = "terrain" with file = {b.file!r}'}.get(kind, f'type = "{b.type}"')
+                mine = sorted(k for k, a in Boundary.APPLIES.items() if kind in a or (kind == "volcano" and "terrain" in a))
+                raise SceneError(f"{path}.{key}: does not apply to {what} (it is a {'/'.join(allowed)} key); "
+                                 f"this boundary's own keys: {', '.join(mine)}")
 
 
 @dataclass
@@ -269,7 +291,10 @@ def _build(cls, data, path):
             kwargs[key] = _check_number(p, value, tp, meta)
         else:  # pragma: no cover - a field type the loader does not know
             raise SceneError(f"{p}: unsupported field type {tp}")
-    return cls(**kwargs)
+    obj = cls(**kwargs)
+    if hasattr(cls, "check_keys"):  # keys that exist but do not apply to this object (box keys on a terrain)
+        cls.check_keys(obj, data, path)
+    return obj
 
 
 def _effect_params(key, data, path):
@@ -319,6 +344,15 @@ def validate(scene: Scene) -> Scene:
     if s.min_iterations > s.max_iterations:
         raise SceneError(f"solver.min_iterations: must be <= solver.max_iterations ({s.max_iterations})"
                          f" (got {s.min_iterations})")
+    if 0 < s.dt_fixed < 1e-12:
+        raise SceneError(f"solver.dt_fixed: must be 0 (adaptive) or >= 1e-12 s (got {s.dt_fixed} s)")
+    g = math.sqrt(sum(c * c for c in d.gravity))
+    if s.dt_fixed > 0 and not s.dt_fixed_unchecked and g > 0 and s.dt_fixed > 0.25 * math.sqrt(scene.h / g):
+        # the static part of the solver's check (the effects' limits and Courant number 1 are checked
+        # at every forced step, physics/..., solver._check_dt_fixed)
+        raise SceneError(f"solver.dt_fixed: must be <= the force criterion 0.25 sqrt(h / |g|) = "
+                         f"{0.25 * math.sqrt(scene.h / g):.4g} s (got {s.dt_fixed} s); or set "
+                         f"solver.dt_fixed_unchecked = true to force it")
     if s.dt_min > s.dt_max:
         raise SceneError(f"solver.dt_min: must be <= solver.dt_max ({s.dt_max}) (got {s.dt_min})")
     if s.particle_spacing * 4 > min(d.upper[k] - d.lower[k] for k in range(3)):
@@ -435,6 +469,10 @@ def _check_terrain(scene, i, b):
         rim = b.height * (1.0 - b.crater_radius / b.radius) ** 1.5
         if not b.crater_depth < rim:
             raise SceneError(f"{p}.crater_depth: must be < the rim height {rim:.4g} m (got {b.crater_depth} m)")
+        n_samples = (b.size[0] / b.cell_size + 1) * (b.size[1] / b.cell_size + 1)
+        if n_samples > 5e7:
+            raise SceneError(f"{p}.cell_size: the generated heightfield would have {n_samples:.3g} samples "
+                             f"(size {b.size} m / cell_size {b.cell_size} m), more than 5e7; raise cell_size")
         if b.cell_size > b.vent_radius > 0:
             raise SceneError(f"{p}.cell_size: must be <= {p}.vent_radius ({b.vent_radius} m) to resolve the vent "
                              f"(got {b.cell_size} m)")
@@ -485,6 +523,8 @@ def loads(text: str, overrides: dict | None = None, base_dir: str = "", scale: s
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"scene: not valid TOML ({e})") from None
+    except RecursionError:
+        raise SceneError("scene: not a usable TOML file (arrays or tables nested too deeply)") from None
     scales = data.pop("scale", {})
     if not isinstance(scales, dict):
         raise SceneError("scale: must be a table of named override tables, e.g. [scale.paper]")
@@ -508,7 +548,13 @@ def load(path, overrides: dict | None = None, scale: str | None = None) -> Scene
     p = Path(path)
     if not p.is_file():
         raise SceneError(f"scene: file not found: {p}")
-    scene = loads(p.read_text(), overrides, base_dir=str(p.resolve().parent), scale=scale)
+    raw = p.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise SceneError(f"scene: {p} is not UTF-8 text (byte 0x{raw[e.start]:02x} at offset {e.start}); "
+                         f"TOML files are UTF-8") from None
+    scene = loads(text, overrides, base_dir=str(p.resolve().parent), scale=scale)
     if scene.name == "scene":
         scene.name = p.stem
     return scene

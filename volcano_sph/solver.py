@@ -45,7 +45,10 @@ def lattice_mass(rho0, r0, h, W):
 
 
 def initial_state(scene) -> ParticleState:
-    """Sample fluid blocks and boundary geometry of a scene into a fresh ParticleState."""
+    """Sample fluid blocks and boundary geometry of a scene into a fresh ParticleState (after the size
+    check of volcano_sph/checks.py; the sampled geometry is checked for overlaps before it is returned)."""
+    from .checks import check_geometry, check_size
+    check_size(scene)
     s = scene.solver
     r0, h = s.particle_spacing, scene.h
     rho0 = scene.material.rest_density
@@ -58,6 +61,7 @@ def initial_state(scene) -> ParticleState:
     x = np.concatenate(xs) if xs else np.zeros((0, 3))
     v = np.concatenate(vs) if vs else np.zeros((0, 3))
     block_of = np.concatenate([np.full(len(p), i, np.int64) for i, p in enumerate(xs)] + [np.zeros(0, np.int64)])
+    x_sampled = x
     rng = np.random.default_rng(s.seed)
     if s.jitter > 0:
         x = x + rng.uniform(-s.jitter * r0, s.jitter * r0, size=x.shape)
@@ -106,6 +110,7 @@ def initial_state(scene) -> ParticleState:
         "m": np.full(len(x), m),
         "pid": np.arange(len(x), dtype=np.int64),
     }
+    check_geometry(scene, x_sampled, block_of, xb[keep])  # fluid in walls or rock, vents in the ground
     boundary = {"x": np.ascontiguousarray(xb[keep]), "n": np.ascontiguousarray(np.concatenate(nb)[keep]),
                 "gamma": np.concatenate(gam)[keep], "depth": np.concatenate(dep)[keep]}
     # effect fields of the initial state (conduction: T and k), only for the effects the scene names;
@@ -410,6 +415,8 @@ class Solver:
     def _choose_dt(self, v_max, cap_hit_last):
         s = self.scene.solver
         if s.dt_fixed > 0:
+            if not s.dt_fixed_unchecked:
+                self._check_dt_fixed(s.dt_fixed, v_max)
             return s.dt_fixed
         dt = min(s.dt_max, s.cfl * self.r0 / max(v_max, 1e-12))
         gmag = float(np.linalg.norm(self.g))
@@ -429,6 +436,22 @@ class Solver:
             raise SimulationError(f"time step collapsed to {dt:.3e} s < solver.dt_min = {s.dt_min:.3e} s at "
                                   f"t = {self.t:.6g} s (step {self.step_count})")
         return dt
+
+    def _check_dt_fixed(self, dt, v_max):
+        """Refuse a forced step above a stability limit: Courant number 1 (r0 / v_max), the force
+        criterion and every effect's limit. At the first step of a run it is bad input (SceneError),
+        later the flow has outgrown the step (SimulationError)."""
+        lims = [("Courant-number-1 limit r0 / v_max", self.r0 / max(v_max, 1e-300))]
+        gmag = float(np.linalg.norm(self.g))
+        if gmag > 0:
+            lims.append(("force criterion 0.25 sqrt(h / |g|)", 0.25 * math.sqrt(self.h / gmag)))
+        lims += [(f"effects.{e.key} limit", e.dt_limit(self.ctx)) for e in self.effects]
+        name, lim = min(lims, key=lambda nl: nl[1])
+        if dt > lim * (1 + 1e-12):
+            from .scene import SceneError
+            err = SceneError if self.step_count == self.state0.step else SimulationError
+            raise err(f"solver.dt_fixed: {dt:.6g} s exceeds the {name} = {lim:.4g} s at t = {self.t:.6g} s (step "
+                      f"{self.step_count}); lower it, or set solver.dt_fixed_unchecked = true to force it")
 
     def _save(self, save):
         """Save (True) or put back (False) what the stages before the pressure solve write."""

@@ -35,6 +35,15 @@ def load_heightfield(path, vertical_scale):
     p = Path(path)
     if not p.is_file():
         raise TerrainError(f"file not found: {p}")
+    try:
+        return _read_heightfield(p, vertical_scale)
+    except TerrainError:
+        raise
+    except Exception as e:  # truncated, empty or foreign files: numpy/PIL raise many kinds
+        raise TerrainError(f"{p}: not a readable heightfield ({type(e).__name__}: {e})") from None
+
+
+def _read_heightfield(p, vertical_scale):
     if p.suffix.lower() == ".npy":
         H = np.load(p, allow_pickle=False)
         if H.ndim != 2 or not np.issubdtype(H.dtype, np.number):
