@@ -104,7 +104,7 @@ def test_seeton_viscosity_is_set_before_the_first_step():
 
 
 # --- issue 14: inputs that used to run silently wrong ----------------------------------------------
-@pytest.mark.parametrize("dt,msg", [(1.0, "solver.dt_fixed: 1 s exceeds the"), (1e30, "solver.dt_fixed: must be"),
+@pytest.mark.parametrize("dt,msg", [(1.0, r"solver.dt_fixed: must be <= the force criterion"), (1e30, "solver.dt_fixed: must be"),
                                     (1e-300, r"must be 0 \(adaptive\) or >= 1e-12 s")])
 def test_a_forced_step_above_the_stability_limits_is_refused(dt, msg):
     from tests.scenes import tiny_dam
@@ -115,6 +115,12 @@ def test_a_forced_step_above_the_stability_limits_is_refused(dt, msg):
     # within the limits it runs; forcing it past them is explicit
     Solver(tiny_dam(**{"solver.dt_fixed": 1e-3})).step()
     Solver(tiny_dam(**{"solver.dt_fixed": 0.03, "solver.dt_fixed_unchecked": True})).step()
+    # below the force criterion (0.025 s) but above the Courant-number-1 limit once the block moves:
+    # the step that outgrows it stops the run
+    s = Solver(tiny_dam(**{"solver.dt_fixed": 0.024, "solver.end_time": 1.0}))
+    with pytest.raises(SimulationError, match="exceeds the Courant-number-1 limit"):
+        for _ in range(200):
+            s.step()
 
 
 @pytest.mark.parametrize("case,over,msg", [
