@@ -12,7 +12,7 @@ $(BIN)/volcano-sph: pyproject.toml
 setup: $(BIN)/volcano-sph
 
 demo: setup
-	$(BIN)/volcano-sph run cases/dam_break.toml --out runs/dam_break
+	$(BIN)/volcano-sph run cases/dam_break.toml --out runs/dam_break --overwrite
 
 test: setup
 	$(BIN)/python -m pytest -q -m "not slow"
