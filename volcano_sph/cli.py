@@ -118,7 +118,8 @@ def cmd_plan(args):
     c = plan(scene)
     print(f"{scene.name}{' (scale ' + args.scale + ')' if args.scale else ''}: r0 = {c['particle_spacing_m']} m; "
           f"lava {c['lava_initial']:,} at start + {c['lava_from_vents']:,} from vents = {c['lava_total']:,}; "
-          f"mountain {c['mountain']:,}; smoke cap {c['smoke_cap']:,}; grid cells {c['grid_cells']:,}")
+          f"mountain {c['mountain']:,}; smoke cap {c['smoke_cap']:,}; grid cells {c['grid_cells']:,}; "
+          f"memory estimate {c['memory_bytes'] / 1e9:.3g} GB (checks passed: the same as run's)")
     return 0
 
 

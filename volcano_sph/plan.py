@@ -25,7 +25,8 @@ def plan(scene):
         layers = int(math.floor(e.speed * e.duration / r0)) + 1
         lava_vents += k * layers * n_erupt
     sm = scene.effects.smoke
-    return {"lava_initial": st.n_fluid, "lava_from_vents": lava_vents, "lava_total": st.n_fluid + lava_vents,
+    from .checks import estimate
+    return {"memory_bytes": estimate(scene)["bytes"],"lava_initial": st.n_fluid, "lava_from_vents": lava_vents, "lava_total": st.n_fluid + lava_vents,
             "mountain": st.n_boundary, "smoke_cap": sm.max_particles if sm is not None else 0,
             "grid_cells": int(np.prod(np.ceil((np.asarray(scene.domain.upper) - np.asarray(scene.domain.lower))
                                               / scene.h))),
