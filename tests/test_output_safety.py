@@ -77,7 +77,7 @@ def test_a_write_failure_keeps_every_completed_frame_and_resume_appends_bit_iden
     ref = tmp_path / "ref"
     run(tiny_dam(), ref, progress=False)
     out = tmp_path / "out"
-    fake = _FailingClose(".frame_000003.nc.tmp")
+    fake = _FailingClose(".frame_000003.nc.")
     monkeypatch.setattr(io, "netCDF4", fake)
     with pytest.raises(io.OutputError, match=r"frame 3 .* 3 earlier frame\(s\) .* complete"):
         run(tiny_dam(), out, progress=False)
@@ -95,15 +95,15 @@ def test_a_write_failure_keeps_every_completed_frame_and_resume_appends_bit_iden
 
 def test_cli_reports_an_output_failure_in_one_line_with_exit_4(tmp_path, monkeypatch, capsys):
     scene = _scene_file(tmp_path, 0.05)
-    monkeypatch.setattr(io, "netCDF4", _FailingClose(".frame_000002.nc.tmp"))
+    monkeypatch.setattr(io, "netCDF4", _FailingClose(".frame_000002.nc."))
     rc = main(["run", str(scene), "--out", str(tmp_path / "o"), "--no-progress"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 4 and len(err) == 1 and err[0].startswith("error: output: cannot write frame 2"), err
 
 
 # ------------------------------------------------------------------------------ kill -9, SIGTERM
-def _cli(args, **kw):
-    env = dict(os.environ, NUMBA_NUM_THREADS="1", PYTHONPATH=str(ROOT))
+def _cli(args, env_extra=None, **kw):
+    env = dict(os.environ, NUMBA_NUM_THREADS="1", PYTHONPATH=str(ROOT), **(env_extra or {}))
     return subprocess.Popen([sys.executable, "-m", "volcano_sph.cli", *args], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
@@ -116,29 +116,42 @@ def _wait_for(path, proc, timeout=240):
         time.sleep(0.05)
 
 
-def test_kill_9_at_random_points_then_resume_equals_the_uninterrupted_run(tmp_path):
+def test_kill_9_at_every_commit_point_then_resume_equals_the_uninterrupted_run(tmp_path):
+    # SIGKILL injected (io._test_crash) where a crash is hardest: a frame written but not renamed, a
+    # frame committed before its checkpoint, a checkpoint written but not renamed; then once at a
+    # random moment; each time the run is resumed into the same --out, and the end result equals the
+    # uninterrupted run bit for bit
     scene = _scene_file(tmp_path, 0.16)
     ref = tmp_path / "ref"
     p = _cli(["run", str(scene), "--out", str(ref), "--no-progress"])
     assert p.wait() == 0, p.communicate()
-    rnd = random.Random(14)
     out = tmp_path / "out"
-    args = ["run", str(scene), "--out", str(out), "--no-progress"]
-    for attempt in range(3):  # killed at a random moment after a random frame, then resumed (appending)
-        proc = _cli(args)
-        k = min(max(2, len(io.frame_files(out))) + rnd.randint(0, 2), 7)
-        _wait_for(out / "frames" / f"frame_{k:06d}.nc", proc)
-        time.sleep(rnd.uniform(0.0, 0.3))
-        proc.send_signal(signal.SIGKILL)
+    fresh = ["run", str(scene), "--out", str(out), "--no-progress"]
+    resume = fresh + ["--resume", str(out / "checkpoint.npz")]
+    for spec, args in (("frame_000003.nc:before_rename", fresh), ("frame_000005.nc:after_rename", resume),
+                       ("checkpoint.npz:before_rename", resume)):
+        n0 = len(io.frame_files(out))
+        proc = _cli(args, env_extra={"VOLCANO_SPH_TEST_KILL": spec})
         proc.wait()
-        assert proc.returncode == -signal.SIGKILL
-        for f in io.frame_files(out):  # every committed frame reads
+        assert proc.returncode == -signal.SIGKILL, (spec, proc.communicate())
+        fr = io.frame_files(out)
+        assert len(fr) > n0 or spec.startswith("checkpoint"), spec  # it got further each time
+        if spec.endswith("before_rename"):  # the half-done file is a temporary, never a frame/checkpoint
+            assert list(out.glob(".checkpoint.npz.*.tmp")) or list((out / "frames").glob(".frame_*.tmp")), spec
+        if spec == "frame_000005.nc:after_rename":  # frame 5 committed, its checkpoint not: redone on resume
+            assert fr[-1].name == "frame_000005.nc" and ParticleState.load(out / "checkpoint.npz").meta["frame"] == 4
+        for f in fr:  # every committed frame reads
             with netCDF4.Dataset(f) as d:
                 assert np.all(np.isfinite(d["x"][:]))
-        args = ["run", str(scene), "--out", str(out), "--no-progress", "--resume", str(out / "checkpoint.npz")]
-    proc = _cli(args)
+    proc = _cli(resume)  # a kill at a random moment of the run
+    _wait_for(out / "frames" / "frame_000007.nc", proc)
+    time.sleep(random.Random(14).uniform(0.0, 0.2))
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    proc = _cli(resume)
     assert proc.wait() == 0, proc.communicate()
     _same_frames(ref, out)
+    assert not list(out.glob(".*.tmp")) and not list((out / "frames").glob(".*.tmp"))
 
 
 def test_sigterm_writes_the_state_reached_and_says_how_to_continue(tmp_path):
@@ -156,6 +169,43 @@ def test_sigterm_writes_the_state_reached_and_says_how_to_continue(tmp_path):
         assert float(p["time"][-1]) == ck.t and ck.meta["frame"] == p.sizes["time"] - 1
 
 
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_inside_a_step_stops_after_that_step_and_the_resume_is_exact(tmp_path, monkeypatch, sig):
+    # the signal arrives in the middle of step 7 (inside the pressure solve): the run finishes the
+    # step, writes it as the last frame and checkpoint, and a resume continues exactly as the
+    # uninterrupted run (same diagnostics for every step, same particles at every common frame time)
+    from volcano_sph.physics import pressure_pcisph2009 as pp
+    from volcano_sph.solver import Terminated
+    ref = tmp_path / "ref"
+    run(tiny_dam(), ref, progress=False)
+    real = pp.PCISPH.solve
+    calls = {"n": 0}
+
+    def solve(self, ctx, dt, restart):
+        calls["n"] += 1
+        if calls["n"] == 7:
+            os.kill(os.getpid(), sig)
+        return real(self, ctx, dt, restart)
+    monkeypatch.setattr(pp.PCISPH, "solve", solve)
+    out = tmp_path / "out"
+    with pytest.raises(Terminated if sig == signal.SIGTERM else KeyboardInterrupt) as e:
+        run(tiny_dam(), out, progress=False)
+    assert e.value.saved
+    monkeypatch.setattr(pp.PCISPH, "solve", real)
+    ck = ParticleState.load(out / "checkpoint.npz")
+    assert ck.step == 7  # the whole step, not part of it
+    run(tiny_dam(), out, progress=False, resume=out / "checkpoint.npz")
+    with xr.open_dataset(ref / "particles.nc") as pr, xr.open_dataset(out / "particles.nc") as po:
+        assert po.sizes["time"] == pr.sizes["time"] + 1  # plus the state at the signal
+        po = po.sel(time=pr["time"].values)
+        for k in pr.data_vars:
+            np.testing.assert_array_equal(pr[k].values, po[k].values, err_msg=k)
+    with xr.open_dataset(ref / "diagnostics.nc") as dr, xr.open_dataset(out / "diagnostics.nc") as do:
+        for k in dr.data_vars:
+            if not k.startswith("time_"):
+                np.testing.assert_array_equal(dr[k].values, do[k].values, err_msg=k)
+
+
 # ------------------------------------------------------------------------------ re-runs and resumes
 def test_an_existing_run_is_refused_unless_overwrite(tmp_path, capsys):
     scene = _scene_file(tmp_path, 0.04)
@@ -169,6 +219,38 @@ def test_an_existing_run_is_refused_unless_overwrite(tmp_path, capsys):
     assert main(["run", str(scene), "--out", str(out), "--no-progress", "--max-steps", "2", "--overwrite"]) == 0
     ck = ParticleState.load(out / "checkpoint.npz")
     assert len(io.frame_files(out)) == 2 and ck.step == 2  # the old t = 0.04 s checkpoint is gone
+
+
+def test_resume_from_an_older_checkpoint_copy_does_not_cut_the_history(tmp_path):
+    import shutil
+    out = tmp_path / "o"
+    run(tiny_dam(**{"solver.end_time": 0.04}), out, progress=False)
+    shutil.copy(out / "checkpoint.npz", out / "day1.npz")  # frame 2 at t = 0.04 s
+    run(tiny_dam(**{"solver.end_time": 0.08}), out, progress=False, resume=out / "checkpoint.npz")
+    n = len(io.frame_files(out))
+    with pytest.raises(SceneError, match="goes on past this checkpoint"):
+        run(tiny_dam(), out, progress=False, resume=out / "day1.npz")
+    assert len(io.frame_files(out)) == n == 5
+
+
+def test_a_second_run_into_the_same_directory_is_refused_while_the_first_writes(tmp_path):
+    import fcntl
+    out = tmp_path / "o"
+    out.mkdir()
+    with open(out / ".lock", "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as a running run holds it
+        with pytest.raises(SceneError, match="another run is writing there"):
+            run(tiny_dam(), out, progress=False)
+
+
+def test_overwrite_clears_nothing_when_the_new_scene_is_refused(tmp_path):
+    out = tmp_path / "o"
+    run(tiny_dam(**{"solver.end_time": 0.04}), out, progress=False)
+    with pytest.raises(SceneError, match="lie inside the walls"):
+        run(tiny_dam(**{"fluid[0].lower": [-0.05, 0.0, 0.0]}), out, progress=False, overwrite=True)
+    with pytest.raises(SceneError, match="Courant|force criterion|limit"):  # a forced step refused at step 1
+        run(tiny_dam(**{"solver.dt_fixed": 0.02, "material.viscosity": 50.0}), out, progress=False, overwrite=True)
+    assert len(io.frame_files(out)) == 3  # the earlier run is intact
 
 
 def test_the_final_state_and_a_checkpoint_are_always_written(tmp_path):
@@ -254,11 +336,18 @@ def test_particles_nc_is_cf_with_time_as_coordinate(tmp_path):
             assert "units" in d[k].attrs and "long_name" in d[k].attrs, k
 
 
-def test_files_are_within_1_2x_of_their_compressed_data(tmp_path):
-    # 2,400 particles, 6 frames: the file against zlib (level 4, byte-shuffled) of each frame's arrays,
-    # the same compression the writer asks netCDF for, i.e. chunking and metadata cost < 20 %
-    s = run(tiny_dam(**{"solver.particle_spacing": 0.015, "solver.end_time": 0.01,
+@pytest.mark.parametrize("case", ["dam", "vent"])
+def test_files_are_within_1_2x_of_their_compressed_data(tmp_path, case):
+    # the file against zlib (level 4, byte-shuffled) of each frame's arrays, the compression the
+    # writer asks netCDF for, i.e. chunking, padding and metadata cost < 20 %: a dam of 2,400
+    # particles (6 frames), and a vent whose particle count grows frame by frame (ragged frames)
+    from tests.scenes import tiny_vent
+    if case == "dam":
+        run(tiny_dam(**{"solver.particle_spacing": 0.015, "solver.end_time": 0.01,
                         "solver.output_interval": 0.002}), tmp_path, progress=False)
+    else:
+        run(tiny_vent(**{"solver.particle_spacing": 0.02, "solver.end_time": 0.1, "emitter[0].radius": 0.08,
+                         "solver.output_interval": 0.01}), tmp_path, progress=False)
     with xr.open_dataset(tmp_path / "particles.nc") as p:
         nf, n = p.sizes["time"], p.sizes["particle"]
         comp = 0
@@ -274,8 +363,13 @@ def test_files_are_within_1_2x_of_their_compressed_data(tmp_path):
                 comp += len(zlib.compress(a.view(np.uint8).reshape(-1, a.itemsize).T.tobytes(), 4))
     size = (tmp_path / "particles.nc").stat().st_size
     print("file / compressed data:", size / comp, "bytes per particle-frame:", size / (n * nf))
-    assert n > 2000 and size <= 1.2 * comp, (size, comp, size / comp)
-    assert size / (n * nf) < 100  # bytes per particle-frame, 8 float64 values each (64 raw)
+    assert size <= 1.2 * comp, (size, comp, size / comp)
+    if case == "dam":  # x, v, rho, p (8 float64) and kind (int8): 65 raw bytes per particle-frame
+        assert n > 2000 and size / (n * nf) < 50
+    else:
+        with xr.open_dataset(tmp_path / "particles.nc") as p:
+            counts = p["n_particles"].values
+        assert counts[0] < counts[-1] and len(set(counts)) > 3  # ragged
 
 
 def test_surface_writes_paraview_collections(tmp_path):
@@ -284,4 +378,8 @@ def test_surface_writes_paraview_collections(tmp_path):
     surface_run(tmp_path)
     pvd = (tmp_path / "surface" / "particles.pvd").read_text()
     assert pvd.count("<DataSet") == 3 and 'file="particles_0002.vtu"' in pvd and 'timestep="0.04' in pvd
-    assert (tmp_path / "surface" / "surface.pvd").exists()
+    srf = (tmp_path / "surface" / "surface.pvd").read_text()
+    assert srf.count("<DataSet") == 3 and (tmp_path / "surface" / "surface_0002.vtu").exists()
+    import meshio
+    m = meshio.read(tmp_path / "surface" / "surface_0002.vtu")
+    assert len(m.cells_dict.get("triangle", [])) > 0

@@ -74,6 +74,10 @@ def check_size(scene):
     if not all(math.isfinite(v) for v in e.values()):
         raise SceneError("solver.particle_spacing: the scene's particle count overflows (check the domain, "
                          "block, boundary and emitter sizes against solver.particle_spacing)")
+    from .solver import MAX_GRID_CELLS
+    if e["grid_cells"] > MAX_GRID_CELLS:
+        raise SceneError(f"domain: about {e['grid_cells']:.3g} grid cells of h = {scene.h} m exceed {MAX_GRID_CELLS:.3g}; "
+                         "shrink the domain or enlarge solver.particle_spacing")
     if mem is not None and e["bytes"] > MEMORY_FRACTION * mem:
         sp = f"raise solver.particle_spacing (now {scene.solver.particle_spacing} m)"
         parts = {f"the fluid blocks: {sp} or shrink them": e["fluid"] * BYTES_FLUID,

@@ -51,7 +51,7 @@ def _surface(run_dir, dx_factor=0.5, backend=None):
     from .surface import surface_run
     files = surface_run(run_dir, dx_factor=dx_factor, backend=backend)
     name = getattr(backend, "device", None) or "CPU"
-    print(f"wrote {len(files) // 2} surface meshes (PLY, per-vertex temperature and colour) and particle files "
+    print(f"wrote {sum(str(f).endswith('.ply') for f in files)} surface meshes (PLY, per-vertex temperature and colour) and particle files "
           f"(VTU) to {run_dir}/surface/ (field pass on {name})")
 
 
@@ -220,8 +220,13 @@ def main(argv=None):
     except (KeyboardInterrupt, Terminated) as e:
         sig = "SIGTERM" if isinstance(e, Terminated) else "interrupted (SIGINT)"
         out = getattr(args, "out", None)
-        where = (f": the state reached is the last frame of {out} and its checkpoint; continue with "
-                 f"--resume {out}/checkpoint.npz --out {out}") if out and args.cmd == "run" else ""
+        if args.cmd != "run":
+            where = ""
+        elif getattr(e, "saved", False):
+            where = (f": the state reached is the last frame of {out} and its checkpoint; continue with "
+                     f"--resume {out}/checkpoint.npz --out {out}")
+        else:
+            where = ": stopped before or while writing; every frame committed before is kept"
         print(f"{sig}{where}", file=sys.stderr)
         return 143 if isinstance(e, Terminated) else 130
 

@@ -52,17 +52,6 @@ DIAG_UNITS = {
     "n_fluid": ("1", "number of fluid particles"),
     "time_step": ("s", "wall time of the whole step"),
     "n_emitted": ("1", "lava particles injected by the vents this step"),
-    "n_solid": ("1", "solid lava particles"),
-    "n_heat_boundary": ("1", "boundary particles in the heat stage's active set this step"),
-    "n_intermediate": ("1", "lava particles in the intermediate band T_solidify < T < T_melt"),
-    "n_melted": ("1", "solid lava particles that melted again this step"),
-    "n_contact": ("1", "lava particles in contact with a rigid particle (eq 6) this step"),
-    "n_smoke": ("1", "smoke particles"),
-    "n_smoke_emitted": ("1", "smoke particles generated this step (eq 10-11)"),
-    "n_smoke_deleted": ("1", "smoke particles deleted past their lifetime this step"),
-    "cg_iterations": ("1", "conjugate-gradient iterations of the implicit viscosity solve"),
-    "visc_substeps": ("1", "explicit viscous substeps of the step (1: the step was within the viscous limit)"),
-    "cg_residual": ("1", "relative residual (mass-weighted) at the end of the implicit viscosity solve"),
 }
 
 
@@ -116,12 +105,16 @@ def commit(path, write):
     """Write a file atomically: ``write(tmp_path)`` fills a temporary file beside ``path``, which is
     flushed to disk and renamed over ``path``. On any failure the temporary file is removed and
     ``path`` is left as it was; the error is re-raised."""
+    import tempfile
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)  # unique: no two
+    os.close(fd)  # writers (a run and a reader combining) ever share a temporary file
+    tmp = Path(tmp)
     try:
         write(tmp)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
+        _test_crash(path.name, "before_rename")
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -130,12 +123,34 @@ def commit(path, write):
             pass
         raise
     _fsync_dir(path.parent)
+    _test_crash(path.name, "after_rename")
+
+
+def _test_crash(name, when):
+    """Crash injection for the tests (tests/test_output_safety.py): VOLCANO_SPH_TEST_KILL =
+    "<file name>:<before_rename|after_rename>" kills this process with SIGKILL at that point."""
+    spec = os.environ.get("VOLCANO_SPH_TEST_KILL")
+    if spec and spec == f"{name}:{when}":
+        import signal
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def remove_temporaries(run_dir):
+    """Temporary files a killed writer left (never complete; safe to delete)."""
+    run = Path(run_dir)
+    for d in (run, run / "frames"):
+        if d.is_dir():
+            for f in d.glob(".*.tmp"):
+                try:
+                    f.unlink()
+                except OSError:
+                    pass
 
 
 def frame_files(run_dir):
     """The committed frame files of a run, in order."""
     d = Path(run_dir) / "frames"
-    return sorted(d.glob("frame_*.nc")) if d.is_dir() else []
+    return sorted(d.glob("frame_*.nc"), key=lambda f: int(f.stem[6:])) if d.is_dir() else []
 
 
 def run_info(run_dir):
@@ -145,7 +160,7 @@ def run_info(run_dir):
     if fr:
         with netCDF4.Dataset(fr[-1]) as d:
             return len(fr), float(d.getncattr("time_s"))
-    if (run / "particles.nc").exists() or (run / "checkpoint.npz").exists():
+    if (run / "particles.nc").is_file() or (run / "checkpoint.npz").is_file():
         try:
             with netCDF4.Dataset(run / "particles.nc") as d:
                 t = d["time"][:]
@@ -198,6 +213,10 @@ class RunWriter:
         self.smoke = solver.smoke
         spec = {**FLUID_CORE, **FLUID_SCRATCH, **solver.field_spec}
         self.spec = {name: spec[name] for name in self.fields}
+        for name in solver.diag_names():  # every diagnostic has a unit (an effect's or DIAG_UNITS), checked now
+            diag_unit(name, solver)
+        self.diag_units = {name: diag_unit(name, solver) for name in solver.diag_names()}
+        remove_temporaries(self.dir)
         existing = frame_files(self.dir)
         if append:
             keep = int(solver.state0.meta.get("frame", len(existing) - 1)) + 1
@@ -210,6 +229,7 @@ class RunWriter:
             self.n_frames = 0
         self.n_steps_written = 0
         self.last_t = None  # time [s] of the last frame written
+        self.last_step = solver.step_count if append else None  # and its step
         self.ckpt_frame = self.n_frames - 1 if append else None  # the frame the checkpoint covers
         self._write_header()
 
@@ -267,7 +287,7 @@ class RunWriter:
                 k[:] = kind
                 for name, (comps, dtype, unit, long) in self.spec.items():
                     dims = ("particle", "vec") if comps == 3 else ("particle",)
-                    isf = np.dtype(dtype) == np.float64
+                    isf = np.dtype(dtype).kind == "f"
                     var = d.createVariable(name, "f8" if isf else "i8", dims, **z)
                     _var_attrs(var, unit, long)
                     if n:
@@ -289,13 +309,14 @@ class RunWriter:
                 d.createDimension("diagnostic", len(diag))
                 var = d.createVariable("diagnostics", "f8", ("step", "diagnostic"), **(COMPRESS if n1 > n0 else {}))
                 var.names = json.dumps(list(diag))
+                var.units_json = json.dumps([self.diag_units[k] for k in diag])
                 if n1 > n0:
                     var[:] = np.stack([diag[k] for k in diag], axis=1)
                 d.setncattr("stage_time_totals_s", json.dumps(s.timers))
         self._commit(self.frames_dir / f"frame_{i:06d}.nc", write, f"frame {i} (t = {s.t:.6g} s)")
+        self.last_t, self.last_step = s.t, s.step_count
         self.n_frames += 1
         self.n_steps_written = n1
-        self.last_t = s.t
 
     def checkpoint(self, next_out):
         """Commit the solver state as DIR/checkpoint.npz, naming the last frame it covers."""
@@ -311,18 +332,23 @@ class RunWriter:
         """Combine the frames into particles.nc and diagnostics.nc."""
         try:
             combine(self.dir)
-        except (OSError, RuntimeError) as e:
+        except Exception as e:
             raise OutputError(f"cannot combine the frames into {self.dir}/particles.nc, diagnostics.nc "
                               f"({getattr(e, 'strerror', None) or e}); the {self.n_frames} frames are complete in "
                               f"{self.frames_dir}: `volcano-sph combine {self.dir}` once there is space") from None
 
 
-def diag_unit(name):
+def diag_unit(name, solver=None):
+    """(unit, long name) of a diagnostic: an effect's own (its ``diag_units``), the core's (DIAG_UNITS),
+    or a stage's wall time."""
+    for e in (solver.effects if solver is not None else ()):
+        if name in getattr(e, "diag_units", {}):
+            return tuple(e.diag_units[name])
     if name in DIAG_UNITS:
         return DIAG_UNITS[name]
     if name.startswith("time_"):
         return "s", f"wall time of stage {name[5:]}"
-    raise KeyError(f"diagnostic {name!r} has no unit in io.DIAG_UNITS")  # pragma: no cover
+    raise KeyError(f"diagnostic {name!r} has no unit: add it to the effect's diag_units")
 
 
 def _stale(run):
@@ -348,19 +374,25 @@ def combine(run_dir):
     if not fr or not header.exists():
         raise OutputError(f"{run}: no committed frames (frames/frame_*.nc) to combine")
     n_max, ns_max, n_steps = 0, 0, 0
+    fvars, dunits = {}, {}  # the union over the frames (a resume may change output.fields)
     for f in fr:  # sizes first: one chunk per frame and variable, exactly the largest frame
         with netCDF4.Dataset(f) as d:
             n_max = max(n_max, d.dimensions["particle"].size)
             if "smoke_particle" in d.dimensions:
                 ns_max = max(ns_max, d.dimensions["smoke_particle"].size)
             n_steps += d.dimensions["step"].size
-    with netCDF4.Dataset(header) as h, netCDF4.Dataset(fr[0]) as d0:
+            for k in d.variables:
+                if k != "diagnostics" and k not in fvars:
+                    v = d[k]
+                    fvars[k] = (v.dtype, v.dimensions, getattr(v, "units", "1"), getattr(v, "long_name", k))
+            dg = d["diagnostics"]
+            for k, u in zip(json.loads(dg.names), json.loads(dg.units_json)):
+                dunits.setdefault(k, tuple(u))
+    dnames = list(dunits)
+    with netCDF4.Dataset(header) as h:
         attrs = {k: h.getncattr(k) for k in h.ncattrs()}
         bnd = {k: (_read(h[k]), h[k].units, h[k].long_name, h[k].dimensions) for k in h.variables}
         nb = h.dimensions["boundary_particle"].size
-        fvars = {k: (d0[k].dtype, d0[k].dimensions, getattr(d0[k], "units", "1"), getattr(d0[k], "long_name", k))
-                 for k in d0.variables if k != "diagnostics"}
-        dnames = json.loads(d0["diagnostics"].names)
     has_smoke = any(k.startswith("smoke_") for k in fvars)
 
     def write_particles(tmp):
@@ -404,7 +436,7 @@ def combine(run_dir):
                     if has_smoke:
                         p["n_smoke"][i] = d.dimensions["smoke_particle"].size
                     for k in fvars:
-                        m = d[k].shape[0]
+                        m = d[k].shape[0] if k in d.variables else 0
                         if m:
                             p[k][i, :m] = _read(d[k])
     commit(run / "particles.nc", write_particles)
@@ -416,17 +448,20 @@ def combine(run_dir):
             with netCDF4.Dataset(fr[-1]) as last:
                 p.setncattr("stage_time_totals_s", last.getncattr("stage_time_totals_s"))
             for k in dnames:
-                var = p.createVariable(k, "f8", ("step",), **(dict(COMPRESS, chunksizes=(n_steps,)) if n_steps else {}))
-                _var_attrs(var, *diag_unit(k))
-            rows = []
+                var = p.createVariable(k, "f8", ("step",), fill_value=np.nan,
+                                       **(dict(COMPRESS, chunksizes=(n_steps,)) if n_steps else {}))
+                _var_attrs(var, *dunits[k])
+            cols = {k: [] for k in dnames}
             for f in fr:
                 with netCDF4.Dataset(f) as d:
-                    if d.dimensions["step"].size:
-                        rows.append(_read(d["diagnostics"]))
-            if rows:
-                allr = np.concatenate(rows)
-                for c, k in enumerate(dnames):
-                    p[k][:] = allr[:, c]
+                    m = d.dimensions["step"].size
+                    if m:
+                        rows, names = _read(d["diagnostics"]), json.loads(d["diagnostics"].names)
+                        for k in dnames:
+                            cols[k].append(rows[:, names.index(k)] if k in names else np.full(m, np.nan))
+            if n_steps:
+                for k in dnames:
+                    p[k][:] = np.concatenate(cols[k])
     commit(run / "diagnostics.nc", write_diag)
     return len(fr)
 
@@ -457,7 +492,8 @@ def clear_run(run_dir):
     run = Path(run_dir)
     for name in RUN_FILES:
         p = run / name
-        if p.is_dir() and not p.is_symlink():
+        if name in ("frames", "surface", "render") and p.is_dir() and not p.is_symlink():
             shutil.rmtree(p)
-        elif p.exists() or p.is_symlink():
+        elif p.is_file() or p.is_symlink():
             p.unlink()
+    remove_temporaries(run)

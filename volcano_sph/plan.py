@@ -13,9 +13,11 @@ import numpy as np
 
 
 def plan(scene):
+    from .backends import get_backend
     from .emitter import disc_template
     from .solver import initial_state
-    st = initial_state(scene)
+    st = initial_state(scene)  # every load-time check of run: size, memory, geometry
+    get_backend(scene.solver.backend, scene.solver.kernel)  # the backend exists here
     r0 = scene.solver.particle_spacing
     lava_vents = 0
     for e in scene.emitter:

@@ -638,6 +638,7 @@ def scene_plain(scene: Scene) -> dict:
             return [plain(v) for v in obj]
         return obj
     d = plain(scene)
+    d.pop("name", None)  # a label (defaults to the file name): renaming the file must not block a resume
     for key in RESUME_MAY_CHANGE:
         sec, name = key.split(".")
         d.get(sec, {}).pop(name, None)

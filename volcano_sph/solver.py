@@ -563,67 +563,91 @@ class Solver:
             self.diag[k].append(rec.get(k, 0.0))
 
 
-class Terminated(Exception):
-    """SIGTERM arrived: the run stops after writing its state (as for Ctrl-C)."""
-
-
-def _on_sigterm(signum, frame):
-    raise Terminated()
+class Terminated(BaseException):
+    """SIGTERM arrived: the run stopped between two steps after writing the state reached (``saved``)."""
 
 
 @contextmanager
-def _signals(mode):
-    """mode "stop": SIGTERM raises Terminated (SIGINT raises KeyboardInterrupt as always); "defer":
-    both are ignored (while the final frame and checkpoint are written). Only in the main thread."""
+def _stop_requests():
+    """Turn SIGINT / SIGTERM into a request checked between steps (``flag["sig"]``), so a run never
+    stops inside a step; a second Ctrl-C aborts at once (KeyboardInterrupt, nothing more is written).
+    Only in the main thread (elsewhere the flag stays unset)."""
     import signal
     import threading
+    flag = {"sig": None}
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield flag
         return
+
+    def handler(signum, frame):
+        if flag["sig"] is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        flag["sig"] = signum
     old = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-    if mode == "stop":
-        signal.signal(signal.SIGTERM, _on_sigterm)
-    else:
-        for sig in old:
-            signal.signal(sig, signal.SIG_IGN)
+    for sig in old:
+        signal.signal(sig, handler)
     try:
-        yield
+        yield flag
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
 
 
-def prepare_out(out_dir, resume=None, overwrite=False):
-    """Check --out before anything is computed; returns True when the run appends to the run already
-    in the directory (a resume from that run's own checkpoint). Refuses (SceneError: one line, exit 2)
-    a path that is a file or cannot be written, and a directory that already holds a run unless the
-    run resumes it or ``overwrite`` (then the run's own files, io.RUN_FILES, are removed)."""
-    import os
+def _stop_exception(signum, saved):
+    import signal
+    e = Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+    e.saved = saved
+    return e
+
+
+def prepare_out(out_dir, resume=None, state=None, overwrite=False):
+    """Check --out before anything is computed. Returns (append, clear): ``append`` when the run
+    continues the run already in the directory (a resume from that run's checkpoint), ``clear`` when
+    ``overwrite`` must remove an earlier run (done by the caller once the scene has passed every
+    check). Refuses (SceneError: one line, exit 2) a path that is a file or cannot be written, a
+    directory whose output names are taken by directories, and a directory that holds a run unless
+    the run resumes it (from its latest checkpoint) or ``overwrite``."""
     from pathlib import Path
 
-    from .io import RUN_FILES, clear_run, frame_files, run_info
+    from .io import frame_files, run_info
     from .scene import SceneError
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise SceneError(f"--out {out}: exists and is not a directory")
+    for name in ("particles.nc", "diagnostics.nc", "checkpoint.npz"):
+        if (out / name).is_dir():
+            raise SceneError(f"--out {out}: {out / name} is a directory; the run needs that name for its {name}")
+    if (out / "frames").exists() and not (out / "frames").is_dir():
+        raise SceneError(f"--out {out}: {out / 'frames'} is not a directory")
     info = run_info(out) if out.is_dir() else None
-    append = bool(resume) and info is not None and bool(frame_files(out)) and \
-        Path(resume).resolve().parent == out.resolve()
+    own = bool(resume) and out.is_dir() and Path(resume).resolve().parent == out.resolve()
+    append = False
+    if info is not None and own and frame_files(out):
+        fr = frame_files(out)
+        k = state.meta.get("frame") if state is not None else None
+        if k is None or k >= len(fr):
+            raise SceneError(f"--resume {resume}: not a checkpoint of the run in {out} (it names no frame of it); "
+                             f"resume into another --out")
+        import netCDF4
+        with netCDF4.Dataset(fr[k]) as d:
+            t_k = float(d.getncattr("time_s"))
+        if t_k != state.t or len(fr) - 1 - k > 1:
+            raise SceneError(f"--resume {resume}: the run in {out} goes on past this checkpoint (frame {k} at "
+                             f"t = {state.t:.6g} s; {len(fr)} frames to t = {info[1]:.6g} s); resume from its latest "
+                             f"checkpoint {out / 'checkpoint.npz'}, or into another --out")
+        append = True
+    clear = False
     if info is not None and not append:
         if not overwrite:
             n, t = info
-            how = (f"resume it with --resume {out / 'checkpoint.npz'}, " if (out / "checkpoint.npz").exists()
+            how = (f"resume it with --resume {out / 'checkpoint.npz'}, " if (out / "checkpoint.npz").is_file()
                    and frame_files(out) else "")
             raise SceneError(f"--out {out}: already holds a run ({n} frame(s), to t = {t:.6g} s); {how}"
                              f"pass --overwrite to replace it, or choose another --out")
-        if resume and Path(resume).resolve().parent == out.resolve():
+        if own:
             raise SceneError(f"--out {out}: --overwrite would delete the checkpoint being resumed ({resume}); "
                              f"resume into another --out")
-        clear_run(out)
-    for name in RUN_FILES[:4]:
-        p = out / name
-        if name != "frames" and p.is_dir():
-            raise SceneError(f"--out {out}: {p} is a directory; it must be free for the run's {name}")
+        clear = True
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".volcano_sph_write_test"
@@ -632,9 +656,25 @@ def prepare_out(out_dir, resume=None, overwrite=False):
         probe.unlink()
     except OSError as e:
         raise SceneError(f"--out {out}: cannot write there ({e.strerror or e})") from None
-    if not os.access(out, os.W_OK):  # pragma: no cover - caught by the probe above
-        raise SceneError(f"--out {out}: not writable")
-    return append
+    return append, clear
+
+
+@contextmanager
+def _run_lock(out):
+    """An exclusive lock on OUT/.lock for the run's lifetime: a second run into the same directory is
+    refused instead of interleaving frames with the first."""
+    import fcntl
+
+    from .scene import SceneError
+    fh = open(out / ".lock", "w")
+    try:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise SceneError(f"--out {out}: another run is writing there (it holds {out / '.lock'})") from None
+        yield
+    finally:
+        fh.close()
 
 
 def check_resume(scene, state):
@@ -658,75 +698,86 @@ def run(scene, out_dir, backend=None, progress=True, resume=None, checkpoint=Tru
     """Run a scene to its end time (or ``max_steps`` more steps), writing a run directory (volcano_sph/io.py):
     one committed frame file per output interval, DIR/checkpoint.npz after each, and the combined
     DIR/particles.nc, diagnostics.nc at the end. The state the run ends in is always written as the last
-    frame and checkpoint: at the end time, after max_steps, on Ctrl-C (KeyboardInterrupt is re-raised)
-    and on SIGTERM (Terminated is raised). ``resume``: a checkpoint .npz to continue from; a run's own
-    checkpoint resumes into its directory by appending. A directory that holds another run is refused
-    unless ``overwrite``. Returns the Solver."""
+    frame and checkpoint: at the end time, after max_steps, and on Ctrl-C or SIGTERM, which stop the
+    run between two steps (KeyboardInterrupt / Terminated are then raised, with ``saved`` True; a
+    second Ctrl-C aborts at once). ``resume``: a checkpoint .npz to continue from; the latest checkpoint
+    of the run in ``out_dir`` resumes it by appending. A directory that holds another run is refused
+    unless ``overwrite`` (cleared only after the scene has passed every check). Returns the Solver."""
     from pathlib import Path
 
-    from .io import RunWriter
+    from .io import RunWriter, clear_run
     from .scene import SceneError
     if max_steps is not None and max_steps < 1:
         raise SceneError(f"--max-steps: must be >= 1 (got {max_steps})")
-    state = ParticleState.load(resume) if resume else None
-    if state is not None:
-        check_resume(scene, state)
-    append = prepare_out(out_dir, resume, overwrite)
-    solver = Solver(scene, backend, state)
     out = Path(out_dir)
-    writer = RunWriter(out, solver, append=append)
     sv = scene.solver
+    with _stop_requests() as stop:
+        state = ParticleState.load(resume) if resume else None
+        if state is not None:
+            check_resume(scene, state)
+        append, clear = prepare_out(out, resume, state, overwrite)
+        with _run_lock(out):
+            solver = Solver(scene, backend, state)  # size, geometry and backend checks
+            if sv.dt_fixed > 0 and not sv.dt_fixed_unchecked:  # a forced step above a stability limit:
+                solver._check_dt_fixed(sv.dt_fixed, solver._v_max())  # refused before anything is written
+            if stop["sig"] is not None:
+                raise _stop_exception(stop["sig"], False)
+            if clear:
+                clear_run(out)
+            return _run_loop(solver, RunWriter(out, solver, append=append), state, append, stop, progress,
+                             checkpoint, max_steps)
+
+
+def _run_loop(solver, writer, state, append, stop, progress, checkpoint, max_steps):
+    sv = solver.scene.solver
+    next_out = solver.t + sv.output_interval
+    if state is not None:
+        next_out = float(state.meta.get("next_out", next_out))
 
     def commit_state():
         writer.frame()
         if checkpoint:
             writer.checkpoint(next_out)
 
-    if not append:
-        writer.frame()
-    else:
-        writer.last_t = solver.t
-    next_out = float(solver.state0.meta.get("next_out", solver.t + sv.output_interval)) if state is not None \
-        else solver.t + sv.output_interval
     bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=sv.end_time, initial=solver.t, unit="sim s", dynamic_ncols=True, mininterval=1.0,
-                   bar_format="{l_bar}{bar}| {n:.4f}/{total:.3f} s [{elapsed}<{remaining}{postfix}]")
-    t_wall0 = time.perf_counter()
-    steps0 = solver.step_count
-    stop, failed = None, True
+    saved = False
     try:
-        try:
-            with _signals("stop"):
-                while solver.t < sv.end_time - 1e-12:
-                    rec = solver.step()
-                    if bar is not None:
-                        bar.update(min(rec["dt"], max(sv.end_time - bar.n, 0.0)))
-                        rate = (solver.step_count - steps0) / max(time.perf_counter() - t_wall0, 1e-9)
-                        bar.set_postfix_str(f"{rate:.1f} steps/s, dt={rec['dt']:.2e} s, it={rec['iterations']}",
-                                            refresh=False)
-                    if solver.t >= next_out - 1e-12:
-                        next_out += sv.output_interval
-                        commit_state()
-                    if max_steps is not None and solver.step_count - steps0 >= max_steps:
-                        break
-        except (KeyboardInterrupt, Terminated) as e:
-            stop = e
-        with _signals("defer"):  # the state the run ends in, always (frame and checkpoint)
-            if writer.last_t is None or solver.t > writer.last_t:
+        if not append:
+            writer.frame()
+        else:
+            writer.last_t = solver.t
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=sv.end_time, initial=solver.t, unit="sim s", dynamic_ncols=True, mininterval=1.0,
+                       bar_format="{l_bar}{bar}| {n:.4f}/{total:.3f} s [{elapsed}<{remaining}{postfix}]")
+        t_wall0 = time.perf_counter()
+        steps0 = solver.step_count
+        while solver.t < sv.end_time - 1e-12 and stop["sig"] is None:
+            rec = solver.step()
+            if bar is not None:
+                bar.update(min(rec["dt"], max(sv.end_time - bar.n, 0.0)))
+                rate = (solver.step_count - steps0) / max(time.perf_counter() - t_wall0, 1e-9)
+                bar.set_postfix_str(f"{rate:.1f} steps/s, dt={rec['dt']:.2e} s, it={rec['iterations']}",
+                                    refresh=False)
+            if solver.t >= next_out - 1e-12:
+                next_out += sv.output_interval
                 commit_state()
-            elif checkpoint and writer.ckpt_frame != writer.n_frames - 1:
-                writer.checkpoint(next_out)
-        failed = False
+            if max_steps is not None and solver.step_count - steps0 >= max_steps:
+                break
+        # the state the run ends in, always (frame and checkpoint), also when a signal stopped it
+        if writer.last_step != solver.step_count:
+            commit_state()
+        elif checkpoint and writer.ckpt_frame != writer.n_frames - 1:
+            writer.checkpoint(next_out)
+        saved = True
     finally:
         if bar is not None:
             bar.close()
         try:
             writer.close()
         except Exception:
-            if not failed:
+            if saved:
                 raise
-    if stop is not None:
-        raise stop
+    if stop["sig"] is not None:
+        raise _stop_exception(stop["sig"], True)
     return solver

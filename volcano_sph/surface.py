@@ -260,6 +260,7 @@ def surface_run(run_dir, dx_factor=0.5, iso=0.5, frames=None, backend=None):
         times[str(fr)] = time.perf_counter() - t0  # surface extraction (field, temperature, MC) [s]
         p = out / f"frame_{fr:04d}.ply"
         write_ply(p, mesh["verts"], mesh["faces"], mesh["T_vert"])
+        write_mesh_vtu(out / f"surface_{fr:04d}.vtu", mesh["verts"], mesh["faces"], mesh["T_vert"])
         fields = {k: d[k].values[fluid][ok] for k in d.data_vars if d[k].dims[-1:] == ("particle",)
                   and d[k].ndim == 1 and k != "kind"}
         for k in ("v",):
@@ -271,10 +272,21 @@ def surface_run(run_dir, dx_factor=0.5, iso=0.5, frames=None, backend=None):
         steps[fr] = float(ds["time"].values[fr])
     times_file.write_text(json.dumps(times, indent=1))
     # ParaView collections: File > Open surface/particles.pvd (or surface.pvd) plays the run as a time series
-    for name, pattern in (("particles.pvd", "particles_{:04d}.vtu"), ("surface.pvd", "frame_{:04d}.ply")):
+    for name, pattern in (("particles.pvd", "particles_{:04d}.vtu"), ("surface.pvd", "surface_{:04d}.vtu")):
         write_pvd(out / name, [(t, pattern.format(fr)) for fr, t in sorted(steps.items())])
         written.append(out / name)
     return written
+
+
+def write_mesh_vtu(path, verts, faces, T_vert=None):
+    """The lava surface as a VTK XML unstructured grid of triangles (what a .pvd collection can list),
+    with the vertex temperature T [K] as point data when there is one (meshio)."""
+    import meshio
+    v = np.asarray(verts, float).reshape(-1, 3)
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    pdata = {"T": np.asarray(T_vert, float)} if T_vert is not None and len(v) else {}
+    meshio.write_points_cells(str(path), v, [("triangle", f)] if len(f) else [("vertex", np.zeros((0, 1), np.int64))],
+                              point_data=pdata)
 
 
 def write_pvd(path, entries):

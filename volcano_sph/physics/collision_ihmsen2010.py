@@ -257,7 +257,8 @@ class Collision:
     stage = "collision"
     fields = {}
     scratch = {"contact": (1, "int32", "1", "touched a rigid particle this step")}
-    diag_names = ("n_contact",)
+    diag_units = {"n_contact": ("1", "lava particles in contact with a rigid particle (eq 6) this step")}
+    diag_names = tuple(diag_units)
 
     def __init__(self, scene, params):
         self.model = "ihmsen2010"

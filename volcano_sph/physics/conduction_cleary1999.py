@@ -287,6 +287,7 @@ class Conduction:
     writes = ("T",)  # what transfer_heat changes and a later step reads (undone when the solver redoes a step)
     bnd_writes = ("T", "heat_flag")
     scratch = {"q": (1, "float64", "W m-3", "heat power per volume")}
+    diag_units = {"n_heat_boundary": ("1", "boundary particles in the heat stage's active set this step")}
 
     def __init__(self, scene, params):
         self.model = params.form

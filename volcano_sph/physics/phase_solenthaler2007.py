@@ -97,7 +97,8 @@ class PhaseTransition:
     writes = ("phase", "k")  # undone when the solver redoes a step
     scratch = {"phase_class": (1, "int32", "1", "1 solid, 2 intermediate band, 0 other"),
                "melted": (1, "int32", "1", "turned from solid to fluid this step")}
-    diag_names = ("n_solid", "n_intermediate", "n_melted")
+    diag_units = {"n_solid": ("1", "solid lava particles"), "n_intermediate": ("1", "lava particles in the intermediate band T_solidify < T < T_melt"), "n_melted": ("1", "solid lava particles that melted again this step")}
+    diag_names = tuple(diag_units)
 
     def __init__(self, scene, params):
         self.model = "solenthaler2007"

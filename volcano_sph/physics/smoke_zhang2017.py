@@ -290,7 +290,8 @@ class Smoke:
     fields = {}
     scratch = {"smoke_offs": (1, np.int64, "1", "smoke emission offsets")}
     scratch_extra = {"smoke_offs": 1}
-    diag_names = ("n_smoke", "n_smoke_emitted", "n_smoke_deleted")
+    diag_units = {"n_smoke": ("1", "smoke particles"), "n_smoke_emitted": ("1", "smoke particles generated this step (eq 10-11)"), "n_smoke_deleted": ("1", "smoke particles deleted past their lifetime this step")}
+    diag_names = tuple(diag_units)
 
     def __init__(self, scene, params):
         self.p = params

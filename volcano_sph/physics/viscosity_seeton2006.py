@@ -179,6 +179,7 @@ class Seeton2006Viscosity:
 
     key = "viscosity"
     model = "seeton2006"
+    diag_units = {"cg_iterations": ("1", "conjugate-gradient iterations of the implicit viscosity solve"), "cg_residual": ("1", "relative residual (mass-weighted) at the end of the implicit viscosity solve"), "visc_substeps": ("1", "explicit viscous substeps of the step (1: the step was within the viscous limit)")}
     stage = "viscosity"
     fields = {"mu": (1, "float64", "Pa s", "dynamic viscosity")}
 
