@@ -17,8 +17,8 @@ class StepContext:
         # neighbour lists: fluid-fluid/fluid-boundary (nb), boundary-fluid (bf), the grid and the
         # boundary particles' cell offsets
         "nb", "bf", "grid", "bcell_start",
-        # constants of the run [SI]: support h, spacing r0, rest density, particle mass, gravity, domain box
-        "scene", "h", "r0", "rho0", "mass", "g", "lo", "hi", "gravity_factor",
+        # constants of the run [SI]: support h, spacing r0, rest density, gravity, domain box
+        "scene", "h", "r0", "rho0", "g", "lo", "hi", "gravity_factor",
         # the pressure stage's wall constraint (physics/pressure_pcisph2009.py)
         "use_wall", "wall", "delta_unit",
         # time: t [s] at the start of the step, the step being tried dt_next [s], the step count

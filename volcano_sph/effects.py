@@ -12,8 +12,10 @@ method named after its slot (``SLOTS``: ``transfer_heat(ctx)``, ``handle_state_t
 solver is built), ``after_predict(ctx)`` (the "Apply PCISPH" slot: on each prediction inside the
 pressure loop), ``diagnostics(ctx)``, ``checkpoint(ctx, state)``, ``start_value(name, vent)`` (its
 fields on emitted lava), ``initial_fields(scene, params, fluid, boundary, src)`` (a static method:
-its fields in the initial state) and ``setup_boundary(ctx, src, order, bb)`` (its own boundary
-arrays). ``ctx`` is a StepContext (volcano_sph/context.py). A physics module lists its effect
+its fields in the initial state), ``setup_boundary(ctx, src, order, bb)`` (its own boundary
+arrays), ``frame_output(ctx)`` (variables it adds to each output frame: name -> (dims, array, unit,
+long name)), ``diag_units`` (unit and long name of each diagnostic it records) and ``kind_field``
+(the field that holds the particle kind written to the output). ``ctx`` is a StepContext (volcano_sph/context.py). A physics module lists its effect
 classes in ``EFFECTS``. An effect the scene does not name is never built, allocated or timed.
 """
 import importlib

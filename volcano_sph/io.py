@@ -210,7 +210,8 @@ class RunWriter:
                       "n_boundary": solver.n_boundary,
                       "rest_density_kg_m3": solver.rho0, "particle_mass_kg": solver.mass,
                       "kernel": solver.scene.solver.kernel}
-        self.smoke = solver.smoke
+        self.output_effects = [e for e in solver.effects if hasattr(e, "frame_output")]
+        self.kind_field = next((e.kind_field for e in solver.effects if getattr(e, "kind_field", None)), None)
         spec = {**FLUID_CORE, **FLUID_SCRATCH, **solver.field_spec}
         self.spec = {name: spec[name] for name in self.fields}
         for name in solver.diag_names():  # every diagnostic has a unit (an effect's or DIAG_UNITS), checked now
@@ -270,9 +271,12 @@ class RunWriter:
         s = self.solver
         data = s.fluid_host(self.fields)
         n = s.n_fluid
-        kind = (np.asarray(s.fluid_host(["phase"])["phase"]).astype(np.int8) if "phase" in s.f  # 0 fluid, 1 solid
+        # the particle kind: the field an effect names as kind_field (phase: 0 fluid, 1 solid), else fluid
+        kind = (np.asarray(s.fluid_host([self.kind_field])[self.kind_field]).astype(np.int8) if self.kind_field
                 else np.full(n, KIND_FLUID, np.int8))
-        smoke = self.smoke.host_arrays() if self.smoke is not None else None
+        extra = {}  # variables an effect adds to each frame (smoke: its particles), see effects.py
+        for e in self.output_effects:
+            extra.update(e.frame_output(s.ctx))
         n0, n1 = self.n_steps_written, len(s.diag["t"])
         diag = {name: np.asarray(values[n0:n1], float) for name, values in s.diag.items()}
         i = self.n_frames
@@ -292,18 +296,16 @@ class RunWriter:
                     _var_attrs(var, unit, long)
                     if n:
                         var[:] = data[name]
-                if smoke is not None:
-                    ns = len(smoke.get("x", ()))
-                    d.createDimension("smoke_particle", ns)
-                    for name, key, unit, long in (("smoke_x", "x", "m", "smoke particle position"),
-                                                  ("smoke_v", "v", "m s-1", "smoke particle velocity"),
-                                                  ("smoke_age", "age", "s", "time since the smoke particle was generated")):
-                        arr = np.asarray(smoke[key]) if ns else np.zeros((0, 3) if key != "age" else 0)
-                        dims = ("smoke_particle", "vec") if arr.ndim == 2 else ("smoke_particle",)
-                        var = d.createVariable(name, "f8", dims, **(COMPRESS if ns else {}))
-                        _var_attrs(var, unit, long)
-                        if ns:
-                            var[:] = arr
+                for name, (dims, arr, unit, long) in extra.items():
+                    arr = np.asarray(arr)
+                    for dn, size in zip(dims, arr.shape):
+                        if dn not in d.dimensions:
+                            d.createDimension(dn, size)
+                    var = d.createVariable(name, arr.dtype if arr.dtype.kind != "f" else "f8", dims,
+                                           **(COMPRESS if dims and arr.size else {}))
+                    _var_attrs(var, unit, long)
+                    if arr.size or not dims:
+                        var[...] = arr
                 # the steps since the last frame, one row each (one variable: small per-frame overhead)
                 d.createDimension("step", n1 - n0)
                 d.createDimension("diagnostic", len(diag))
@@ -373,13 +375,14 @@ def combine(run_dir):
     header = run / "frames" / "header.nc"
     if not fr or not header.exists():
         raise OutputError(f"{run}: no committed frames (frames/frame_*.nc) to combine")
-    n_max, ns_max, n_steps = 0, 0, 0
+    n_steps = 0
+    size = {"particle": 0, "vec": 3}  # largest size of each dimension over the frames
     fvars, dunits = {}, {}  # the union over the frames (a resume may change output.fields)
     for f in fr:  # sizes first: one chunk per frame and variable, exactly the largest frame
         with netCDF4.Dataset(f) as d:
-            n_max = max(n_max, d.dimensions["particle"].size)
-            if "smoke_particle" in d.dimensions:
-                ns_max = max(ns_max, d.dimensions["smoke_particle"].size)
+            for dn, dim in d.dimensions.items():
+                if dn not in ("step", "diagnostic"):
+                    size[dn] = max(size.get(dn, 0), dim.size)
             n_steps += d.dimensions["step"].size
             for k in d.variables:
                 if k != "diagnostics" and k not in fvars:
@@ -393,26 +396,20 @@ def combine(run_dir):
         attrs = {k: h.getncattr(k) for k in h.ncattrs()}
         bnd = {k: (_read(h[k]), h[k].units, h[k].long_name, h[k].dimensions) for k in h.variables}
         nb = h.dimensions["boundary_particle"].size
-    has_smoke = any(k.startswith("smoke_") for k in fvars)
 
     def write_particles(tmp):
         with netCDF4.Dataset(tmp, "w", format="NETCDF4") as p:
             p.setncatts(attrs)
             p.createDimension("time", len(fr))
-            p.createDimension("particle", n_max)
-            p.createDimension("vec", 3)
+            for dn, n in size.items():
+                p.createDimension(dn, n)
             p.createDimension("boundary_particle", nb)
             t = p.createVariable("time", "f8", ("time",))
             t.units, t.long_name, t.standard_name, t.axis = "s", "simulated time", "time", "T"
             c = p.createVariable("n_particles", "i8", ("time",))
             _var_attrs(c, "1", "number of lava particles in the frame")
-            if has_smoke:
-                p.createDimension("smoke_particle", ns_max)
-                ns = p.createVariable("n_smoke", "i8", ("time",))
-                _var_attrs(ns, "1", "number of smoke particles in the frame")
             for k, (dtype, dims, unit, long) in fvars.items():
                 full = ("time",) + dims
-                size = {"particle": n_max, "smoke_particle": ns_max, "vec": 3}
                 shape = [1] + [size[x] for x in dims]
                 isf = np.dtype(dtype).kind == "f"
                 fill = np.nan if isf else (np.int8(-1) if np.dtype(dtype) == np.int8 else np.int64(-1))
@@ -433,12 +430,13 @@ def combine(run_dir):
                     p["time"][i] = d.getncattr("time_s")
                     n = d.dimensions["particle"].size
                     p["n_particles"][i] = n
-                    if has_smoke:
-                        p["n_smoke"][i] = d.dimensions["smoke_particle"].size
                     for k in fvars:
-                        m = d[k].shape[0] if k in d.variables else 0
-                        if m:
-                            p[k][i, :m] = _read(d[k])
+                        if k not in d.variables:
+                            continue
+                        if not d[k].dimensions:  # a scalar per frame (n_smoke)
+                            p[k][i] = _read(d[k])
+                        elif d[k].shape[0]:
+                            p[k][i, :d[k].shape[0]] = _read(d[k])
     commit(run / "particles.nc", write_particles)
 
     def write_diag(tmp):

@@ -94,6 +94,7 @@ class PhaseTransition:
     key = "phase"
     stage = "state_transition"
     fields = {"phase": (1, "int8", "1", "state: 0 fluid, 1 solid")}
+    kind_field = "phase"  # the particle kind of the output (io.KIND_FLUID 0, io.KIND_SOLID 1 = SOLID)
     writes = ("phase", "k")  # undone when the solver redoes a step
     scratch = {"phase_class": (1, "int32", "1", "1 solid, 2 intermediate band, 0 other"),
                "melted": (1, "int32", "1", "turned from solid to fluid this step")}

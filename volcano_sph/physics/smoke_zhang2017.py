@@ -334,6 +334,16 @@ class Smoke:
         lim = min(lim, ctx.scene.solver.cfl * self.r0 / max(vmax, 1e-12))
         return min(lim, 0.25 * math.sqrt(ctx.h / max(amax, 1e-12)))
 
+    def frame_output(self, ctx):
+        """The smoke particles of a frame (volcano_sph/io.py): positions [m], velocities [m/s], ages [s]."""
+        h = self.host_arrays()
+        n = len(h.get("x", ()))
+        x, v, age = (h["x"], h["v"], h["age"]) if n else (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
+        return {"n_smoke": ((), np.int64(n), "1", "number of smoke particles in the frame"),
+                "smoke_x": (("smoke_particle", "vec"), x, "m", "smoke particle position"),
+                "smoke_v": (("smoke_particle", "vec"), v, "m s-1", "smoke particle velocity"),
+                "smoke_age": (("smoke_particle",), age, "s", "time since the smoke particle was generated")}
+
     def host_arrays(self):
         if self.arr is None:
             return {}
