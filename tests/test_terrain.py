@@ -121,10 +121,6 @@ def test_terrain_scene_errors_name_the_key(tmp_path):
         sc.loads(SCENE.format(extra="").replace('"terrain"', '"mesh"'))
 
 
-@pytest.mark.xfail(strict=True, raises=(ValueError, OSError), reason=(
-    "issue 14: a file that is not a heightfield at all reaches the user as numpy's ValueError "
-    "('pickled (object) data') / PIL's UnidentifiedImageError with a traceback, not a SceneError naming "
-    "boundary[0].file; remove this mark when terrain.load_heightfield wraps them"))
 @pytest.mark.parametrize("name", ["bad.npy", "bad.png"])
 def test_unreadable_heightfield_is_one_clear_error(tmp_path, name):
     (tmp_path / name).write_bytes(b"junk")
