@@ -34,7 +34,8 @@ _EXTRA = {}  # the last run's rendered frame (PNG bytes), written by write_extra
 def run(quick=False, backend="cpu") -> xr.Dataset:
     from volcano_sph.report import table2
     from volcano_sph.solver import run as run_scene
-    from volcano_sph.surface import render_run, surface_run
+    from volcano_sph.render import render_run
+    from volcano_sph.surface import surface_run
     from volcano_sph.terrain import depth_below, terrain_of
     t_end = 1.0 if quick else None
     ov = {"solver.backend": backend}
@@ -69,7 +70,7 @@ def run(quick=False, backend="cpu") -> xr.Dataset:
                 ds["n_heat_active"] = ("frame", act, {"units": "1", "long_name": "largest heat-stage active set "
                                                                                  "(mountain particles) since the last frame"})
         last = ds.sizes["frame"] - 1
-        png = [f for f in render_run(tmp, frames=[last]) if str(f).endswith(".png")]
+        png = [f for f in render_run(tmp, frames=[last], movie=False)[0] if str(f).endswith(".png")]
         _EXTRA["frame_png"] = png[0].read_bytes() if png else None
         reached = bool(s.t >= scene.solver.end_time - 1e-9)
         passed = int(reached and int(ds.n_lava[-1]) > 0 and int(ds.n_smoke.max()) > 0 and max(leaks) == 0)

@@ -1,4 +1,4 @@
-"""Command line: ``volcano-sph run | combine | surface | render | plan | report | validate | bench | schema``.
+"""Command line: ``volcano-sph run | combine | surface | render | compare | plan | report | validate | bench | schema``.
 
 Exit status: 0 done; 2 bad input (scene, options, --out, --resume), one line
 ``error: <key path>: <what is allowed>``; 3 the simulation failed (NaN, time step collapse; the
@@ -77,15 +77,77 @@ def cmd_combine(args):
     return 0
 
 
-def cmd_render(args):
-    from pathlib import Path
+def _camera_args(args):
+    return dict(elev=args.elev, azim=args.azim, zoom=args.zoom, view=args.view)
 
-    from .surface import render_run
+
+def _render_ready():
+    """None, or the exit status 2 after one line saying how to install PyVista."""
+    from .render import RenderUnavailable, _pyvista
+    try:
+        _pyvista()
+    except RenderUnavailable as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return None
+
+
+def cmd_render(args):
     if _no_run(args.run_dir):
         return 2
-    files = render_run(args.run_dir, args.dx_factor)
+    from .render import camera_for, render_run
+    if (rc := _render_ready()) is not None:
+        return rc
+    try:
+        camera_for("", **_camera_args(args))
+        size = _size(args.size)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    frames = None
+    if args.frames:
+        frames = [int(f) for f in args.frames.split(",")]
+    files, times = render_run(args.run_dir, args.dx_factor, frames=frames, window=size, movie=not args.no_movie,
+                              **_camera_args(args))
+    sim = times["simulation_s_per_frame_median"]
     print(f"wrote {len(files)} files to {args.run_dir}/render/ "
-          f"({'with' if any(str(f).endswith('.mp4') for f in files) else 'no'} MP4: imageio-ffmpeg)")
+          f"({'with' if any(str(f).endswith('.mp4') for f in files) else 'no'} MP4: imageio-ffmpeg); "
+          f"render {times['render_s_median']:.2f} s per frame (median; set-up {times['setup_s']:.1f} s once)"
+          + (f", simulation {sim:.2f} s per frame (median)" if sim is not None else ""))
+    return 0
+
+
+def _size(text):
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except Exception:
+        raise ValueError(f"--size: expects WIDTHxHEIGHT in pixels, e.g. 960x640 (got {text!r})")
+    if not (64 <= w <= 8192 and 64 <= h <= 8192):
+        raise ValueError(f"--size: width and height must be in [64, 8192] px (got {text!r})")
+    return w, h
+
+
+def cmd_compare(args):
+    for r in args.runs:
+        if _no_run(r):
+            return 2
+    from .render import camera_for, compare_runs
+    if (rc := _render_ready()) is not None:
+        return rc
+    labels = args.labels or [str(r) for r in args.runs]
+    try:
+        if len(labels) != len(args.runs):
+            raise ValueError(f"--labels: one label per run ({len(args.runs)}), got {len(labels)}")
+        if not args.times or any(t < 0 for t in args.times):
+            raise ValueError("--times: one or more simulated times >= 0 [s]")
+        camera_for("", **_camera_args(args))
+        size = _size(args.size)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    rec = compare_runs(args.runs, labels, list(args.times), args.out, layout=args.layout, window=size,
+                       dx_factor=args.dx_factor, sources=args.source or (), **_camera_args(args))
+    print(f"wrote {args.out} and {args.out}.json ({len(rec['panels'])} panels, {rec['wall_time_s']:.1f} s)")
     return 0
 
 
@@ -169,10 +231,33 @@ def main(argv=None):
     sf.add_argument("--backend", default="cpu", choices=("cpu", "cuda", "auto"),
                     help="where the field + temperature pass runs (marching cubes runs on the CPU)")
     sf.set_defaults(func=cmd_surface)
-    rd = sub.add_parser("render", help="PNG frames (and MP4 with imageio-ffmpeg) of a finished run")
+    def camera_opts(p):
+        p.add_argument("--elev", type=float, help="camera height angle above the horizontal [deg] (scene preset)")
+        p.add_argument("--azim", type=float, help="camera direction in the x-y plane from +x [deg] (scene preset)")
+        p.add_argument("--zoom", type=float, help="> 1 moves the camera in (scene preset)")
+        p.add_argument("--view", choices=("lava", "scene"), help="frame the lava's reach or the whole boundary")
+        p.add_argument("--dx-factor", type=float, default=0.75, help="lava surface grid spacing / r0")
+
+    rd = sub.add_parser("render", help="PNG frames and an MP4 of a finished run: terrain, lava surface, smoke "
+                                       "(PyVista, off screen; extra 'render')")
     rd.add_argument("run_dir")
-    rd.add_argument("--dx-factor", type=float, default=0.5, help="grid spacing as a fraction of r0")
+    camera_opts(rd)
+    rd.add_argument("--frames", help="comma-separated frame numbers (default: all)")
+    rd.add_argument("--size", default="960x640", help="image size WIDTHxHEIGHT [px]")
+    rd.add_argument("--no-movie", action="store_true", help="PNG frames only")
     rd.set_defaults(func=cmd_render)
+    cp = sub.add_parser("compare", help="runs side by side at the same times in one figure (the paper's Fig 6 / 7)")
+    cp.add_argument("runs", nargs="+")
+    cp.add_argument("--labels", nargs="+", help="one label per run")
+    cp.add_argument("--times", nargs="+", type=float, required=True, help="simulated times [s] (nearest frame)")
+    cp.add_argument("--layout", choices=("rows", "columns"), default="rows",
+                    help="rows: one run per row (Fig 6); columns: one run per column (Fig 7)")
+    cp.add_argument("--out", required=True, help="PNG path (a .json record is written next to it)")
+    cp.add_argument("--size", default="720x480", help="panel size WIDTHxHEIGHT [px]")
+    cp.add_argument("--source", action="append", help="a file the figure depends on besides volcano_sph/ "
+                                                      "(scene files; recorded for --stale)")
+    camera_opts(cp)
+    cp.set_defaults(func=cmd_compare)
     pl = sub.add_parser("plan", help="particle counts a scene builds, without running it")
     pl.add_argument("scene")
     pl.add_argument("--scale", help="apply the scene's [scale.NAME] table (e.g. paper)")
