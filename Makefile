@@ -12,7 +12,26 @@ $(BIN)/volcano-sph: pyproject.toml
 setup: $(BIN)/volcano-sph
 
 demo: setup
+	$(BIN)/pip install -q -e ".[render]"
 	$(BIN)/volcano-sph run cases/dam_break.toml --out runs/dam_break --overwrite
+	$(BIN)/volcano-sph render runs/dam_break
+
+# The paper's Fig 6 (slope: constant | dynamic viscosity) and Fig 7 (CASA: basic coupling | ground
+# friction): four runs and two `volcano-sph compare` commands -> reports/fig6_slope.png, fig7_casa.png
+# (+ .json records checked by `volcano-sph validate --stale`); ~10 min on 2 cores.
+FIG = runs/figures
+figures: setup
+	$(BIN)/pip install -q -e ".[render]"
+	$(BIN)/volcano-sph run cases/slope.toml --end-time 2 --no-progress --overwrite --out $(FIG)/slope_dynamic
+	$(BIN)/volcano-sph run cases/slope.toml --end-time 2 --no-progress --overwrite --out $(FIG)/slope_constant \
+	  --set 'effects.viscosity={model = "morris1997", wall = "no_slip"}'
+	$(BIN)/volcano-sph compare $(FIG)/slope_constant $(FIG)/slope_dynamic --times 0.5 1 2 --layout rows \
+	  --labels "constant viscosity" "dynamic viscosity (eq 3)" --source cases/slope.toml --out reports/fig6_slope.png
+	$(BIN)/volcano-sph run cases/casa.toml --no-progress --overwrite --out $(FIG)/casa_friction
+	$(BIN)/volcano-sph run cases/casa.toml --no-progress --overwrite --out $(FIG)/casa_basic \
+	  --set effects.friction.coefficient=0
+	$(BIN)/volcano-sph compare $(FIG)/casa_basic $(FIG)/casa_friction --times 0.5 1 2 --layout columns \
+	  --labels "basic coupling (eq 6)" "ground friction (eq 8-9)" --source cases/casa.toml --out reports/fig7_casa.png
 
 test: setup
 	$(BIN)/python -m pytest -q -m "not slow"
@@ -20,4 +39,4 @@ test: setup
 bench: setup
 	$(BIN)/python -m benchmarks.bench_step --counts 10000 30000
 
-.PHONY: setup demo test bench
+.PHONY: setup demo test bench figures

@@ -65,3 +65,12 @@ def test_readme_and_summary_agree_with_the_reports():
     diffs = check(ROOT / "README.md", REPORTS)
     assert not diffs, "README.md / reports/summary.md disagree with the reports (python -m validation.readme):\n" + \
         "\n".join(diffs)[:4000]
+
+
+@pytest.mark.reports
+@pytest.mark.parametrize("name", pv.FIGURES)
+def test_shipped_figure_is_fresh(name):
+    """The rendered paper figures (make figures) record their sources and runs like the reports."""
+    st = pv.figure_status(REPORTS / name)
+    assert not st["stale"], (f"reports/{name} is stale ({st['reason']}"
+                             + (f": {', '.join(st['changed'])}" if st["changed"] else "") + "): rerun make figures")

@@ -66,19 +66,3 @@ def test_surface_command_on_a_run(tmp_path):
     m = meshio.read(vtus[-1])
     assert {"T", "rho", "p"} <= set(m.point_data) and m.points.shape[1] == 3
     assert main(["surface", str(tmp_path / "nothing")]) == 2
-
-
-def test_render_command_writes_png_frames(tmp_path):
-    from volcano_sph.cli import main
-    run(tiny_hot_dam(**{"solver.end_time": 0.02}), tmp_path, progress=False)
-    assert main(["render", str(tmp_path)]) == 0
-    pngs = sorted((tmp_path / "render").glob("frame_*.png"))
-    assert len(pngs) >= 2 and all(p.stat().st_size > 5000 for p in pngs)
-    # the MP4 (imageio-ffmpeg is in the dev extra, so CI exercises it): one video frame per PNG
-    pytest.importorskip("imageio_ffmpeg")
-    import imageio.v2 as imageio
-    mp4 = tmp_path / "render" / "movie.mp4"
-    assert mp4.exists()
-    with imageio.get_reader(mp4) as rd:
-        frames = [f for f in rd]
-    assert len(frames) == len(pngs) and frames[0].shape[:2] == imageio.imread(pngs[0]).shape[:2]

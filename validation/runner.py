@@ -110,12 +110,13 @@ def print_stale(out="reports"):
     """``--stale``: list every report whose recorded source hash differs from the tree (and every case
     without a report). Exit status 1 when any is stale."""
     from volcano_sph import provenance as pv
-    st = pv.stale(out, cases=CASES)
+    st = pv.stale(out, cases=CASES) + pv.stale_figures(out)
     for s in st:
         extra = f": {', '.join(s['changed'])}" if s.get("changed") else ""
         print(f"{s['case']}: stale ({s['reason']}{extra}; made at {s.get('git_rev', '?')})")
-    n = len(list(Path(out).glob("*.nc")))
-    print(f"{len(st)} stale of {n} report(s) in {out}" + (" (rerun: python -m validation CASE ...)" if st else ""))
+    n = len(list(Path(out).glob("*.nc"))) + len(pv.FIGURES)
+    print(f"{len(st)} stale of {n} report(s) and figure(s) in {out}"
+          + (" (rerun: python -m validation CASE ..., make figures)" if st else ""))
     return 1 if st else 0
 
 

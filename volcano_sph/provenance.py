@@ -164,3 +164,49 @@ def stale(reports="reports", cases=None, root=ROOT) -> list[dict]:
             out.append({"case": name, "report": str(reports / f"{name}.nc"), "stale": True,
                         "reason": "missing", "changed": []})
     return out
+
+
+#: rendered paper figures (``volcano-sph compare``, ``make figures``) shipped under reports/
+FIGURES = ("fig6_slope.png", "fig7_casa.png")
+
+
+def figure_status(png_path, root=ROOT) -> dict:
+    """{'figure', 'stale', 'reason', 'changed'} of a rendered figure from its ``<png>.json`` record:
+    stale when the source hash of the files it names differs from the tree, or when a run it shows
+    was made at another revision than the figure (old simulations re-rendered by new code)."""
+    png_path = Path(png_path)
+    rec_path = Path(str(png_path) + ".json")
+    st = {"case": png_path.name, "report": str(png_path), "stale": False, "reason": "", "changed": [],
+          "git_rev": "?"}
+    if not png_path.exists() or not rec_path.exists():
+        st.update(stale=True, reason="missing (make figures)")
+        return st
+    rec = json.loads(rec_path.read_text())
+    st["git_rev"] = rec.get("git_rev", "?")
+    paths = rec.get("sources", [])
+    gone = sorted(p for p in paths if not (Path(root) / p).is_file())
+    if gone:
+        st.update(stale=True, reason="files it was made from are gone", changed=gone)
+    elif source_hash(paths, root) != rec.get("source_hash"):
+        cur = file_hashes(paths, root)
+        rec_h = rec.get("source_file_hashes", {})
+        changed = sorted(p for p in set(rec_h) | set(cur) if rec_h.get(p) != cur.get(p))
+        st.update(stale=True, reason="source hash differs", changed=changed)
+    elif set(package_files(root)) - set(paths):
+        st.update(stale=True, reason="volcano_sph/ has files the figure does not record",
+                  changed=sorted(set(package_files(root)) - set(paths)))
+    else:
+        revs = {r.get("git_rev") for r in rec.get("runs", [])}
+        if revs != {rec.get("git_rev")} or any(str(r).endswith("-dirty") for r in revs):
+            st.update(stale=True, reason=f"its runs were made at {sorted(revs)}, the figure at {rec.get('git_rev')}")
+    return st
+
+
+def stale_figures(reports="reports", root=ROOT) -> list[dict]:
+    """The stale (or missing) ones of FIGURES."""
+    out = []
+    for name in FIGURES:
+        st = figure_status(Path(reports) / name, root)
+        if st["stale"]:
+            out.append(st)
+    return out

@@ -50,7 +50,8 @@ PRESETS = {
 SKY_TOP, SKY_BOTTOM = (0.36, 0.48, 0.62), (0.78, 0.84, 0.90)  # background gradient (RGB 0-1)
 ROCK = (0.47, 0.42, 0.37)                                     # terrain colour (lit by VTK)
 SMOKE = (0.42, 0.42, 0.42)
-WATER = (0.22, 0.42, 0.78)  # fluid of scenes without temperature
+WATER = (0.22, 0.42, 0.78)  # fluid of scenes without temperature and with water's density
+UNIFORM_T = 1250.0  # K: colour of lava in scenes without temperature
 TERRAIN_MAX_TRIANGLES = 20000
 #: VTK's 8x MSAA (PyVista's default) costs a third of a frame on a software renderer (Mesa llvmpipe),
 #: and FXAA falls back to SSAA there (slower still): no anti-aliasing
@@ -66,6 +67,9 @@ class RenderUnavailable(RuntimeError):
 
 
 def _pyvista():
+    import os
+    if not os.environ.get("DISPLAY"):  # headless: EGL straight away (VTK would try X first and warn)
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     try:
         import pyvista as pv
     except ImportError as e:
@@ -119,15 +123,20 @@ def view_box(ds, cam):
     return lo, hi
 
 
+def near_walls(nb, to_camera):
+    """Boolean mask of the boundary particles (fluid-side normals ``nb``) that are near walls for a
+    camera in direction ``to_camera``: near-vertical (|n_z| < 0.3) with the fluid side facing away
+    from the camera (n_h . c_h < -0.2), i.e. walls seen from outside, between camera and fluid."""
+    nb = np.asarray(nb, float)
+    return (np.abs(nb[:, 2]) < 0.3) & (nb[:, :2] @ np.asarray(to_camera, float)[:2] < -0.2)
+
+
 def terrain_mesh(xb, nb, r0, h, lo, hi, to_camera, kernel="cubic_spline"):
     """(verts, faces) of the boundary surface inside the box [lo, hi] (+ h), near walls cut away
     (see the module docstring). ``to_camera``: unit vector from the focal point to the camera."""
     if len(xb) == 0:
         return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
-    keep = np.all((xb >= lo - h) & (xb <= hi + h), axis=1)
-    nh = nb[:, :2] @ to_camera[:2]
-    near_wall = (np.abs(nb[:, 2]) < 0.3) & (nh < -0.2)
-    keep &= ~near_wall
+    keep = np.all((xb >= lo - h) & (xb <= hi + h), axis=1) & ~near_walls(nb, to_camera)
     x = xb[keep]
     if len(x) == 0:
         return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
@@ -213,6 +222,8 @@ class FrameRenderer:
         self.lifetime = _smoke_lifetime(ds) if "smoke_x" in ds else None
         self.has_T = "T" in ds
         self.colour_bar = title is not False
+        # scenes without a temperature field: water (rest density < 1500 kg/m^3) blue, lava at UNIFORM_T
+        self.is_water = not self.has_T and float(ds.attrs.get("rest_density_kg_m3", 1000.0)) < 1500.0
 
     def _place_camera(self, p):
         c = 0.5 * (self.lo + self.hi)
@@ -272,9 +283,11 @@ class FrameRenderer:
             nrm = np.asarray(poly.point_data["Normals"])
             if mesh["T_vert"] is not None:
                 poly.point_data["rgb"] = lava_vertex_rgb(mesh["T_vert"], nrm, self.to_camera)
-            else:  # a scene without temperature (water tests): water blue, lit like the lava
+            elif self.is_water:  # a scene without temperature and water's density: water blue, lit
                 poly.point_data["rgb"] = shaded_rgb(np.tile(WATER, (len(nrm), 1)), np.zeros(len(nrm)), nrm,
                                                     self.to_camera)
+            else:  # lava without a heat effect (CASA): drawn at the colour of UNIFORM_T
+                poly.point_data["rgb"] = lava_vertex_rgb(np.full(len(nrm), UNIFORM_T), nrm, self.to_camera)
             p.add_mesh(poly, scalars="rgb", rgb=True, lighting=False, name="lava", render=False)
         if "smoke_x" in d:
             xs = d["smoke_x"].values
@@ -293,7 +306,8 @@ class FrameRenderer:
                 a.mapper.SetScaleFactor(SMOKE_SPLAT * self.h)  # splat radius in world units [m]
         if self.title is not False:
             p.add_text(f"{self.title}   t = {float(ds['time'][fr]):.2f} s", position="upper_left", font_size=11,
-                       color="black", name="time")
+                       color="black", name="time", render=False)
+        p.ren_win.Render()  # the actors changed with render=False: draw once, here
         return p
 
     def image(self, fr):
