@@ -41,8 +41,8 @@ INSTALL_HINT = "PyVista is needed for rendering: pip install 'volcano-sph[render
 #: camera presets per scene name (see the module docstring); unknown scenes get "default"
 PRESETS = {
     "default": dict(elev=25.0, azim=-60.0, zoom=1.0, view="lava"),
-    "slope": dict(elev=20.0, azim=-90.0, zoom=1.25, view="scene"),     # Fig 6: side view, flow to the right
-    "casa": dict(elev=62.0, azim=-65.0, zoom=1.1, view="lava"),        # Fig 7: bird's eye
+    "slope": dict(elev=20.0, azim=-90.0, zoom=1.5, view="scene"),     # Fig 6: side view, flow to the right
+    "casa": dict(elev=62.0, azim=-65.0, zoom=1.4, view="lava"),        # Fig 7: bird's eye
     "eruption": dict(elev=22.0, azim=-55.0, zoom=1.6, view="scene"),  # Fig 8: low three-quarter view
     "dam_break": dict(elev=25.0, azim=-60.0, zoom=1.1, view="scene"),
 }
@@ -443,7 +443,9 @@ def compare_runs(runs, labels, times, out, layout="rows", window=(720, 480), dx_
                             "scene_hash": ds.attrs.get("scene_hash", "?"), "simulation_wall_s": sim})
     nr, nc = (len(runs), len(times)) if layout == "rows" else (len(times), len(runs))
     aspect = window[1] / window[0]
-    fig, axes = plt.subplots(nr, nc, figsize=(3.2 * nc, 3.2 * nc * aspect * nr / nc + 0.5), squeeze=False)
+    pw = 4.0  # panel width [in]
+    fig, axes = plt.subplots(nr, nc, figsize=(pw * nc, pw * aspect * nr * 1.1 + 0.9), squeeze=False,
+                             layout="constrained")
     shown = []
     for (k, t), (img, tf, fr, dt) in panels.items():
         i, j = (k, times.index(t)) if layout == "rows" else (times.index(t), k)
@@ -452,9 +454,9 @@ def compare_runs(runs, labels, times, out, layout="rows", window=(720, 480), dx_
         a.set_xticks([]); a.set_yticks([])
         a.set_title(f"{labels[k]}, t = {tf:.2f} s", fontsize=8)
         shown.append({"run": labels[k], "frame": fr, "time_s": tf, "render_s": dt})
-    # one colour bar for the figure (the panels carry none)
-    sm = plt.cm.ScalarMappable(norm=lava_norm(), cmap=lava_colormap())
-    fig.colorbar(sm, ax=axes, orientation="horizontal", fraction=0.04, pad=0.02, label="lava temperature T [K]")
+    if any("T" in d for d in dss):  # one colour bar for the figure (the panels carry none)
+        sm = plt.cm.ScalarMappable(norm=lava_norm(), cmap=lava_colormap())
+        fig.colorbar(sm, ax=axes, orientation="horizontal", fraction=0.04, pad=0.02, label="lava temperature T [K]")
     scene = dss[0].attrs.get("scene_name", "")
     paths = pvn.package_files() + [s for s in sources]
     rec = {"figure": Path(out).name, "scene": scene, "layout": layout, "camera": cam, "times_s": list(times),
