@@ -145,7 +145,8 @@ def test_case_sources_include_scene_files():
     assert "cases/casa.toml" in pv.case_sources("casa_friction")
     assert {"cases/dam_break.toml", "tests/scenes.py"} <= set(pv.case_sources("pcisph_density_error"))
     assert "cases/eruption.toml" in pv.case_sources("eruption_table2")
-    assert not any(p.startswith("cases/") for p in pv.case_sources("seeton_curves"))  # SOURCES defaults to none
+    assert not any(p.startswith("cases/") for p in pv.case_sources("seeton_curves"))  # reads no scene file
+    assert "validation/figures.py" in pv.case_sources("seeton_curves")  # the shared plotting conventions
 
 
 def test_source_hash_sees_one_changed_byte(tmp_path):

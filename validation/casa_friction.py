@@ -22,7 +22,7 @@ from volcano_sph.solver import Solver
 from volcano_sph.terrain import bilinear, terrain_of
 
 CASE = "casa_friction"
-SOURCES = ["cases/casa.toml"]  # files besides volcano_sph/ this report depends on (provenance)
+SOURCES = ["cases/casa.toml", "validation/figures.py"]  # files besides volcano_sph/ this report depends on (provenance)
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -103,18 +103,18 @@ def plot(ds, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from validation.figures import title
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
     for r in ds.run.values:
         d = ds.sel(run=r)
-        lab = f"{r} (lambda={float(d['lambda']):g}, {float(d.wall_time):.0f} s wall)"
+        lab = f"{r} (lambda={float(d['lambda']):g}): final {float(d.extent[-1]):.2f} m, {float(d.wall_time):.0f} s wall"
         ax[0].plot(ds.time, d.extent, label=lab)
         ax[1].plot(ds.time, d.front_speed, label=r)
         ax[2].plot(ds.time, d.v_max, label=r)
     ax[0].set_ylabel("front extent [m]"); ax[1].set_ylabel("front speed [m/s]"); ax[2].set_ylabel("max speed [m/s]")
     for a in ax:
         a.set_xlabel("t [s]"); a.legend(fontsize=7)
-    fig.suptitle(f"{CASE}: final extent {float(ds.extent[0, -1]):.2f} m with friction vs "
-                 f"{float(ds.extent[1, -1]):.2f} m without, passed={ds.attrs['passed']}")
+    title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 
 

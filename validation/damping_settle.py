@@ -23,7 +23,7 @@ from volcano_sph import scene as sc
 from volcano_sph.solver import Solver
 
 CASE = "damping_settle"
-SOURCES = []  # files besides volcano_sph/ this report depends on (provenance)
+SOURCES = ["validation/figures.py"]  # files besides volcano_sph/ this report depends on (provenance)
 
 BOX = """
 name = "periodic_box"
@@ -103,18 +103,20 @@ def plot(ds, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from validation.figures import log_ticks, title
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
     dt = 1e3 * ds.dt_max.values
     for c in ds.rate.values:
         ax[0].loglog(dt, np.maximum(ds.momentum_error.sel(rate=c), 1e-17), "o-", label=f"c = {c:g} 1/s")
         ax[1].semilogx(dt, ds.wall_time.sel(rate=c), "o-", label=f"c = {c:g} 1/s")
-    ax[0].axhline(1e-9, color="r", ls="--", lw=0.8)
-    ax[0].set_ylabel("max |P - P0 exp(-ct)| / |P0|")
+    ax[0].axhline(1e-9, color="r", ls="--", lw=0.8, label="criterion 1e-9")
+    ax[0].set_ylabel("max |P - P0 exp(-ct)| / |P0| [-]")
     ax[1].set_ylabel("wall time [s]")
     for a in ax:
         a.set_xlabel("dt [ms]")
-        a.legend()
-    fig.suptitle(f"{CASE}: passed={ds.attrs['passed']}")
+        a.legend(fontsize=8)
+        log_ticks(a)
+    title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 
 

@@ -30,7 +30,8 @@ from volcano_sph.physics.collision_ihmsen2010 import coulomb_incline_acceleratio
 from volcano_sph.solver import Solver, initial_state
 
 CASE = "friction_slowdown"
-SOURCES = ["cases/friction_tongue.toml"]  # files besides volcano_sph/ this report depends on (provenance)
+# files besides volcano_sph/ this report depends on (provenance)
+SOURCES = ["cases/friction_tongue.toml", "validation/figures.py"]
 ROOT = Path(__file__).resolve().parents[1]
 THETAS = (10.0, 20.0, 30.0)
 LAMBDAS = (0.0, 0.1, 0.3, 0.6)
@@ -200,19 +201,22 @@ def plot(ds, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from validation.figures import title
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
     for ti, th in enumerate(ds.theta.values):
-        ax[0].plot(ds.lam, ds.a_ref[ti], "k-", lw=0.8)
+        ax[0].plot(ds.lam, ds.a_ref[ti], "k-", lw=0.8, label="Coulomb" if ti == 0 else None)
         ax[0].plot(ds.lam, ds.a_sim.sel(surface="plane")[ti].mean("particle"), "o", label=f"plane {th:g} deg")
         ax[0].plot(ds.lam, ds.a_sim.sel(surface="terrain")[ti].mean("particle"), "x", label=f"terrain {th:g} deg")
-    ax[0].set_xlabel("lambda"); ax[0].set_ylabel("a [m/s^2] (line: Coulomb)"); ax[0].legend(fontsize=6)
+    ax[0].set_xlabel("lambda [-]"); ax[0].set_ylabel("a [m/s^2]")
+    ax[0].legend(fontsize=6, title_fontsize=6,
+                 title=f"max error: plane {100 * float(ds.error.sel(surface='plane').max()):.2f} %,\n"
+                       f"terrain {100 * float(ds.error.sel(surface='terrain').max()):.2f} % of g")
     for li, lam in enumerate(ds.lam.values):
         ax[1].plot(ds.time, ds.tongue_front[li], label=f"lambda={lam:g} ({float(ds.wall_time_tongue[li]):.0f} s wall)")
         ax[2].plot(ds.time, ds.tongue_speed[li], label=f"lambda={lam:g}")
     ax[1].set_xlabel("t [s]"); ax[1].set_ylabel("tongue front [m]"); ax[1].legend(fontsize=7)
     ax[2].set_xlabel("t [s]"); ax[2].set_ylabel("front speed [m/s]"); ax[2].legend(fontsize=7)
-    fig.suptitle(f"{CASE}: max incline error plane {float(ds.error.sel(surface='plane').max()):.2%}, terrain "
-                 f"{float(ds.error.sel(surface='terrain').max()):.2%} of g, passed={ds.attrs['passed']}")
+    title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 
 

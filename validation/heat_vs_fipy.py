@@ -33,6 +33,7 @@ from volcano_sph import scene as sc
 from volcano_sph.solver import Solver, initial_state
 
 CASE = "heat_vs_fipy"
+SOURCES = ["validation/figures.py"]  # files besides volcano_sph/ this report depends on (provenance)
 L = 0.2  # m, slab length along x
 W = 0.1  # m, block width in y and z (pulse)
 #: RMS error / contrast allowed at r0 = 5 mm, per problem of the default form (module docstring)
@@ -242,15 +243,19 @@ def plot(ds, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from validation.figures import log_ticks, title
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
     for p in ds.problem.values:
         d = ds.sel(problem=p)
         ax[0].loglog(ds.r0, d.rms_error, "o-", label=f"{p} (order {float(d.observed_order):.2f})")
         ax[1].loglog(d.wall_time, d.rms_error, "o-", label=p)
     ax[0].plot([0.005] * len(BOUND_5MM), list(BOUND_5MM.values()), "k_", ms=14, label="criterion at 5 mm")
-    ax[0].set_xlabel("particle spacing r0 [m]"); ax[0].set_ylabel("RMS error / contrast"); ax[0].legend(fontsize=7)
-    ax[1].set_xlabel("wall time of the heat stage [s]"); ax[1].set_ylabel("RMS error / contrast")
-    fig.suptitle(f"{CASE}: passed={ds.attrs['passed']}")
+    ax[0].set_xlabel("particle spacing r0 [m]"); ax[0].legend(fontsize=7)
+    ax[1].set_xlabel("wall time of the heat stage [s]"); ax[1].legend(fontsize=7, loc="lower left")
+    for a in ax:
+        a.set_ylabel("RMS error / contrast [-]")
+        log_ticks(a)
+    title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 
 

@@ -40,7 +40,8 @@ from volcano_sph import scene as sc
 from volcano_sph.solver import Solver
 
 CASE = "pcisph_density_error"
-SOURCES = ["cases/dam_break.toml", "tests/scenes.py"]  # files besides volcano_sph/ this report depends on (provenance)
+# files besides volcano_sph/ this report depends on (provenance)
+SOURCES = ["cases/dam_break.toml", "tests/scenes.py", "validation/figures.py"]
 ROOT = Path(__file__).resolve().parents[1]
 
 ETA_LOOSE = 0.01          # the min-iterations curve runs here: on both dams eta = 0.01 never binds (frac_eta_bound 0)
@@ -276,6 +277,7 @@ def plot(ds, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from validation.figures import log_ticks, title
     fig, ax = plt.subplots(2, 2, figsize=(12.5, 9.5))
     (a0, a1), (a2, a3) = ax
     curves = [("eta", f"eta curve (min_iterations = {MIN_IT_ETA})", "C0", "o"),
@@ -341,30 +343,15 @@ def plot(ds, path):
     a3.set_ylabel("hydrostatic relative error [%]")
     a3.set_title("Hydrostatic tank: error vs resolution and its cost")
     a3.legend(fontsize=7)
+    mono = bool(int(ds.attrs["monotone_ok"]))
+    a0.text(0.98, 0.97, "realised compression " + ("falls" if mono else "does NOT fall")
+            + "\nmonotonically with cost on both curves", transform=a0.transAxes, ha="right", va="top", fontsize=8)
     for a in ax.flat:
         a.margins(x=0.18, y=0.12)
-        _log_ticks(a.xaxis)
-        _log_ticks(a.yaxis)
+        log_ticks(a)
         a.grid(True, which="major", alpha=0.3)
-    mono = bool(int(ds.attrs["monotone_ok"]))
-    fig.suptitle(f"{CASE}: realised compression " + ("falls" if mono else "does NOT fall") +
-                 f" monotonically with cost on both curves (passed = {int(ds.attrs['passed'])}"
-                 + (", quick)" if int(ds.attrs.get("quick", 0)) else ")"))
+    title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
-
-
-def _log_ticks(axis):
-    """Legible log ticks: plain 1-2-5 labels where the axis spans under 2.5 decades, decades otherwise;
-    no minor-tick labels (those of short log ranges overlap)."""
-    from matplotlib.ticker import FuncFormatter, LogFormatterSciNotation, LogLocator, NullFormatter
-    lo, hi = sorted(axis.get_view_interval())
-    if lo <= 0 or np.log10(hi / lo) >= 2.5:
-        axis.set_major_locator(LogLocator(base=10, numticks=12))
-        axis.set_major_formatter(LogFormatterSciNotation())
-    else:
-        axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0), numticks=12))
-        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-    axis.set_minor_formatter(NullFormatter())
 
 
 def summary(ds):

@@ -32,6 +32,7 @@ from volcano_sph.physics.viscosity_implicit import SCRATCH, solve
 from volcano_sph.solver import Solver
 
 CASE = "poiseuille_morris1997"
+SOURCES = ["validation/figures.py"]  # files besides volcano_sph/ this report depends on (provenance)
 L, NU, F, RHO = 1e-3, 1e-6, 2e-4, 1000.0
 MU = NU * RHO
 UMAX = F * L * L / (8 * NU)
@@ -193,16 +194,23 @@ def plot(ds, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from validation.figures import log_ticks, title
     fig, ax = plt.subplots(1, 3, figsize=(12, 3.6))
-    for fm in ds.form.values:
-        ax[0].loglog(ds.r0, ds.rms_error_r0.sel(form=fm, time=0.5), "o-", label=fm)
+    for i, fm in enumerate(ds.form.values):
+        ax[0].loglog(ds.r0, ds.rms_error_r0.sel(form=fm, time=0.5), "o-", color=f"C{i}", label=fm)
         e = ds.rms_error_dt.sel(form=fm, time=0.5).values
-        ax[1].loglog(ds.dt_factor, np.where(np.isfinite(e), e, np.nan), "o-", label=fm)
-        ax[2].loglog(ds.wall_time_dt.sel(form=fm), np.where(np.isfinite(e), e, np.nan), "o-", label=fm)
-    ax[0].set_xlabel("r0 [m]"); ax[0].set_ylabel("RMS / u_max (t = 0.5 s)"); ax[0].legend()
-    ax[1].set_xlabel("dt / explicit limit"); ax[1].set_ylabel("RMS / u_max"); ax[1].legend()
-    ax[2].set_xlabel("wall time [s]"); ax[2].set_ylabel("RMS / u_max"); ax[2].legend()
-    fig.suptitle(f"{CASE}: passed={ds.attrs['passed']}")
+        if np.isfinite(e).any():  # a form without a dt sweep stays out of those panels and their legends
+            ax[1].loglog(ds.dt_factor, np.where(np.isfinite(e), e, np.nan), "o-", color=f"C{i}", label=fm)
+            ax[2].loglog(ds.wall_time_dt.sel(form=fm), np.where(np.isfinite(e), e, np.nan), "o-", color=f"C{i}",
+                         label=fm)
+    ax[0].set_xlabel("r0 [m]"); ax[0].set_ylabel("RMS error / u_max at t = 0.5 s [-]")
+    ax[1].set_xlabel("dt / explicit limit [-]"); ax[1].set_ylabel("RMS error / u_max at t = 0.5 s [-]")
+    ax[2].set_xlabel("wall time to t = 0.5 s [s]"); ax[2].set_ylabel("RMS error / u_max at t = 0.5 s [-]")
+    for a in ax:
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=7)
+        log_ticks(a)
+    title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 
 

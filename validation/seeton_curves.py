@@ -16,6 +16,7 @@ import xarray as xr
 from volcano_sph.physics.viscosity_seeton2006 import PRESETS, preset, seeton_mu
 
 CASE = "seeton_curves"
+SOURCES = ["validation/figures.py"]  # files besides volcano_sph/ this report depends on (provenance)
 
 
 def run(quick=False, backend="cpu") -> xr.Dataset:
@@ -81,19 +82,22 @@ def plot(ds, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from validation.figures import log_ticks, title
     n = ds.sizes["preset"]
-    fig, ax = plt.subplots(1, n, figsize=(3.6 * n, 3.4))
+    fig, ax = plt.subplots(1, n, figsize=(3.6 * n, 3.6))
     for i, p in enumerate(ds.preset.values):
         d = ds.sel(preset=p)
         inr = d.in_range.values == 1
-        ax[i].semilogy(d.T_grid, d.mu_grid, "-", label="eq 3 fit")
+        out = ~inr & np.isfinite(d.T_data.values)
+        ax[i].semilogy(d.T_grid, d.mu_grid, "-", label=f"eq 3 fit (max error {float(d.max_rel_error):.1%})")
         ax[i].semilogy(d.T_data.values[inr], d.mu_data.values[inr], "o", label="data (fitted)")
-        ax[i].semilogy(d.T_data.values[~inr & np.isfinite(d.T_data.values)],
-                       d.mu_data.values[~inr & np.isfinite(d.T_data.values)], "x", label="data (out of range)")
-        ax[i].set_title(f"{p}\nmax err {float(d.max_rel_error):.1%}", fontsize=8)
-        ax[i].set_xlabel("T [K]")
-        ax[i].legend(fontsize=6)
-    ax[0].set_ylabel("mu [Pa s]")
+        if out.any():
+            ax[i].semilogy(d.T_data.values[out], d.mu_data.values[out], "x", label="data (out of range)")
+        ax[i].set_title(str(p), fontsize=9)
+        ax[i].set_xlabel("T [K]"); ax[i].set_ylabel("mu [Pa s]")
+        ax[i].legend(fontsize=7)
+        log_ticks(ax[i])
+    title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 
 

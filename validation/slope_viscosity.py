@@ -22,7 +22,8 @@ from volcano_sph import scene as sc
 from volcano_sph.solver import Solver
 
 CASE = "slope_viscosity"
-SOURCES = ["cases/slope.toml"]  # files besides volcano_sph/ this report depends on (provenance)
+# files besides volcano_sph/ this report depends on (provenance)
+SOURCES = ["cases/slope.toml", "validation/figures.py"]
 ROOT = Path(__file__).resolve().parents[1]
 THETA = math.radians(25.0)
 
@@ -89,6 +90,7 @@ def plot(ds, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from validation.figures import log_ticks, title
     fig, ax = plt.subplots(1, 3, figsize=(12, 3.6))
     for r in ds.run.values:
         d = ds.sel(run=r)
@@ -98,7 +100,10 @@ def plot(ds, path):
     ax[0].set_ylabel("front along slope [m]"); ax[1].set_ylabel("mean T [K]"); ax[2].set_ylabel("mean mu [Pa s]")
     for a in ax:
         a.set_xlabel("t [s]"); a.legend(fontsize=7)
-    fig.suptitle(f"{CASE}: slow-down {float(ds.slowdown):.0%}, passed={ds.attrs['passed']}")
+    ax[0].legend(fontsize=7, title=f"dynamic front {100 * float(ds.slowdown):.0f} % slower (last third)",
+                 title_fontsize=7)
+    log_ticks(ax[2])
+    title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 
 

@@ -26,7 +26,7 @@ import xarray as xr
 from volcano_sph import scene as sc
 from volcano_sph.solver import Solver
 
-SOURCES = ["cases/stress_hydrostatic_long.toml"]
+SOURCES = ["cases/stress_hydrostatic_long.toml", "validation/figures.py"]
 CASE = "stress_hydrostatic_long"
 ROOT = Path(__file__).resolve().parents[1]
 G = 9.81
@@ -81,16 +81,19 @@ def plot(ds, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from validation.figures import log_ticks, title
     fig, ax = plt.subplots(1, 2, figsize=(11, 3.6))
-    ax[0].semilogy(ds.t, ds.v_max, lw=0.5)
+    ax[0].semilogy(ds.t, ds.v_max, lw=0.5,
+                   label=f"v_max (after loading <= {ds.attrs['v_max_after_loading_m_s']:.3f} m/s)")
     ax[0].axhline(0.05 * ds.attrs["sqrt_gH_m_s"], color="r", ls="--", lw=0.8, label="0.05 sqrt(g H)")
-    ax[0].axvline(float(ds.t[ds.attrs["loading_steps"]]), color="k", ls=":", lw=0.8, label="end of loading")
+    ax[0].axvline(float(ds.t[ds.attrs["loading_steps"]]), color="k", ls=":", lw=0.8,
+                  label=f"end of loading (step {ds.attrs['loading_steps']} of {ds.attrs['steps']})")
     ax[0].set_xlabel("t [s]"); ax[0].set_ylabel("v_max [m/s]"); ax[0].legend(fontsize=7)
     ax[1].plot(ds.t, 100 * ds.rho_err_max, lw=0.5, label="max")
     ax[1].plot(ds.t, 100 * ds.rho_err_mean, lw=0.5, label="mean")
     ax[1].set_xlabel("t [s]"); ax[1].set_ylabel("compression [%]"); ax[1].legend(fontsize=7)
-    fig.suptitle(f"{CASE}: {ds.attrs['steps']} steps, v_max after loading "
-                 f"{ds.attrs['v_max_after_loading_m_s']:.3f} m/s, passed={ds.attrs['passed']}")
+    log_ticks(ax[0])
+    title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 
 

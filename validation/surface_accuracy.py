@@ -25,6 +25,7 @@ from volcano_sph.sampling import lattice_block
 from volcano_sph.solver import lattice_mass
 
 CASE = "surface_accuracy"
+SOURCES = ["validation/figures.py"]  # files besides volcano_sph/ this report depends on (provenance)
 R0, H = 0.01, 0.02
 R = 0.1
 BOX = (0.2, 0.2, 0.1)
@@ -90,18 +91,23 @@ def plot(ds, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from validation.figures import log_ticks, title
     fig, ax = plt.subplots(1, 3, figsize=(12, 3.6))
-    for s in ds.shape.values:
+    for i, s in enumerate(ds.shape.values):
         d = ds.sel(shape=s)
         ax[0].loglog(ds.dx, d.volume_error, "o-", label=f"{s} volume")
         ax[0].loglog(ds.dx, d.area_error, "s--", label=f"{s} area")
-        ax[1].semilogx(ds.dx, d.T_vertex_error, "o-", label=s)
+        # the two shapes' T errors can coincide: the second one dashed with open markers shows both
+        ax[1].semilogx(ds.dx, d.T_vertex_error, "o-" if i == 0 else "s--", mfc=None if i == 0 else "none", label=s)
         ax[2].loglog(d.wall_time, d.volume_error, "o-", label=f"{s} (with T)")
         ax[2].loglog(d.wall_time_no_T, d.volume_error, "x:", label=f"{s} (no T)")
-    ax[0].set_xlabel("dx [m]"); ax[0].set_ylabel("relative error"); ax[0].legend(fontsize=7)
-    ax[1].set_xlabel("dx [m]"); ax[1].set_ylabel("max vertex T error [K]"); ax[1].legend(fontsize=7)
-    ax[2].set_xlabel("wall time [s]"); ax[2].set_ylabel("volume error"); ax[2].legend(fontsize=7)
-    fig.suptitle(f"{CASE}: passed={ds.attrs['passed']}")
+    ax[0].set_xlabel("dx [m]"); ax[0].set_ylabel("relative error of volume and area [-]")
+    ax[1].set_xlabel("dx [m]"); ax[1].set_ylabel("max vertex T error [K]")
+    ax[2].set_xlabel("wall time [s]"); ax[2].set_ylabel("relative volume error [-]")
+    for a in ax:
+        a.legend(fontsize=7)
+        log_ticks(a)
+    title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 
 

@@ -20,7 +20,8 @@ from volcano_sph import scene as sc
 from volcano_sph.solver import Solver
 
 CASE = "xsph_tank_rest"
-SOURCES = ["cases/stress_hydrostatic_long.toml"]  # files besides volcano_sph/ this report depends on (provenance)
+# files besides volcano_sph/ this report depends on (provenance)
+SOURCES = ["cases/stress_hydrostatic_long.toml", "validation/figures.py"]
 ROOT = Path(__file__).resolve().parents[1]
 H = 0.4
 
@@ -73,15 +74,18 @@ def plot(ds, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from validation.figures import log_ticks, title
     fig, ax = plt.subplots(1, 3, figsize=(12, 3.6))
     e = ds.eps.values
-    ax[0].semilogy(e, ds.v_max_last_second, "o-"); ax[0].axhline(0.03, color="r", ls="--", lw=0.8)
-    ax[0].set_ylabel("v_max, last second [m/s]")
+    ax[0].semilogy(e, ds.v_max_last_second, "o-")
+    ax[0].axhline(0.03, color="r", ls="--", lw=0.8, label="criterion at eps = 0.05: 0.03 m/s")
+    ax[0].set_ylabel("v_max, last second [m/s]"); ax[0].legend(fontsize=7)
     ax[1].plot(e, 100 * ds.floor_pressure_error, "o-"); ax[1].set_ylabel("floor pressure error [%]")
-    ax[2].plot(e, ds.wall_time, "o-"); ax[2].set_ylabel("wall time [s]")
+    ax[2].plot(e, ds.wall_time, "o-"); ax[2].set_ylabel("wall time of the run [s]")
     for a in ax:
-        a.set_xlabel("XSPH eps")
-    fig.suptitle(f"{CASE}: passed={ds.attrs['passed']}")
+        a.set_xlabel("XSPH eps [-]")
+    log_ticks(ax[0])
+    title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 
 

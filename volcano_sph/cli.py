@@ -110,8 +110,9 @@ def cmd_render(args):
     files, times = render_run(args.run_dir, args.dx_factor, frames=frames, window=size, movie=not args.no_movie,
                               **_camera_args(args))
     sim = times["simulation_s_per_frame_median"]
-    print(f"wrote {len(files)} files to {args.run_dir}/render/ "
-          f"({'with' if any(str(f).endswith('.mp4') for f in files) else 'no'} MP4: imageio-ffmpeg); "
+    movie = ("PNG only" if args.no_movie else "with MP4" if any(str(f).endswith(".mp4") for f in files)
+             else "no MP4: pip install imageio-ffmpeg")
+    print(f"wrote {len(files)} files to {args.run_dir}/render/ ({movie}); "
           f"render {times['render_s_median']:.2f} s per frame (median; set-up {times['setup_s']:.1f} s once)"
           + (f", simulation {sim:.2f} s per frame (median)" if sim is not None else ""))
     return 0

@@ -131,17 +131,78 @@ def near_walls(nb, to_camera):
     return (np.abs(nb[:, 2]) < 0.3) & (nb[:, :2] @ np.asarray(to_camera, float)[:2] < -0.2)
 
 
-def terrain_mesh(xb, nb, r0, h, lo, hi, to_camera, kernel="cubic_spline"):
-    """(verts, faces) of the boundary surface inside the box [lo, hi] (+ h), near walls cut away
-    (see the module docstring). ``to_camera``: unit vector from the focal point to the camera."""
-    if len(xb) == 0:
+def heightfields(ds):
+    """[(H [m], cell [m], origin (x, y, z) [m], layers)] of the run's terrain boundaries, rebuilt
+    from the scene text the run stores (procedural volcanoes always; a heightfield file when it is
+    found from here); [] when the scene has none or does not load."""
+    try:
+        from .scene import loads
+        from .terrain import terrain_of
+        scene = loads(ds.attrs["scene"])
+        return [(*terrain_of(b, scene), int(b.layers)) for b in scene.boundary if b.type == "terrain"]
+    except Exception:  # a heightfield file not found from here: the particles' surface stands in
+        return []
+
+
+def on_heightfield(xb, H, cell, origin, below):
+    """Mask of the points within the heightfield's x-y extent and between ``below`` [m] under its
+    surface and r0-ish above it (``below`` / 4): the terrain's own boundary particles."""
+    from .terrain import bilinear
+    ox, oy, oz = (float(c) for c in origin)
+    ny, nx = H.shape
+    inside = ((xb[:, 0] >= ox) & (xb[:, 0] <= ox + (nx - 1) * cell)
+              & (xb[:, 1] >= oy) & (xb[:, 1] <= oy + (ny - 1) * cell))
+    z = np.full(len(xb), np.inf)
+    if inside.any():
+        z[inside] = oz + bilinear(H, cell, xb[inside, 0] - ox, xb[inside, 1] - oy)[0]
+    return inside & (xb[:, 2] > z - below) & (xb[:, 2] < z + below / 4)
+
+
+def heightfield_mesh(H, cell, origin, lo, hi, max_quads):
+    """(verts, faces) of the heightfield surface over the box [lo, hi] in x-y, every s-th sample so
+    that at most ``max_quads`` quads (two triangles each) are drawn; the exact elevations."""
+    ox, oy, oz = (float(c) for c in origin)
+    ny, nx = H.shape
+    i0 = int(np.clip(np.floor((lo[0] - ox) / cell), 0, nx - 1))
+    i1 = int(np.clip(np.ceil((hi[0] - ox) / cell), 0, nx - 1))
+    j0 = int(np.clip(np.floor((lo[1] - oy) / cell), 0, ny - 1))
+    j1 = int(np.clip(np.ceil((hi[1] - oy) / cell), 0, ny - 1))
+    if i1 - i0 < 1 or j1 - j0 < 1:
         return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
-    keep = np.all((xb >= lo - h) & (xb <= hi + h), axis=1) & ~near_walls(nb, to_camera)
-    x = xb[keep]
-    if len(x) == 0:
-        return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
-    m = extract(x, np.full(len(x), r0 ** 3), None, h, r0, 0.5, kernel, with_temperature=False)
-    return m["verts"], m["faces"]
+    st = max(1, int(math.ceil(math.sqrt((i1 - i0) * (j1 - j0) / max_quads))))
+    ii = np.unique(np.r_[np.arange(i0, i1, st), i1])
+    jj = np.unique(np.r_[np.arange(j0, j1, st), j1])
+    J, I = np.meshgrid(jj, ii, indexing="ij")
+    verts = np.stack([ox + I * cell, oy + J * cell, oz + H[J, I]], axis=-1).reshape(-1, 3)
+    m, n = len(jj), len(ii)
+    a = (np.arange(m - 1)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
+    faces = np.concatenate([np.stack([a, a + 1, a + n + 1], axis=1), np.stack([a, a + n + 1, a + n], axis=1)])
+    return verts, faces.astype(np.int64)
+
+
+def terrain_mesh(xb, nb, r0, h, lo, hi, to_camera, kernel="cubic_spline", fields=()):
+    """(verts, faces, n_exact) of the boundary inside the box [lo, hi] (+ h): the heightfields in
+    ``fields`` (see ``heightfields``) drawn from their own samples (the first n_exact vertices),
+    every other boundary particle (walls, planes, obstacles) as the marching-cubes surface of their
+    volume fraction, near walls cut away (``near_walls``). ``to_camera``: unit vector from the
+    focal point to the camera."""
+    vs, fs, n = [], [], 0
+    taken = np.zeros(len(xb), bool)
+    for H, cell, origin, layers in fields:
+        v, f = heightfield_mesh(H, cell, origin, lo - h, hi + h, TERRAIN_MAX_TRIANGLES // 2)
+        vs.append(v); fs.append(f + n); n += len(v)
+        if len(xb):
+            taken |= on_heightfield(xb, H, cell, origin, (layers + 1.5) * r0)
+    n_exact = n
+    if len(xb):
+        keep = np.all((xb >= lo - h) & (xb <= hi + h), axis=1) & ~near_walls(nb, to_camera) & ~taken
+        x = xb[keep]
+        if len(x):
+            m = extract(x, np.full(len(x), r0 ** 3), None, h, r0, 0.5, kernel, with_temperature=False)
+            vs.append(m["verts"]); fs.append(m["faces"] + n)
+    if not vs:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64), 0
+    return np.concatenate(vs), np.concatenate(fs).astype(np.int64), n_exact
 
 
 def _smooth_terrain(pv, poly):
@@ -215,8 +276,9 @@ class FrameRenderer:
         t0 = time.perf_counter()
         xb = ds["boundary_x"].values if "boundary_x" in ds else np.zeros((0, 3))
         nb = ds["boundary_n"].values if "boundary_n" in ds else np.zeros((0, 3))
-        self.terrain = terrain_mesh(xb, nb, self.r0, self.h, self.lo, self.hi, self.to_camera,
-                                    ds.attrs.get("kernel", "cubic_spline"))
+        tv, tf, self.n_exact = terrain_mesh(xb, nb, self.r0, self.h, self.lo, self.hi, self.to_camera,
+                                            ds.attrs.get("kernel", "cubic_spline"), heightfields(ds))
+        self.terrain = (tv, tf)
         self._p = None
         self.terrain_time = time.perf_counter() - t0
         self.lifetime = _smoke_lifetime(ds) if "smoke_x" in ds else None
@@ -242,18 +304,31 @@ class FrameRenderer:
         if self._p is not None:
             return self._p
         pv = self.pv
-        p = pv.Plotter(off_screen=True, window_size=self.window, lighting="light_kit")
+        p = pv.Plotter(off_screen=True, window_size=self.window, lighting="none")
+        # the terrain's lights (the lava shades itself, lava_vertex_rgb): a low sun from the side of
+        # the camera, so slopes read by their brightness, and a weak headlight that fills the shadows
+        sun = _direction(35.0, float(self.cam["azim"]) + 70.0)
+        p.add_light(pv.Light(position=tuple(sun), focal_point=(0.0, 0.0, 0.0), intensity=0.95,
+                             light_type="scene light", positional=False))
+        p.add_light(pv.Light(light_type="headlight", intensity=0.35))
         p.ren_win.SetMultiSamples(MULTI_SAMPLES)
         if ANTI_ALIASING:
             p.enable_anti_aliasing(ANTI_ALIASING)
         p.set_background(SKY_BOTTOM, top=SKY_TOP)
         tv, tf = self.terrain
-        if len(tf):
-            poly = _smooth_terrain(pv, _polydata(pv, tv, tf))
-            if poly.n_cells > TERRAIN_MAX_TRIANGLES:  # rendering cost, not shape: a flat plain needs few
-                poly = poly.decimate_pro(1.0 - TERRAIN_MAX_TRIANGLES / poly.n_cells, preserve_topology=True)
+        ne = self.n_exact
+        exact = tf[:, 0] < ne  # triangles of heightfields (exact, already sparse) and of the rest
+        for name, f in (("terrain_hf", tf[exact]), ("terrain", tf[~exact] - ne)):
+            if not len(f):
+                continue
+            if name == "terrain_hf":
+                poly = _polydata(pv, tv[:ne], f)
+            else:
+                poly = _smooth_terrain(pv, _polydata(pv, tv[ne:], f))
+                if poly.n_cells > TERRAIN_MAX_TRIANGLES:  # rendering cost, not shape: a plain needs few
+                    poly = poly.decimate_pro(1.0 - TERRAIN_MAX_TRIANGLES / poly.n_cells, preserve_topology=True)
             p.add_mesh(poly, color=ROCK, smooth_shading=True, ambient=0.25, diffuse=0.8, specular=0.05,
-                       name="terrain")
+                       name=name)
         if self.has_T and self.colour_bar:  # colour bar of the Fig 5 map: an invisible actor carries the lookup table
             bar = pv.PolyData(np.array([self.lo, self.lo]))
             bar.point_data["T [K]"] = np.array([LAVA_STOPS[0][0], LAVA_STOPS[-1][0]])

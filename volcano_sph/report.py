@@ -82,13 +82,15 @@ def plot(ds, path):
     fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
     for k in ("n_lava_fluid", "n_lava_solid", "n_smoke"):
         ax[0].plot(ds.time, ds[k], label=ds[k].attrs["long_name"])
-    ax[0].set_xlabel("t [s]"); ax[0].set_ylabel("particles"); ax[0].legend(fontsize=7)
+    ax[0].set_xlabel("t [s]"); ax[0].set_ylabel("particles [-]"); ax[0].legend(fontsize=7)
     ax[1].plot(ds.time, ds.simulation_time, label="simulation")
     ax[1].plot(ds.time, ds.heat_state_time, label="heat + state transition")
     if np.isfinite(ds.surface_time).any():
         ax[1].plot(ds.time, ds.surface_time, label="surface extraction")
     ax[1].set_xlabel("t [s]"); ax[1].set_ylabel("wall time per frame [s]"); ax[1].legend(fontsize=7)
-    fig.suptitle(f"Table 2 analogue: {ds.attrs['scene_name']}")
+    a = ds.attrs  # one message: the validation case and its verdict, or the run's scene
+    fig.suptitle(f"{a['case']}: {'PASS' if int(a.get('passed', 0)) else 'FAIL'}" if "case" in a
+                 else f"Table 2 of the run: {a.get('scene_name', '')}")
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 
 
