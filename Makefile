@@ -26,12 +26,12 @@ figures: setup
 	$(BIN)/volcano-sph run cases/slope.toml --end-time 2 --no-progress --overwrite --out $(FIG)/slope_constant \
 	  --set 'effects.viscosity={model = "morris1997", wall = "no_slip"}'
 	$(BIN)/volcano-sph compare $(FIG)/slope_constant $(FIG)/slope_dynamic --times 0.5 1 2 --layout rows \
-	  --labels "constant viscosity" "dynamic viscosity (eq 3)" --source cases/slope.toml --out reports/fig6_slope.png
+	  --labels "constant viscosity" "dynamic viscosity (eq 3)" --source cases/slope.toml --source Makefile --out reports/fig6_slope.png
 	$(BIN)/volcano-sph run cases/casa.toml --no-progress --overwrite --out $(FIG)/casa_friction
 	$(BIN)/volcano-sph run cases/casa.toml --no-progress --overwrite --out $(FIG)/casa_basic \
 	  --set effects.friction.coefficient=0
 	$(BIN)/volcano-sph compare $(FIG)/casa_basic $(FIG)/casa_friction --times 0.5 1 2 --layout columns \
-	  --labels "basic coupling (eq 6)" "ground friction (eq 8-9)" --source cases/casa.toml --out reports/fig7_casa.png
+	  --labels "basic coupling (eq 6)" "ground friction (eq 8-9)" --source cases/casa.toml --source Makefile --out reports/fig7_casa.png
 
 test: setup
 	$(BIN)/python -m pytest -q -m "not slow"

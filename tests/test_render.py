@@ -52,6 +52,22 @@ def _covered(cols, rows, faces, shape, grow):
     return binary_dilation(m, iterations=grow) if grow else m
 
 
+def _with_T(ds, fr, T_of_x):
+    """A copy of the run whose frame ``fr`` has the temperatures T_of_x(x) [K] (a known field)."""
+    ds = ds.copy(deep=True)
+    x = ds["x"].values[fr]
+    T = ds["T"].values.copy()
+    T[fr] = T_of_x(x)
+    ds["T"] = (ds["T"].dims, T, ds["T"].attrs)
+    return ds
+
+
+def _lava_particles(ds, fr):
+    d = ds.isel(time=fr)
+    ok = np.all(np.isfinite(d["x"].values), axis=1) & np.isin(d["kind"].values, rd.LAVA_KINDS)
+    return d["x"].values[ok]
+
+
 def test_lava_colours_where_the_lava_projects_terrain_where_the_terrain_projects(hot_run, tmp_path):
     ds = open_particles(hot_run)
     fr = ds.sizes["time"] - 1
@@ -61,24 +77,114 @@ def test_lava_colours_where_the_lava_projects_terrain_where_the_terrain_projects
     mesh = r.last_lava
     r.close()
     lava, rock, sky = _classes(img)
-    # lava: the surface's vertices facing the camera (the others are behind the lava itself)
-    v = mesh["verts"]
-    cl, rl = r.world_to_pixel(v)
+    # lava: the particles themselves (not the renderer's mesh), projected with the camera's matrix;
+    # the surface lies ~r0/2 outside them, so nearly every particle falls inside its silhouette
+    xl = _lava_particles(ds, fr)
+    cl, rl = r.world_to_pixel(xl)
     frac_lava = _at(lava, cl, rl).mean()
-    assert frac_lava > 0.8, frac_lava  # measured 0.92: silhouette vertices fall on the background
-    # terrain: the kept boundary surface, away from where the lava covers it
-    tv = r.terrain[0]
-    ct, rt = r.world_to_pixel(tv)
-    lava_zone = _covered(cl, rl, mesh["faces"], lava.shape, 2)
+    assert frac_lava > 0.85, frac_lava  # measured 0.98
+    # terrain: the boundary particles the view keeps (near walls cut away, inside the framed box),
+    # away from the lava
+    xb, nb = ds["boundary_x"].values, ds["boundary_n"].values
+    inside = np.all((xb >= r.lo) & (xb <= r.hi), axis=1)
+    kept = xb[~rd.near_walls(nb, r.to_camera) & inside]
+    ct, rt = r.world_to_pixel(kept)
+    cm, rm = r.world_to_pixel(mesh["verts"])
+    lava_zone = _covered(cm, rm, mesh["faces"], lava.shape, 3)
     away = ~_at(lava_zone, ct, rt)
     frac_rock = _at(rock, ct[away], rt[away]).mean()
-    assert away.sum() > 100 and frac_rock > 0.75, frac_rock  # measured 0.88
+    assert away.sum() > 50 and frac_rock > 0.9, frac_rock  # measured 1.0 over 74 particles
     # sky where no geometry projects, and no lava colour there
-    empty = ~(_covered(cl, rl, mesh["faces"], lava.shape, 3) | _covered(ct, rt, r.terrain[1], lava.shape, 3))
+    empty = ~(lava_zone | _covered(*r.world_to_pixel(r.terrain[0]), r.terrain[1], lava.shape, 3))
     assert empty.mean() > 0.1
     assert sky[empty].mean() > 0.98 and lava[empty].mean() < 0.01  # measured 1.0 and 0.0
     # the lava pixels are the lava's: none away from its projection
-    assert (lava & ~_covered(cl, rl, mesh["faces"], lava.shape, 2)).sum() < 0.02 * lava.sum()  # measured 0
+    assert (lava & ~lava_zone).sum() < 0.02 * lava.sum()  # measured 0
+
+
+def test_the_picture_follows_the_temperature_field(hot_run):
+    """A known field, T from 800 K at one end of the lava to 1600 K at the other: the pixels over
+    the particles follow the Fig 5 map (redder where cold, yellow to white where hot)."""
+    ds = open_particles(hot_run)
+    fr = ds.sizes["time"] - 1
+    x = _lava_particles(ds, fr)
+    lo, hi = x[:, 0].min(), x[:, 0].max()
+    field = _with_T(ds, fr, lambda p: 800.0 + 800.0 * np.clip((p[:, 0] - lo) / (hi - lo), 0, 1))
+    r = rd.FrameRenderer(field, window=(W, H), title=False)
+    img = r.image(fr).astype(float)
+    r.close()
+    c, w = r.world_to_pixel(x)
+    T = 800.0 + 800.0 * (x[:, 0] - lo) / (hi - lo)
+    px = img[np.clip(np.round(w).astype(int), 0, H - 1), np.clip(np.round(c).astype(int), 0, W - 1)]
+    green = px[:, 1] / np.maximum(px[:, 0], 1.0)  # the map's green/red ratio rises with T
+    cold, hot = T < 1000.0, T > 1400.0
+    assert cold.sum() > 10 and hot.sum() > 10
+    assert np.median(green[hot]) > np.median(green[cold]) + 0.3  # measured 0.75 against 0.16
+    from scipy.stats import spearmanr
+    assert spearmanr(T, green).statistic > 0.7  # measured 0.9
+    # the hot end is brighter: self-lit lava against cooling crust
+    assert px[hot].sum(axis=1).mean() > 1.4 * px[cold].sum(axis=1).mean()
+
+
+def test_smoke_shows_as_grey_splats_where_it_is(hot_run, tmp_path):
+    """A cloud of young smoke particles over the tank, and no lava: grey over the sky where the
+    cloud projects; sky elsewhere; the colour bar and the time are drawn."""
+    ds = open_particles(hot_run)
+    fr = ds.sizes["time"] - 1
+    rng = np.random.default_rng(1)
+    xb = ds["boundary_x"].values
+    c0 = 0.5 * (xb.min(axis=0) + xb.max(axis=0)) + np.array([0.0, 0.0, 0.45])
+    cloud = c0 + rng.normal(scale=0.04, size=(400, 3))
+    nt = ds.sizes["time"]
+    sx = np.full((nt, 400, 3), np.nan)
+    sx[fr] = cloud
+    smoke = ds.copy(deep=True)
+    smoke["kind"] = (ds["kind"].dims, np.full(ds["kind"].shape, 9.0, np.float32))  # no lava
+    smoke["smoke_x"] = (("time", "smoke_particle", "vec"), sx)
+    smoke["smoke_age"] = (("time", "smoke_particle"), np.zeros((nt, 400)))
+    r = rd.FrameRenderer(smoke, cam=rd.camera_for("", view="scene"), window=(W, H))
+    img = r.image(fr)
+    rd._write_png(tmp_path / "smoke.png", img)  # to look at when this fails
+    r.close()
+    f = img.astype(float)
+    cc, rr = r.world_to_pixel(cloud)
+    core = _covered(cc, rr, np.zeros((0, 3), int), img.shape[:2], 0)
+    core[np.clip(np.round(rr).astype(int), 0, H - 1), np.clip(np.round(cc).astype(int), 0, W - 1)] = True
+    greyish = (np.max(f, axis=2) - np.min(f, axis=2)) < 30
+    # the cloud is over the sky (above the tank): its pixels lose the sky's blue
+    lava, rock, sky = _classes(img)
+    assert greyish[core].mean() > 0.6, greyish[core].mean()
+    # sky beyond the splats (footprint radius SMOKE_SPLAT h, in pixels at the cloud), off the terrain
+    a = np.radians(r.cam["azim"])
+    right = np.array([-np.sin(a), np.cos(a), 0.0]) * rd.SMOKE_SPLAT * r.h
+    (c1, c2), (r1, r2) = r.world_to_pixel(np.array([c0, c0 + right]))
+    R = int(np.ceil(np.hypot(c2 - c1, r2 - r1)))
+    from scipy.ndimage import binary_dilation
+    near_smoke = binary_dilation(core, iterations=R + 2)
+    off = ~near_smoke & ~_covered(*r.world_to_pixel(r.terrain[0]), r.terrain[1], img.shape[:2], 3)
+    off[int(0.85 * H):, :] = False  # the colour bar
+    off[: H // 8, : W // 2] = False  # the time
+    assert off.mean() > 0.05 and sky[off].mean() > 0.95, (off.mean(), sky[off].mean())
+    assert (f[: H // 10, : W // 3].min(axis=2) < 60).any()  # the time, in black, top left
+    bar = img[int(0.9 * H):, int(0.3 * W):int(0.7 * W)].astype(float)  # the colour bar: dark to bright
+    assert bar.sum(axis=2).max() - bar.sum(axis=2).min() > 400
+
+
+def test_heightfield_terrain_is_drawn_from_its_own_elevations():
+    """The terrain mesh of a heightfield scene passes through the heightfield's samples exactly, and
+    the terrain's own boundary particles are not meshed a second time."""
+    from volcano_sph.terrain import sample_terrain, volcano_heightfield
+    H, _, _ = volcano_heightfield([4.0, 4.0], 0.05, 1.0, 1.5, 0.3, 0.1, 0.1, 0.2)
+    origin = (0.0, 0.0, 0.0)
+    v, f = rd.heightfield_mesh(H, 0.05, origin, np.array([1.0, 1.0, -1.0]), np.array([3.0, 3.0, 2.0]), 400)
+    ii = np.round(v[:, 0] / 0.05).astype(int)
+    jj = np.round(v[:, 1] / 0.05).astype(int)
+    assert np.allclose(v[:, 2], H[jj, ii]) and len(f) <= 2 * 441 and f.max() < len(v)
+    assert v[:, 0].min() <= 1.0 and v[:, 0].max() >= 3.0
+    xb = sample_terrain(H, 0.05, origin, 0.05, 2, 0.0)[0]
+    assert rd.on_heightfield(xb, H, 0.05, origin, 3.5 * 0.05).mean() > 0.99
+    above = xb + np.array([0.0, 0.0, 0.5])  # an obstacle half a metre above the ground is not terrain
+    assert rd.on_heightfield(above, H, 0.05, origin, 3.5 * 0.05).mean() < 0.01
 
 
 def test_hot_lava_is_brighter_than_cold_lava_in_the_picture():
@@ -145,12 +251,36 @@ def test_compare_writes_the_figure_and_its_record(hot_run, tmp_path):
 
 @pytest.mark.parametrize("argv, key", [
     (["--size", "12x9"], "--size"), (["--elev", "120"], "elev"), (["--zoom", "0"], "zoom"),
+    (["--zoom", "inf"], "zoom"), (["--azim", "nan"], "azim"), (["--dx-factor", "0"], "--dx-factor"),
+    (["--frames", "1,,2"], "--frames"), (["--frames", "999"], "--frames"),
 ])
 def test_bad_render_options_give_one_line_and_exit_2(hot_run, capsys, argv, key):
     from volcano_sph.cli import main
     assert main(["render", str(hot_run), "--no-movie", "--frames", "0"] + argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and key in err[0]
+
+
+@pytest.mark.parametrize("argv, key", [
+    (["--times", "100"], "--times"), (["--times", "0", "0"], "--times"), (["--times", "0", "--labels", "a"], "--labels"),
+    (["--times", "0", "--source", "no/such/file"], "--source"),
+])
+def test_bad_compare_options_give_one_line_and_exit_2(hot_run, tmp_path, capsys, argv, key):
+    from volcano_sph.cli import main
+    assert main(["compare", str(hot_run), str(hot_run), "--out", str(tmp_path / "f.png")] + argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and key in err[0], err
+    assert not (tmp_path / "f.png").exists()
+
+
+def test_without_opengl_the_command_says_so_instead_of_crashing(monkeypatch):
+    """A broken EGL makes VTK segfault; the probe runs in a child process and reports one line."""
+    monkeypatch.setattr(rd, "_PROBED", [])
+    monkeypatch.setenv("__EGL_VENDOR_LIBRARY_FILENAMES", "/nonexistent.json")
+    monkeypatch.setenv("LIBGL_ALWAYS_SOFTWARE", "1")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    with pytest.raises(rd.RenderUnavailable, match="OpenGL"):
+        rd.probe_opengl()
 
 
 def test_without_pyvista_the_command_says_how_to_install(hot_run, capsys, monkeypatch):

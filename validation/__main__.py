@@ -1,4 +1,5 @@
-"""``python -m validation [CASE ...] [--all] [--quick] [--backend cpu|cuda|auto] [--out DIR] [--stale]``.
+"""``python -m validation [CASE ...] [--all] [--quick] [--backend cpu|cuda|auto] [--out DIR] [--stale]
+[--scheduler local|ADDRESS [--workers N] [--threads T]]``.
 
 ``--all`` runs every case (an empty case list is an error); writing to reports/ also rewrites the
 README's generated blocks and reports/summary.md. ``--stale`` lists the reports whose recorded
@@ -19,11 +20,14 @@ def cli(argv=None):
     p.add_argument("--out", default="reports")
     p.add_argument("--stale", action="store_true", help="list stale reports (recorded source hash differs); run nothing")
     p.add_argument("--no-readme", action="store_true", help="do not rewrite the README's generated blocks")
+    p.add_argument("--scheduler", help="run the cases as Dask tasks: 'local' (a local cluster) or an address")
+    p.add_argument("--workers", type=int, help="local cluster: worker processes")
+    p.add_argument("--threads", type=int, help="numba threads per case task")
     a = p.parse_args(argv)
     if a.stale:
         return print_stale(a.out)
     return main(a.cases, quick=a.quick, out=a.out, backend=a.backend, all_cases=a.all,
-                readme=False if a.no_readme else None)
+                readme=False if a.no_readme else None, scheduler=a.scheduler, workers=a.workers, threads=a.threads)
 
 
 if __name__ == "__main__":

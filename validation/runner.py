@@ -55,7 +55,7 @@ def run_case(name, quick=False, out="reports", backend="cpu", source_attrs=None)
               f"imported and will be listed by --stale", file=sys.stderr)
     try:
         import numba
-        attrs["numba_threads"] = int(numba.config.NUMBA_NUM_THREADS)
+        attrs["numba_threads"] = int(numba.get_num_threads())  # what the case ran with (serial or a Dask task)
     except Exception:
         pass
     ds.attrs.update(attrs)
@@ -67,7 +67,50 @@ def run_case(name, quick=False, out="reports", backend="cpu", source_attrs=None)
     return ds
 
 
-def main(cases=None, quick=False, out="reports", backend="cpu", all_cases=False, readme=None):
+def _case_task(name, quick, out, backend, source_attrs, threads):
+    """One case as a Dask task: ``threads`` numba threads, the report written by the worker; returns
+    (name, passed, wall time [s], error line or "")."""
+    import numba
+    numba.set_num_threads(max(1, min(int(threads), int(numba.config.NUMBA_NUM_THREADS))))
+    t0 = time.perf_counter()
+    try:
+        ds = run_case(name, quick=quick, out=out, backend=backend, source_attrs=source_attrs)
+        return name, bool(int(ds.attrs["passed"])), time.perf_counter() - t0, ""
+    except Exception as e:
+        return name, False, time.perf_counter() - t0, f"{type(e).__name__}: {' '.join(str(e).split())}"
+
+
+def _run_distributed(names, quick, out, backend, pre, scheduler, workers=None, threads=None):
+    """The cases as tasks on Dask (volcano_sph/sweep.py's cluster rules); True when all passed."""
+    from distributed import Client, as_completed
+
+    from volcano_sph.sweep import local_cluster
+    own = None
+    if scheduler == "local":
+        client, own, threads = local_cluster(workers, threads)
+        print(f"validate: {len(names)} case(s) on a local cluster of {len(client.scheduler_info()['workers'])} "
+              f"workers x {threads} numba thread(s)" + (f"; dashboard {own.dashboard_link}"
+                                                         if own.dashboard_link else ""), flush=True)
+    else:
+        client = Client(scheduler)
+        threads = threads or 1
+    ok = True
+    try:
+        futs = [client.submit(_case_task, n, quick, str(Path(out).resolve()), backend, pre[n], threads,
+                              key=f"validate-{n}", pure=False, retries=1) for n in names]
+        for f in as_completed(futs):
+            name, passed, wall, err = f.result()
+            ok &= passed
+            print(f"{name}: {'PASS' if passed else 'FAIL'} ({wall:.1f} s)" + (f": {err}" if err else ""), flush=True)
+    finally:
+        if own is not None:
+            client.close()
+            own.close()
+    return ok
+
+
+def main(cases=None, quick=False, out="reports", backend="cpu", all_cases=False, readme=None, scheduler=None,
+         workers=None, threads=None):
     """Run the cases; exit status 0 when every case passed, 1 otherwise, 2 for a bad case list.
     ``readme``: rewrite the README's generated blocks afterwards (default: when ``out`` is the
     repository's reports/)."""
@@ -87,7 +130,12 @@ def main(cases=None, quick=False, out="reports", backend="cpu", all_cases=False,
     pre = {n: pv.provenance(n, quick, 0.0) for n in names}
     ok = True
     t_all = time.perf_counter()
-    for name in names:
+    if scheduler:  # the same reports, written by Dask workers
+        ok = _run_distributed(names, quick, out, backend, pre, scheduler, workers, threads)
+        names_serial = []
+    else:
+        names_serial = names
+    for name in names_serial:
         t0 = time.perf_counter()
         try:
             ds = run_case(name, quick=quick, out=out, backend=backend, source_attrs=pre[name])

@@ -1,4 +1,4 @@
-"""Command line: ``volcano-sph run | combine | surface | render | compare | plan | report | validate | bench | schema``.
+"""Command line: ``volcano-sph run | combine | surface | render | compare | sweep | plan | report | validate | bench | schema``.
 
 Exit status: 0 done; 2 bad input (scene, options, --out, --resume), one line
 ``error: <key path>: <what is allowed>``; 3 the simulation failed (NaN, time step collapse; the
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 def _overrides(pairs):
@@ -82,14 +83,21 @@ def _camera_args(args):
 
 
 def _render_ready():
-    """None, or the exit status 2 after one line saying how to install PyVista."""
-    from .render import RenderUnavailable, _pyvista
+    """None, or the exit status 2 after one line: PyVista missing, or no off-screen OpenGL here."""
+    from .render import RenderUnavailable, _pyvista, probe_opengl
     try:
         _pyvista()
+        probe_opengl()
     except RenderUnavailable as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     return None
+
+
+def _dx_factor(v):
+    if not (0.1 <= v <= 4.0):
+        raise ValueError(f"--dx-factor: lava surface grid spacing / r0 must be in [0.1, 4] (got {v})")
+    return v
 
 
 def cmd_render(args):
@@ -98,15 +106,24 @@ def cmd_render(args):
     from .render import camera_for, render_run
     if (rc := _render_ready()) is not None:
         return rc
+    from .io import open_particles
     try:
         camera_for("", **_camera_args(args))
         size = _size(args.size)
+        _dx_factor(args.dx_factor)
+        frames = None
+        if args.frames:
+            n = open_particles(args.run_dir).sizes["time"]
+            try:
+                frames = [int(f) for f in args.frames.split(",")]
+            except ValueError:
+                raise ValueError(f"--frames: comma-separated frame numbers, e.g. 0,10,20 (got {args.frames!r})")
+            bad = [f for f in frames if not 0 <= f < n]
+            if bad:
+                raise ValueError(f"--frames: the run has frames 0-{n - 1} (got {bad})")
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    frames = None
-    if args.frames:
-        frames = [int(f) for f in args.frames.split(",")]
     files, times = render_run(args.run_dir, args.dx_factor, frames=frames, window=size, movie=not args.no_movie,
                               **_camera_args(args))
     sim = times["simulation_s_per_frame_median"]
@@ -135,13 +152,30 @@ def cmd_compare(args):
     from .render import camera_for, compare_runs
     if (rc := _render_ready()) is not None:
         return rc
+    import numpy as np
+
+    from .io import open_particles
     labels = args.labels or [str(r) for r in args.runs]
     try:
         if len(labels) != len(args.runs):
             raise ValueError(f"--labels: one label per run ({len(args.runs)}), got {len(labels)}")
-        if not args.times or any(t < 0 for t in args.times):
-            raise ValueError("--times: one or more simulated times >= 0 [s]")
+        if not args.times or any(not (t >= 0) for t in args.times) or len(set(args.times)) != len(args.times):
+            raise ValueError(f"--times: distinct simulated times >= 0 [s] (got {args.times})")
+        dss = [open_particles(r) for r in args.runs]
+        names = {d.attrs.get("scene_name", "") for d in dss}
+        if len(names) > 1:
+            raise ValueError(f"compare: the runs are of different scenes ({', '.join(sorted(names))}); "
+                             f"a comparison shows one scene with different settings")
+        for r, d in zip(args.runs, dss):
+            t = d["time"].values
+            late = [x for x in args.times if x > float(t[-1]) + 0.5 * float(np.diff(t).min() if len(t) > 1 else 0)]
+            if late:
+                raise ValueError(f"--times: {r} ends at t = {float(t[-1]):.3g} s (got {late})")
+        for f in args.source or ():
+            if not Path(f).is_file():
+                raise ValueError(f"--source: {f}: file not found")
         camera_for("", **_camera_args(args))
+        _dx_factor(args.dx_factor)
         size = _size(args.size)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
@@ -150,6 +184,30 @@ def cmd_compare(args):
                        dx_factor=args.dx_factor, sources=args.source or (), **_camera_args(args))
     print(f"wrote {args.out} and {args.out}.json ({len(rec['panels'])} panels, {rec['wall_time_s']:.1f} s)")
     return 0
+
+
+def cmd_sweep(args):
+    from .scene import SceneError
+    from .sweep import SweepError, parse_vary, sweep
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        print("error: sweep needs Dask distributed: pip install 'volcano-sph[sweep]'", file=sys.stderr)
+        return 2
+    try:
+        if not Path(args.scene).is_file():
+            raise SweepError(f"{args.scene}: scene file not found")
+        vary = parse_vary(args.vary)
+        ds = sweep(args.scene, vary, args.out, repeat=args.repeat, zip_lists=args.zip, scheduler=args.scheduler,
+                   workers=args.workers, threads=args.threads, metric=args.metric, retry_failed=args.retry_failed,
+                   progress=not args.no_progress, fixed=_overrides(args.set))
+    except (SweepError, SceneError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    a = ds.attrs
+    print(f"wrote {args.out}/sweep.nc and sweep.png: {a['n_ok']} ok, {a['n_failed']} failed, "
+          f"{a['n_missing']} not run")
+    return 0 if a["n_failed"] == 0 and a["n_missing"] == 0 else 3
 
 
 def cmd_surface(args):
@@ -194,7 +252,18 @@ def cmd_validate(args):
     from validation.runner import print_stale
     if args.stale:
         return print_stale(args.out)
-    return vmain(args.cases, quick=args.quick, out=args.out, backend=args.backend, all_cases=args.all)
+    try:
+        if args.scheduler:
+            import distributed  # noqa: F401
+    except ImportError:
+        print("error: --scheduler needs Dask distributed: pip install 'volcano-sph[sweep]'", file=sys.stderr)
+        return 2
+    try:
+        return vmain(args.cases, quick=args.quick, out=args.out, backend=args.backend, all_cases=args.all,
+                     scheduler=args.scheduler, workers=args.workers, threads=args.threads)
+    except ValueError as e:  # SweepError: workers x threads above the cores
+        print(f"error: {e}", file=sys.stderr)
+        return 2
 
 
 def cmd_bench(args):
@@ -259,6 +328,22 @@ def main(argv=None):
                                                       "(scene files; recorded for --stale)")
     camera_opts(cp)
     cp.set_defaults(func=cmd_compare)
+    sw = sub.add_parser("sweep", help="a scene over combinations of keys, as tasks on Dask (local cluster "
+                                      "or --scheduler): DIR/sweep.nc and sweep.png (accuracy against cost)")
+    sw.add_argument("scene")
+    sw.add_argument("--vary", action="append", required=True, metavar="KEY=V1,V2,...",
+                    help="a scene key and its values (repeatable; the sweep is their product)")
+    sw.add_argument("--set", action="append", metavar="KEY=VALUE", help="a fixed override for every task")
+    sw.add_argument("--zip", action="store_true", help="pair the --vary lists element by element instead")
+    sw.add_argument("--repeat", type=int, default=1, help="runs per combination (timing spread)")
+    sw.add_argument("--out", required=True, help="sweep directory (tasks/, sweep.nc, sweep.png)")
+    sw.add_argument("--scheduler", help="Dask scheduler address (tcp://host:8786); default: a local cluster")
+    sw.add_argument("--workers", type=int, help="local cluster: worker processes (default: cores / --threads)")
+    sw.add_argument("--threads", type=int, help="numba threads per task (default 1 locally)")
+    sw.add_argument("--metric", help="MODULE:FUNCTION of the finished Solver -> {name: (value, unit)}")
+    sw.add_argument("--retry-failed", action="store_true", help="run the failed tasks of an earlier sweep again")
+    sw.add_argument("--no-progress", action="store_true")
+    sw.set_defaults(func=cmd_sweep)
     pl = sub.add_parser("plan", help="particle counts a scene builds, without running it")
     pl.add_argument("scene")
     pl.add_argument("--scale", help="apply the scene's [scale.NAME] table (e.g. paper)")
@@ -277,6 +362,9 @@ def main(argv=None):
     v.add_argument("--stale", action="store_true", help="list reports whose recorded source hash differs from the tree")
     v.add_argument("--readme", action="store_true", help="rewrite the README's generated blocks from the reports")
     v.add_argument("--check", action="store_true", help="with --readme: only check that README agrees (exit 1 if not)")
+    v.add_argument("--scheduler", help="run the cases as Dask tasks: 'local' (a local cluster) or a scheduler address")
+    v.add_argument("--workers", type=int, help="local cluster: worker processes (default: cores / --threads)")
+    v.add_argument("--threads", type=int, help="numba threads per case task (default 1)")
     v.set_defaults(func=cmd_validate)
     b = sub.add_parser("bench", help="time per particle per step")
     b.add_argument("--counts", type=int, nargs="+", default=[10_000, 30_000])

@@ -71,6 +71,13 @@ def versions() -> dict:
     return out
 
 
+def _package_hash() -> str:
+    """Source hash of volcano_sph/ (provenance.py): the code that made a run (a rendered figure
+    compares it with its own, so old simulations re-rendered by new code read as stale)."""
+    from . import provenance as pv
+    return pv.source_hash(pv.package_files())
+
+
 def git_rev() -> str:
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -202,6 +209,10 @@ class RunWriter:
                 self.fields.append(name)
         from .scene import scene_hash
         self.attrs = {"scene": solver.scene.source_text, "scene_name": solver.scene.name,
+                      # what rebuilds the effective scene from the text (volcano_sph/render.py: terrain)
+                      "scene_base_dir": solver.scene.base_dir, "scene_scale": solver.scene.scale,
+                      "scene_overrides": json.dumps(solver.scene.overrides, default=str),
+                      "source_hash": _package_hash(),
                       "scene_hash": scene_hash(solver.scene),
                       "backend": solver.backend.name, "device": solver.backend.device,
                       "versions": json.dumps(versions()), "git_rev": git_rev(),

@@ -172,8 +172,10 @@ FIGURES = ("fig6_slope.png", "fig7_casa.png")
 
 def figure_status(png_path, root=ROOT) -> dict:
     """{'figure', 'stale', 'reason', 'changed'} of a rendered figure from its ``<png>.json`` record:
-    stale when the source hash of the files it names differs from the tree, or when a run it shows
-    was made at another revision than the figure (old simulations re-rendered by new code)."""
+    stale when the source hash of the files it names (volcano_sph/, scene files, the Makefile
+    recipe) differs from the tree, when volcano_sph/ has files it does not name, when a run it shows
+    was simulated by another volcano_sph/ than the one that drew it (the runs record their source
+    hash), or when the PNG's bytes are not those recorded."""
     png_path = Path(png_path)
     rec_path = Path(str(png_path) + ".json")
     st = {"case": png_path.name, "report": str(png_path), "stale": False, "reason": "", "changed": [],
@@ -196,9 +198,14 @@ def figure_status(png_path, root=ROOT) -> dict:
         st.update(stale=True, reason="volcano_sph/ has files the figure does not record",
                   changed=sorted(set(package_files(root)) - set(paths)))
     else:
-        revs = {r.get("git_rev") for r in rec.get("runs", [])}
-        if revs != {rec.get("git_rev")} or any(str(r).endswith("-dirty") for r in revs):
-            st.update(stale=True, reason=f"its runs were made at {sorted(revs)}, the figure at {rec.get('git_rev')}")
+        import hashlib
+        runs = {r.get("run"): r.get("source_hash", "") for r in rec.get("runs", [])}
+        old = sorted(k for k, h in runs.items() if h != rec.get("package_hash"))
+        if old:  # simulations of other code than the code that drew them
+            st.update(stale=True, reason=f"run(s) {', '.join(old)} were simulated by another volcano_sph/ than the "
+                                         f"figure was drawn with")
+        elif rec.get("png_sha256") != hashlib.sha256(png_path.read_bytes()).hexdigest():
+            st.update(stale=True, reason="the PNG is not the one its record describes")
     return st
 
 

@@ -1,19 +1,22 @@
 """Pictures of a run, off screen with PyVista (VTK): terrain, glowing lava surface, smoke.
 
 What a frame shows (``render_run``):
-- **terrain**: a shaded surface of the boundary particles (marching cubes of their volume fraction,
-  the eq 12 field with no temperature, at dx = r0). Walls are cut away where they hide the view: a
-  near-vertical boundary particle (|n_z| < 0.3) whose fluid side faces away from the camera is a
-  near wall, seen from outside, and is left out; the far walls stay as a backdrop (a dollhouse cut).
-  The boundary is static, so this mesh is built once per render call.
+- **terrain**: a heightfield boundary is drawn from its own samples (exact elevations, at most
+  TERRAIN_MAX_TRIANGLES); every other boundary (walls, planes, obstacles) as a shaded surface of
+  its particles (marching cubes of their volume fraction, the eq 12 field without temperature, at
+  dx = r0, Taubin-smoothed). Walls are cut away where they hide the view: a near-vertical boundary
+  particle (|n_z| < 0.3) whose fluid side faces away from the camera is a near wall, seen from
+  outside, and is left out; the far walls stay as a backdrop (a dollhouse cut). The boundary is
+  static, so this mesh is built once per render call. Lit by a low sun from the camera's side.
 - **lava**: the eq 12 surface (``surface.extract``) coloured by its vertex temperature in the Fig 5
   colour map (``surface.LAVA_STOPS``). The paper renders hot lava as light-emitting and solid lava
-  as dark rock; here a vertex's colour is ``c(T) * (g + (1 - g) * (a + d |n . l|))`` with the glow
+  as dark rock; here a vertex's colour is ``c(T) * (g (0.7 + 0.3 d) + (1 - g) (0.25 + 0.75 d))``, d = |n . l|, glow
   weight g rising linearly from 0 at 900 K to 1 at 1300 K (lava at red heat and above emits its own
   colour whatever the light; below ~900 K it is lit like rock, and the colour map is already near
   black at 300-700 K). The shading is computed here (headlight l), so it is deterministic and does
-  not depend on VTK's lights.
-- **smoke**: soft translucent Gaussian splats (VTK's point Gaussian mapper), grey, their opacity
+  not depend on VTK's lights. Solid lava (kind 1, Algorithm 1) does not glow whatever its T.
+- **smoke**: soft translucent Gaussian splats (VTK's point Gaussian mapper; sigma 1.5 h, drawn out to
+  3 sigma), grey, their opacity
   falling linearly with age to 0 at the smoke lifetime (eq 10-11's particles, ``smoke_x``).
 - a colour bar in K and the simulated time.
 
@@ -56,7 +59,7 @@ TERRAIN_MAX_TRIANGLES = 20000
 #: VTK's 8x MSAA (PyVista's default) costs a third of a frame on a software renderer (Mesa llvmpipe),
 #: and FXAA falls back to SSAA there (slower still): no anti-aliasing
 MULTI_SAMPLES, ANTI_ALIASING = 1, None
-SMOKE_SPLAT = 1.5  # splat radius / support radius h
+SMOKE_SPLAT = 4.5  # splat footprint radius / support radius h (Gaussian sigma = footprint / 3: VTK cuts at 3 sigma)
 GLOW_T0, GLOW_T1 = 900.0, 1300.0  # K: glow weight 0 -> 1 (see the module docstring)
 WINDOW = (960, 640)
 LAVA_KINDS = (0, 1)  # fluid and solid lava (io)
@@ -78,6 +81,35 @@ def _pyvista():
     return pv
 
 
+_PROBED = []
+_PROBE = ("import os, pyvista as pv; pv.OFF_SCREEN = True; p = pv.Plotter(off_screen=True, window_size=(8, 8)); "
+          "p.add_mesh(pv.Sphere()); img = p.screenshot(return_img=True); p.close(); "
+          "raise SystemExit(0 if img.shape[:2] == (8, 8) else 1)")
+
+
+def probe_opengl(timeout=60):
+    """Raise RenderUnavailable unless an off-screen OpenGL context renders here. Tried once per
+    process in a child process: a missing EGL/OSMesa library can crash VTK outright, and the crash
+    must not take the caller (a CLI command, the test suite) with it."""
+    import os
+    import subprocess
+    import sys
+    if _PROBED:
+        return
+    env = dict(os.environ)
+    if not env.get("DISPLAY"):
+        env.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    try:
+        r = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, timeout=timeout)
+        ok = r.returncode == 0
+    except Exception:
+        ok = False
+    if not ok:
+        raise RenderUnavailable("no off-screen OpenGL here: VTK needs Mesa's EGL or OSMesa (Debian/Ubuntu: "
+                                "apt install libegl1 libgl1-mesa-dri) or a display")
+    _PROBED.append(True)
+
+
 def camera_for(scene_name, **override):
     """The preset of ``scene_name`` with the given keys (not None) replaced."""
     c = dict(PRESETS.get(scene_name, PRESETS["default"]))
@@ -86,8 +118,10 @@ def camera_for(scene_name, **override):
         raise ValueError(f"view: must be 'lava' or 'scene' (got {c['view']!r})")
     if not (-90.0 <= float(c["elev"]) <= 90.0):
         raise ValueError(f"elev: must be in [-90, 90] degrees (got {c['elev']})")
-    if not (float(c["zoom"]) > 0.0):
-        raise ValueError(f"zoom: must be > 0 (got {c['zoom']})")
+    if not (-360.0 <= float(c["azim"]) <= 360.0):
+        raise ValueError(f"azim: must be in [-360, 360] degrees (got {c['azim']})")
+    if not (0.05 <= float(c["zoom"]) <= 100.0):
+        raise ValueError(f"zoom: must be in [0.05, 100] (got {c['zoom']})")
     return c
 
 
@@ -131,17 +165,35 @@ def near_walls(nb, to_camera):
     return (np.abs(nb[:, 2]) < 0.3) & (nb[:, :2] @ np.asarray(to_camera, float)[:2] < -0.2)
 
 
-def heightfields(ds):
-    """[(H [m], cell [m], origin (x, y, z) [m], layers)] of the run's terrain boundaries, rebuilt
-    from the scene text the run stores (procedural volcanoes always; a heightfield file when it is
-    found from here); [] when the scene has none or does not load."""
+def run_scene(ds):
+    """The run's effective scene (its text with the overrides, scale and base folder the run
+    recorded), or None when it no longer loads here (a warning says so once)."""
+    from .scene import loads
     try:
-        from .scene import loads
-        from .terrain import terrain_of
-        scene = loads(ds.attrs["scene"])
-        return [(*terrain_of(b, scene), int(b.layers)) for b in scene.boundary if b.type == "terrain"]
-    except Exception:  # a heightfield file not found from here: the particles' surface stands in
+        return loads(ds.attrs["scene"], json.loads(ds.attrs.get("scene_overrides", "{}") or "{}"),
+                     base_dir=ds.attrs.get("scene_base_dir", ""), scale=ds.attrs.get("scene_scale", "") or None)
+    except Exception as e:
+        import sys
+        print(f"warning: the run's scene does not load here ({' '.join(str(e).split())}); terrain from the "
+              f"boundary particles, smoke fades with its oldest age", file=sys.stderr)
+        return None
+
+
+def heightfields(scene):
+    """[(H [m], cell [m], origin (x, y, z) [m], layers)] of the scene's terrain boundaries (procedural
+    volcanoes, heightfield files found from the scene's folder); [] when there is none."""
+    if scene is None:
         return []
+    from .terrain import terrain_of
+    out = []
+    for b in scene.boundary:
+        if b.type == "terrain":
+            try:
+                out.append((*terrain_of(b, scene), int(b.layers)))
+            except Exception as e:
+                import sys
+                print(f"warning: terrain {b.file}: {e}; drawn from the boundary particles", file=sys.stderr)
+    return out
 
 
 def on_heightfield(xb, H, cell, origin, below):
@@ -216,11 +268,28 @@ def _polydata(pv, verts, faces):
     return pv.PolyData(np.asarray(verts, float), f)
 
 
-def lava_vertex_rgb(T, normals, to_camera):
+def _solid_fraction(d, verts, k=4):
+    """Per surface vertex: the share of solid lava (kind 1) among its k nearest lava particles."""
+    from scipy.spatial import cKDTree
+    x = d["x"].values
+    kind = d["kind"].values
+    ok = np.all(np.isfinite(x), axis=1) & np.isin(kind, LAVA_KINDS)
+    if not np.any(kind[ok] == 1):
+        return None
+    k = min(k, int(ok.sum()))
+    _, idx = cKDTree(x[ok]).query(verts, k=k)
+    return (kind[ok][np.asarray(idx).reshape(len(verts), k)] == 1).mean(axis=1)
+
+
+def lava_vertex_rgb(T, normals, to_camera, solid=None):
     """uint8 RGB per vertex: Fig 5 colour of T [K], self-lit when hot, shaded like rock when cold
-    (module docstring); headlight shading with |n . l| (the mesh orientation does not matter)."""
+    (module docstring); headlight shading with |n . l| (the mesh orientation does not matter).
+    ``solid``: per-vertex share of solid lava (0-1); solid lava does not glow whatever its T (the
+    state transition, Algorithm 1, decides what is solid; the colour still shows T)."""
     base = lava_colormap()(lava_norm()(np.asarray(T)))[:, :3]
     g = np.clip((np.asarray(T) - GLOW_T0) / (GLOW_T1 - GLOW_T0), 0.0, 1.0)
+    if solid is not None:
+        g = g * (1.0 - np.asarray(solid, float))
     return shaded_rgb(base, g, normals, to_camera)
 
 
@@ -234,12 +303,10 @@ def shaded_rgb(base, g, normals, to_camera):
     return np.clip(np.round(base * shade * 255.0), 0, 255).astype(np.uint8)
 
 
-def _smoke_lifetime(ds):
+def _smoke_lifetime(scene):
     try:
-        from .scene import loads
-        sc = loads(ds.attrs["scene"])
-        return float(sc.effects.smoke.lifetime)
-    except Exception:  # no smoke effect, or a scene that no longer loads: fade with the oldest age
+        return float(scene.effects.smoke.lifetime)
+    except Exception:  # no smoke effect, or no scene: fade with the oldest age
         return None
 
 
@@ -276,12 +343,13 @@ class FrameRenderer:
         t0 = time.perf_counter()
         xb = ds["boundary_x"].values if "boundary_x" in ds else np.zeros((0, 3))
         nb = ds["boundary_n"].values if "boundary_n" in ds else np.zeros((0, 3))
+        self.scene = run_scene(ds)
         tv, tf, self.n_exact = terrain_mesh(xb, nb, self.r0, self.h, self.lo, self.hi, self.to_camera,
-                                            ds.attrs.get("kernel", "cubic_spline"), heightfields(ds))
+                                            ds.attrs.get("kernel", "cubic_spline"), heightfields(self.scene))
         self.terrain = (tv, tf)
         self._p = None
         self.terrain_time = time.perf_counter() - t0
-        self.lifetime = _smoke_lifetime(ds) if "smoke_x" in ds else None
+        self.lifetime = _smoke_lifetime(self.scene) if "smoke_x" in ds else None
         self.has_T = "T" in ds
         self.colour_bar = title is not False
         # scenes without a temperature field: water (rest density < 1500 kg/m^3) blue, lava at UNIFORM_T
@@ -295,8 +363,10 @@ class FrameRenderer:
         p.camera.view_angle = fov
         dist = radius / math.tan(math.radians(fov / 2)) / float(self.cam["zoom"])
         p.camera.position = tuple(c + dist * self.to_camera)
-        up = (0.0, 0.0, 1.0) if abs(self.to_camera[2]) < 0.99 else (0.0, 1.0, 0.0)
-        p.camera.up = up
+        # view-up: the direction of rising elevation on the view sphere (z at the horizon, towards
+        # -azim straight above): continuous in elev, so a top view keeps the azimuth's orientation
+        e, a = math.radians(float(self.cam["elev"])), math.radians(float(self.cam["azim"]))
+        p.camera.up = (-math.sin(e) * math.cos(a), -math.sin(e) * math.sin(a), math.cos(e))
         p.camera.clipping_range = (max(dist - 3 * radius, 1e-3 * dist), dist + 3 * radius)
 
     def _scene_plotter(self):
@@ -335,9 +405,10 @@ class FrameRenderer:
             a = p.add_mesh(bar, scalars="T [K]", cmap=lava_colormap(), clim=(LAVA_STOPS[0][0], LAVA_STOPS[-1][0]),
                            show_scalar_bar=False, name="colourbar")
             a.visibility = False
-            p.add_scalar_bar("T [K]", mapper=a.mapper, vertical=False, position_x=0.3, position_y=0.02, height=0.07,
-                             width=0.4, n_labels=6, fmt="%.0f", color="black", title_font_size=14,
-                             label_font_size=12)
+            sb = p.add_scalar_bar(" ", mapper=a.mapper, vertical=False, position_x=0.3, position_y=0.02,
+                                  height=0.09, width=0.4, n_labels=6 if self.window[0] >= 640 else 3, fmt="%.0f K", color="black", title_font_size=14,
+                                  label_font_size=12)
+            sb.SetTextPositionToPrecedeScalarBar()  # labels (with their unit, K) under the bar
         self._place_camera(p)
         self._p = p
         return p
@@ -357,7 +428,8 @@ class FrameRenderer:
                                         consistent_normals=False, auto_orient_normals=False)
             nrm = np.asarray(poly.point_data["Normals"])
             if mesh["T_vert"] is not None:
-                poly.point_data["rgb"] = lava_vertex_rgb(mesh["T_vert"], nrm, self.to_camera)
+                poly.point_data["rgb"] = lava_vertex_rgb(mesh["T_vert"], nrm, self.to_camera,
+                                                         _solid_fraction(d, mesh["verts"]))
             elif self.is_water:  # a scene without temperature and water's density: water blue, lit
                 poly.point_data["rgb"] = shaded_rgb(np.tile(WATER, (len(nrm), 1)), np.zeros(len(nrm)), nrm,
                                                     self.to_camera)
@@ -378,7 +450,7 @@ class FrameRenderer:
                 pts.point_data["rgba"] = rgba
                 a = p.add_mesh(pts, scalars="rgba", rgba=True, style="points_gaussian", emissive=False,
                                render_points_as_spheres=False, name="smoke", render=False)
-                a.mapper.SetScaleFactor(SMOKE_SPLAT * self.h)  # splat radius in world units [m]
+                a.mapper.SetScaleFactor(SMOKE_SPLAT * self.h / 3.0)  # sigma of the splat, world units [m]
         if self.title is not False:
             p.add_text(f"{self.title}   t = {float(ds['time'][fr]):.2f} s", position="upper_left", font_size=11,
                        color="black", name="time", render=False)
@@ -434,7 +506,7 @@ def render_run(run_dir, dx_factor=0.75, frames=None, window=WINDOW, movie=True, 
     sim = _sim_time_per_frame(run, ds)
     times = {"camera": cam, "setup_s": setup, "terrain_mesh_s": r.terrain_time, "render_s_per_frame": per_frame,
              "render_s_median": float(np.median(list(per_frame.values()))) if per_frame else 0.0,
-             "simulation_s_per_frame_median": sim}
+             "simulation_s_per_frame_median": sim, "window_px": list(window), "dx_factor": dx_factor}
     (out / "render_times.json").write_text(json.dumps(times, indent=1))
     if movie:
         try:
@@ -515,7 +587,9 @@ def compare_runs(runs, labels, times, out, layout="rows", window=(720, 480), dx_
         except Exception:
             sim = None
         record_runs.append({"run": str(run), "label": labels[k], "git_rev": ds.attrs.get("git_rev", "?"),
-                            "scene_hash": ds.attrs.get("scene_hash", "?"), "simulation_wall_s": sim})
+                            "scene_hash": ds.attrs.get("scene_hash", "?"),
+                            "source_hash": ds.attrs.get("source_hash", ""),  # volcano_sph/ that simulated it
+                            "simulation_wall_s": sim})
     nr, nc = (len(runs), len(times)) if layout == "rows" else (len(times), len(runs))
     aspect = window[1] / window[0]
     pw = 4.0  # panel width [in]
@@ -535,7 +609,8 @@ def compare_runs(runs, labels, times, out, layout="rows", window=(720, 480), dx_
     scene = dss[0].attrs.get("scene_name", "")
     paths = pvn.package_files() + [s for s in sources]
     rec = {"figure": Path(out).name, "scene": scene, "layout": layout, "camera": cam, "times_s": list(times),
-           "runs": record_runs, "panels": shown, "git_rev": pvn.git_rev(), "versions": versions(),
+           "window_px": list(window), "runs": record_runs, "panels": shown, "git_rev": pvn.git_rev(),
+           "versions": versions(), "package_hash": pvn.source_hash(pvn.package_files()),
            "source_hash": pvn.source_hash(paths), "sources": paths, "source_file_hashes": pvn.file_hashes(paths),
            "wall_time_s": None}
     fig.suptitle(f"{scene}: " + " | ".join(labels), fontsize=10)
@@ -545,5 +620,7 @@ def compare_runs(runs, labels, times, out, layout="rows", window=(720, 480), dx_
                                          "Description": json.dumps({k: rec[k] for k in ("scene", "git_rev",
                                                                                        "source_hash")})})
     plt.close(fig)
+    import hashlib
+    rec["png_sha256"] = hashlib.sha256(Path(out).read_bytes()).hexdigest()
     Path(str(out) + ".json").write_text(json.dumps(rec, indent=1))
     return rec

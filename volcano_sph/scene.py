@@ -208,7 +208,8 @@ class Scene:
     output: Output = field(default_factory=Output)
     source_text: str = field(default="", metadata=dict(internal=True))
     base_dir: str = field(default="", metadata=dict(internal=True))
-    scale: str = field(default="", metadata=dict(internal=True))  # the [scale.<name>] applied, if any  # folder of the scene file (relative paths)
+    scale: str = field(default="", metadata=dict(internal=True))  # the [scale.<name>] applied, if any
+    overrides: dict = field(default_factory=dict, metadata=dict(internal=True))  # dotted-key overrides applied
 
     @property
     def h(self) -> float:
@@ -540,6 +541,7 @@ def loads(text: str, overrides: dict | None = None, base_dir: str = "", scale: s
     scene.source_text = text
     scene.base_dir = str(base_dir)
     scene.scale = scale or ""
+    scene.overrides = dict(overrides or {})
     return validate(scene)
 
 

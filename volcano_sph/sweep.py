@@ -1,0 +1,428 @@
+"""Parameter sweeps on Dask distributed: the accuracy-cost surface of any scene.
+
+``volcano-sph sweep SCENE --vary KEY=V1,V2 [--vary ...] [--repeat K] --out DIR [--scheduler ADDR]``
+
+- **Tasks.** One task per combination of the varied scene keys (their product, or with ``--zip``
+  the lists side by side) and per repeat. A task loads the scene with its overrides, steps it to
+  its end time on the worker (no run directory: the sweep records what it measures) and returns
+  - metrics: the run's diagnostics reduced (``METRICS``: realised compression, mean and max, the
+    final largest speed, the fluid front) and, with ``--metric MODULE:FUNCTION``, a named metric
+    function of the finished Solver returning {name: (value, unit)};
+  - costs: wall time of the run and of each solver stage [s], PCISPH iterations, neighbour pairs
+    and pair evaluations (``COSTS``).
+- **Storage and restart.** Each task's result is written by the worker, as it finishes, to
+  ``DIR/tasks/<key>.json`` (a temporary file renamed into place: complete or absent). The key is a
+  hash of the scene file's text, the task's overrides and its repeat index. A sweep started again
+  with the same arguments skips every task whose file exists (``--retry-failed`` reruns the failed
+  ones), so an interrupted sweep loses at most the tasks that were running.
+- **Faults.** A task whose scene is invalid or whose run fails is recorded as failed with its
+  one-line error, and the others go on. A worker that dies mid-task (killed, out of memory) loses
+  nothing: Dask's scheduler resubmits its tasks to the remaining workers (and the nanny restarts the
+  worker); a task is allowed ``retries=2`` further attempts of its own.
+- **Cluster.** Without ``--scheduler``, a ``LocalCluster`` of ``workers`` processes with one Dask
+  thread each (one task at a time per worker) and ``threads`` numba threads per task, with
+  workers x threads <= the machine's cores (default: one numba thread per worker, as many workers
+  as cores): nothing is oversubscribed. ``--scheduler ADDRESS`` uses any running Dask scheduler
+  (a real cluster); each task then takes ``--threads`` numba threads, default its worker's cores
+  divided by the worker's Dask threads. Workers must see DIR (a shared file system on a cluster).
+- **Result.** ``combine`` stacks the task files into ``DIR/sweep.nc``: one dimension per varied
+  key (named after the key) and ``repeat``, every metric and cost as a variable with its unit, the
+  task status and error text, the scene text, overrides and versions in the attributes; and
+  ``DIR/sweep.png``: accuracy against cost, the Pareto front marked.
+
+Units: SI; wall times in s; compression (rho - rho0) / rho0 is dimensionless.
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: the run's diagnostics, reduced: name -> (unit, long name)
+METRICS = {
+    "compression_mean": ("1", "realised mean compression (rho - rho0)/rho0, mean over the steps"),
+    "compression_max": ("1", "realised max compression, largest over the steps"),
+    "v_max_final": ("m s-1", "largest fluid speed at the end"),
+    "front_x": ("m", "fluid front: 99th percentile of x at the end"),
+    "t_end": ("s", "simulated time reached"),
+}
+#: the cost of the run: name -> (unit, long name)
+COSTS = {
+    "wall": ("s", "wall time of the run (steps only, the scene set-up excluded)"),
+    "setup": ("s", "wall time of the set-up (scene, particles, compilation from cache)"),
+    "steps": ("1", "time steps"),
+    "iterations_mean": ("1", "PCISPH iterations per step, mean"),
+    "pairs_mean": ("1", "fluid-fluid neighbour pairs per step, mean"),
+    "pair_evaluations": ("1", "pair evaluations of density and pressure solve: sum over steps of "
+                              "P_ff (2 it + 1) + P_fb (it + 1)"),
+    "n_fluid": ("1", "fluid particles at the end"),
+}
+
+
+class SweepError(ValueError):
+    """Bad sweep arguments (the CLI prints the line and exits 2)."""
+
+
+def parse_vary(items) -> dict:
+    """["KEY=V1,V2", ...] -> {KEY: [v1, v2]} with each value read as TOML (number, bool, string)."""
+    import tomllib
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise SweepError(f"--vary: expects KEY=V1,V2,... (got {item!r})")
+        k, vs = item.split("=", 1)
+        k = k.strip()
+        if not k or k in out:
+            raise SweepError(f"--vary: key {k!r} empty or given twice")
+        vals = []
+        for v in vs.split(","):
+            v = v.strip()
+            try:
+                vals.append(tomllib.loads(f"v = {v}")["v"])
+            except Exception:
+                vals.append(v)
+        if not vals or any(v == "" for v in vals):
+            raise SweepError(f"--vary {k}: needs one or more values (got {vs!r})")
+        out[k] = vals
+    if not out:
+        raise SweepError("--vary: give at least one KEY=V1,V2,...")
+    return out
+
+
+def combinations(vary: dict, zip_lists=False) -> list[dict]:
+    """The override dicts of the sweep, in a fixed order (product: the last key varies fastest)."""
+    keys = list(vary)
+    if zip_lists:
+        n = {len(v) for v in vary.values()}
+        if len(n) != 1:
+            raise SweepError(f"--zip: every --vary list needs the same length (got {sorted(n)})")
+        return [dict(zip(keys, vals)) for vals in zip(*vary.values())]
+    return [dict(zip(keys, vals)) for vals in itertools.product(*vary.values())]
+
+
+def task_key(scene_text: str, overrides: dict, repeat: int, metric: str | None) -> str:
+    h = hashlib.sha256()
+    h.update(scene_text.encode())
+    h.update(json.dumps(overrides, sort_keys=True, default=str).encode())
+    h.update(f"|{repeat}|{metric or ''}".encode())
+    return h.hexdigest()[:16]
+
+
+def _write_json_atomic(path: Path, rec: dict):
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w") as f:
+        json.dump(rec, f, indent=1, default=float)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _one_line(e: BaseException) -> str:
+    msg = " ".join(str(e).split())
+    return msg if isinstance(e, ValueError) else f"{type(e).__name__}: {msg}"
+
+
+def _load_metric(spec):
+    import importlib
+    mod, _, fn = spec.partition(":")
+    if not mod or not fn:
+        raise SweepError(f"--metric: expects MODULE:FUNCTION (got {spec!r})")
+    return getattr(importlib.import_module(mod), fn)
+
+
+def run_task(scene_path: str, overrides: dict, repeat: int, key: str, out_dir: str, metric: str | None = None,
+             threads: int | None = None) -> dict:
+    """Run one combination (on a worker) and write DIR/tasks/<key>.json; returns the record."""
+    import socket
+
+    import numba
+    rec = {"key": key, "overrides": overrides, "repeat": repeat, "status": "failed", "error": "",
+           "metrics": {}, "costs": {}, "host": socket.gethostname(), "pid": os.getpid(),
+           "started": time.time()}
+    try:
+        if threads is None:
+            try:
+                from distributed import get_worker
+                threads = max(1, (os.cpu_count() or 1) // max(1, get_worker().state.nthreads))
+            except Exception:
+                threads = int(numba.config.NUMBA_NUM_THREADS)
+        numba.set_num_threads(max(1, min(int(threads), int(numba.config.NUMBA_NUM_THREADS))))
+        rec["numba_threads"] = int(numba.get_num_threads())
+        from . import scene as sc
+        from .solver import Solver
+        t0 = time.perf_counter()
+        scene = sc.load(scene_path, dict(overrides))
+        s = Solver(scene)
+        setup = time.perf_counter() - t0
+        sv = scene.solver
+        ws = 1 if getattr(sv, "warm_start", False) else 0
+        pairs, pairs_fb = [], []
+        t1 = time.perf_counter()
+        while s.t < sv.end_time - 1e-12:
+            s.step()
+            pairs.append(int(s.backend.to_host(s.nb[0][-1:])[0]))
+            pairs_fb.append(int(s.backend.to_host(s.nb[2][-1:])[0]) if s.n_boundary else 0)
+        wall = time.perf_counter() - t1
+        d = {k: np.asarray(v, float) for k, v in s.diag.items()}
+        it = d["iterations"][:len(pairs)]
+        P, Pfb = np.asarray(pairs, float), np.asarray(pairs_fb, float)
+        evals = float(np.sum(P * (2 * it + 1 + ws) + (Pfb * (it + 1) if s.use_wall else 0.0)))
+        x = s.fluid_host(["x", "v"])
+        speed = np.linalg.norm(x["v"], axis=1) if len(x["v"]) else np.zeros(1)
+        m = {"compression_mean": float(np.mean(d["rho_err_mean"])) if len(it) else float("nan"),
+             "compression_max": float(np.max(d["rho_err_max"])) if len(it) else float("nan"),
+             "v_max_final": float(speed.max()),
+             "front_x": float(np.percentile(x["x"][:, 0], 99)) if len(x["x"]) else float("nan"),
+             "t_end": float(s.t)}
+        rec["metrics"] = {k: [v, METRICS[k][0]] for k, v in m.items()}
+        if metric:
+            for k, (v, unit) in _load_metric(metric)(s).items():
+                rec["metrics"][k] = [float(v), str(unit)]
+        c = {"wall": wall, "setup": setup, "steps": float(s.step_count),
+             "iterations_mean": float(np.mean(it)) if len(it) else 0.0,
+             "pairs_mean": float(np.mean(P)) if len(P) else 0.0, "pair_evaluations": evals,
+             "n_fluid": float(s.n_fluid)}
+        rec["costs"] = {k: [v, COSTS[k][0]] for k, v in c.items()}
+        for name, t in s.timers.items():
+            rec["costs"][f"time_{name}"] = [float(t), "s"]
+        rec["status"] = "ok"
+    except Exception as e:  # an invalid scene or a failed run: recorded, the sweep goes on
+        rec["error"] = _one_line(e)
+    rec["finished"] = time.time()
+    tasks = Path(out_dir) / "tasks"
+    tasks.mkdir(parents=True, exist_ok=True)
+    _write_json_atomic(tasks / f"{key}.json", rec)
+    return rec
+
+
+def cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except Exception:
+        return os.cpu_count() or 1
+
+
+def local_cluster(workers=None, threads=None):
+    """(client, cluster, threads per task) of a LocalCluster sized so that workers x numba threads <=
+    cores (see the module docstring)."""
+    from distributed import Client, LocalCluster
+    n = cores()
+    threads = threads or 1
+    workers = workers or max(1, n // threads)
+    if workers * threads > n:
+        raise SweepError(f"--workers x --threads: {workers} x {threads} exceeds the {n} cores of this machine")
+    try:
+        import bokeh  # noqa: F401  (the dashboard needs it)
+        dash = ":0"
+    except ImportError:
+        dash = None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=dash,
+                           silence_logs=40)
+    return Client(cluster), cluster, threads
+
+
+def plan_tasks(scene_path, vary, repeat=1, zip_lists=False, metric=None, fixed=None):
+    """[(overrides, repeat index, key)]: ``fixed`` overrides (``--set``) apply to every task."""
+    text = Path(scene_path).read_text()
+    combos = combinations(vary, zip_lists)
+    both = [({**(fixed or {}), **ov}) for ov in combos]
+    return [(ov, r, task_key(text, ov, r, metric)) for ov in both for r in range(repeat)]
+
+
+def sweep(scene_path, vary, out, repeat=1, zip_lists=False, scheduler=None, workers=None, threads=None,
+          metric=None, retry_failed=False, progress=True, on_result=None, client=None, fixed=None):
+    """Run the sweep (module docstring); returns the combined Dataset. ``on_result(rec, client)`` is
+    called after each finished task (tests use it to kill a worker mid-sweep)."""
+    out = Path(out)
+    (out / "tasks").mkdir(parents=True, exist_ok=True)
+    if repeat < 1:
+        raise SweepError(f"--repeat: must be >= 1 (got {repeat})")
+    if metric:
+        _load_metric(metric)
+    fixed = dict(fixed or {})
+    if set(fixed) & set(vary):
+        raise SweepError(f"--set and --vary name the same key(s): {sorted(set(fixed) & set(vary))}")
+    tasks = plan_tasks(scene_path, vary, repeat, zip_lists, metric, fixed)
+    todo = []
+    for ov, r, key in tasks:
+        f = out / "tasks" / f"{key}.json"
+        if f.exists():
+            try:
+                if not (retry_failed and json.loads(f.read_text())["status"] != "ok"):
+                    continue
+            except Exception:
+                pass  # a damaged file: run the task again
+        todo.append((ov, r, key))
+    meta = {"scene_path": str(scene_path), "vary": vary, "set": fixed, "repeat": repeat, "zip": bool(zip_lists),
+            "metric": metric or ""}
+    (out / "sweep.json").write_text(json.dumps(meta, indent=1, default=str))
+    own = None
+    if todo:
+        if client is None:
+            if scheduler in (None, "", "local"):
+                client, own, threads = local_cluster(workers, threads)
+                where = f"local cluster: {len(client.scheduler_info()['workers'])} workers x {threads} numba thread(s)"
+            else:
+                from distributed import Client
+                client = Client(scheduler)
+                where = f"scheduler {scheduler}"
+            if progress:
+                link = getattr(client, "dashboard_link", None) if own is None or own.dashboard_link else None
+                print(f"sweep: {len(todo)} of {len(tasks)} task(s) to run ({len(tasks) - len(todo)} done before) "
+                      f"on the {where}" + (f"; dashboard {link}" if link else ""), file=sys.stderr)
+        try:
+            _run_all(client, scene_path, todo, out, metric, threads, progress, on_result, len(tasks) - len(todo))
+        finally:
+            if own is not None:
+                client.close()
+                own.close()
+    elif progress:
+        print(f"sweep: all {len(tasks)} task(s) done before; combining", file=sys.stderr)
+    return combine(out, scene_path, vary, repeat, zip_lists, metric, fixed)
+
+
+def _run_all(client, scene_path, todo, out, metric, threads, progress, on_result, done_before):
+    from distributed import as_completed
+    futs = [client.submit(run_task, str(Path(scene_path).resolve()), ov, r, key, str(out.resolve()), metric,
+                          threads, key=f"sweep-{key}", pure=False, retries=2) for ov, r, key in todo]
+    n, done, failed = len(futs), 0, 0
+    t0 = time.perf_counter()
+    for fut in as_completed(futs):
+        try:
+            rec = fut.result()
+        except Exception as e:  # the task itself could not run (it records its own failures)
+            rec = {"status": "failed", "error": _one_line(e)}
+        done += 1
+        failed += rec.get("status") != "ok"
+        if progress:
+            el = time.perf_counter() - t0
+            left = el / done * (n - done)
+            running = min(n - done, len(client.scheduler_info().get("workers", {})) or 1)
+            msg = (f"\rsweep: {done}/{n} done ({failed} failed), {running} running, {n - done - running} queued; "
+                   f"{el:.0f} s elapsed, ~{left:.0f} s left")
+            print(msg, end="" if done < n else "\n", file=sys.stderr, flush=True)
+            if rec.get("status") != "ok":
+                print(f"\n  failed: {rec.get('overrides')} repeat {rec.get('repeat')}: {rec.get('error')}",
+                      file=sys.stderr)
+        if on_result is not None:
+            on_result(rec, client)
+
+
+def combine(out, scene_path, vary, repeat=1, zip_lists=False, metric=None, fixed=None):
+    """DIR/sweep.nc and DIR/sweep.png from the task files (module docstring)."""
+    import xarray as xr
+
+    from .io import git_rev, versions
+    out = Path(out)
+    tasks = plan_tasks(scene_path, vary, repeat, zip_lists, metric, fixed)
+    recs = {}
+    for ov, r, key in tasks:
+        f = out / "tasks" / f"{key}.json"
+        recs[key] = json.loads(f.read_text()) if f.exists() else None
+    keys = list(vary)
+    if zip_lists:
+        dims, shape = ["combination", "repeat"], (len(next(iter(vary.values()))), repeat)
+    else:
+        dims, shape = keys + ["repeat"], tuple(len(v) for v in vary.values()) + (repeat,)
+    names = {}
+    for rec in recs.values():
+        if rec and rec["status"] == "ok":
+            for group in ("metrics", "costs"):
+                for k, (_, unit) in rec[group].items():
+                    names.setdefault(k, (group, unit))
+    data = {k: np.full(shape, np.nan) for k in names}
+    status = np.full(shape, -1, np.int8)
+    error = np.full(shape, "", dtype=object)
+    for i, (ov, r, key) in enumerate(tasks):
+        ci = i // repeat
+        idx = (ci, r) if zip_lists else tuple(np.unravel_index(ci, shape[:-1])) + (r,)
+        rec = recs[key]
+        if rec is None:
+            continue
+        status[idx] = 1 if rec["status"] == "ok" else 0
+        error[idx] = rec.get("error", "")
+        for group in ("metrics", "costs"):
+            for k, (v, _) in rec.get(group, {}).items():
+                data[k][idx] = v
+    dv = {}
+    for k, (group, unit) in names.items():
+        long = (METRICS.get(k) or COSTS.get(k) or ("", k))[1]
+        if k.startswith("time_"):
+            long = f"wall time of stage {k[5:]}"
+        dv[k] = (dims, data[k], {"units": unit, "long_name": long, "group": group})
+    dv["status"] = (dims, status, {"units": "1", "long_name": "1 ok, 0 failed, -1 not run (yet)"})
+    dv["error"] = (dims, error.astype(str), {"long_name": "one-line error of a failed task"})
+    coords = {"repeat": ("repeat", np.arange(repeat))}
+    if zip_lists:
+        for k, v in vary.items():
+            coords[k] = ("combination", np.asarray(v))
+        coords["combination"] = ("combination", np.arange(shape[0]))
+    else:
+        for k, v in vary.items():
+            coords[k] = (k, np.asarray(v))
+    ds = xr.Dataset(dv, coords=coords)
+    ds.attrs.update({"title": f"volcano-sph sweep of {Path(scene_path).name}", "scene": Path(scene_path).read_text(),
+                     "scene_path": str(scene_path), "vary": json.dumps(vary, default=str),
+                     "set": json.dumps(fixed or {}, default=str), "repeat": repeat,
+                     "zip": int(bool(zip_lists)), "metric": metric or "", "versions": json.dumps(versions()),
+                     "git_rev": git_rev(), "n_ok": int((status == 1).sum()), "n_failed": int((status == 0).sum()),
+                     "n_missing": int((status == -1).sum())})
+    tmp = out / ".sweep.nc.tmp"
+    ds.to_netcdf(tmp)
+    os.replace(tmp, out / "sweep.nc")
+    try:
+        plot(ds, out / "sweep.png")
+    except Exception as e:  # the figure is a convenience: the data are written
+        print(f"warning: sweep.png not drawn ({_one_line(e)})", file=sys.stderr)
+    return ds
+
+
+def pareto(cost, err):
+    """Indices of the Pareto-optimal points (no other point is cheaper and at least as accurate),
+    sorted by cost."""
+    cost, err = np.asarray(cost, float), np.asarray(err, float)
+    ok = np.where(np.isfinite(cost) & np.isfinite(err))[0]
+    best, front = math.inf, []
+    for i in ok[np.lexsort((err[ok], cost[ok]))]:
+        if err[i] < best:
+            front.append(int(i))
+            best = err[i]
+    return front
+
+
+def plot(ds, path, accuracy="compression_mean", cost="wall"):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    if accuracy not in ds or cost not in ds:
+        return
+    med = ds[[accuracy, cost]].median("repeat")
+    c, e = med[cost].values.ravel(), med[accuracy].values.ravel()
+    labels = []
+    stacked = med.stack(point=[d for d in med[cost].dims]) if med[cost].ndim else med
+    for i in range(len(c)):
+        pt = stacked.isel(point=i) if "point" in stacked.dims else stacked
+        labels.append(", ".join(f"{k.split('.')[-1]}={pt[k].values.item():g}" if np.issubdtype(pt[k].dtype, np.number)
+                                else f"{k.split('.')[-1]}={pt[k].values.item()}" for k in json.loads(ds.attrs["vary"])))
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    ax.loglog(c, e, "o", color="0.5", label="combination (median of repeats)")
+    front = pareto(c, e)
+    if front:
+        ax.loglog(c[front], e[front], "-o", color="C3", label="Pareto front")
+    for i in range(len(c)):
+        if np.isfinite(c[i]) and np.isfinite(e[i]):
+            ax.annotate(labels[i], (c[i], e[i]), fontsize=6, xytext=(3, 3), textcoords="offset points")
+    ax.set_xlabel(f"{ds[cost].attrs.get('long_name', cost)} [{ds[cost].attrs.get('units', '')}]", fontsize=8)
+    ax.set_ylabel(f"{accuracy} [{ds[accuracy].attrs.get('units', '')}]", fontsize=8)
+    ax.legend(fontsize=7)
+    fig.suptitle(f"{ds.attrs.get('title', 'sweep')}: accuracy against cost")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
