@@ -56,7 +56,7 @@ METRICS = {
 #: the cost of the run: name -> (unit, long name)
 COSTS = {
     "wall": ("s", "wall time of the run (steps only, the scene set-up excluded)"),
-    "setup": ("s", "wall time of the set-up (scene, particles, compilation from cache)"),
+    "setup": ("s", "wall time of the set-up (scene, particles; the first task of a process also compiles)"),
     "steps": ("1", "time steps"),
     "iterations_mean": ("1", "PCISPH iterations per step, mean"),
     "pairs_mean": ("1", "fluid-fluid neighbour pairs per step, mean"),
@@ -137,6 +137,27 @@ def _load_metric(spec):
     return getattr(importlib.import_module(mod), fn)
 
 
+_WARMED = set()
+
+
+def _warm(scene_path, scene):
+    """Compile the solver's kernels in this process before anything is timed: a throwaway copy of
+    the scene takes two steps, once per process and kind of run (kernel, effects, backend); the
+    compilation counts as set-up, not as the run's wall time."""
+    from .effects import scene_effects
+    from .solver import Solver
+    key = (str(scene_path), scene.solver.kernel, scene.solver.backend,
+           tuple(sorted(type(e).__name__ for e in scene_effects(scene))))
+    if key in _WARMED:
+        return
+    w = Solver(scene)
+    for _ in range(2):
+        if w.t >= scene.solver.end_time:
+            break
+        w.step()
+    _WARMED.add(key)
+
+
 def run_task(scene_path: str, overrides: dict, repeat: int, key: str, out_dir: str, metric: str | None = None,
              threads: int | None = None) -> dict:
     """Run one combination (on a worker) and write DIR/tasks/<key>.json; returns the record."""
@@ -159,6 +180,7 @@ def run_task(scene_path: str, overrides: dict, repeat: int, key: str, out_dir: s
         from .solver import Solver
         t0 = time.perf_counter()
         scene = sc.load(scene_path, dict(overrides))
+        _warm(scene_path, scene)
         s = Solver(scene)
         setup = time.perf_counter() - t0
         sv = scene.solver
@@ -403,6 +425,7 @@ def plot(ds, path, accuracy="compression_mean", cost="wall"):
     import matplotlib.pyplot as plt
     if accuracy not in ds or cost not in ds:
         return
+    vary = json.loads(ds.attrs["vary"])
     med = ds[[accuracy, cost]].median("repeat")
     c, e = med[cost].values.ravel(), med[accuracy].values.ravel()
     labels = []
@@ -410,17 +433,38 @@ def plot(ds, path, accuracy="compression_mean", cost="wall"):
     for i in range(len(c)):
         pt = stacked.isel(point=i) if "point" in stacked.dims else stacked
         labels.append(", ".join(f"{k.split('.')[-1]}={pt[k].values.item():g}" if np.issubdtype(pt[k].dtype, np.number)
-                                else f"{k.split('.')[-1]}={pt[k].values.item()}" for k in json.loads(ds.attrs["vary"])))
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+                                else f"{k.split('.')[-1]}={pt[k].values.item()}" for k in vary))
+    second = "front_x" in ds and not int(ds.attrs.get("zip", 0))
+    fig, axs = plt.subplots(1, 2 if second else 1, figsize=(12.0 if second else 6.4, 4.4), squeeze=False)
+    ax = axs[0, 0]
+    if second:  # convergence: the front against the first varied key, one line per value of the next
+        b = axs[0, 1]
+        k1 = list(vary)[0]
+        fx = ds["front_x"].median("repeat")
+        rest = [k for k in vary if k != k1]
+        if rest:
+            for v in ds[rest[0]].values:
+                sel = fx.sel({rest[0]: v})
+                sel = sel.isel({k: 0 for k in rest[1:]}) if rest[1:] else sel
+                b.plot(ds[k1].values, sel.values, "o-", label=f"{rest[0].split('.')[-1]} = {v:g}")
+            b.legend(fontsize=7)
+        else:
+            b.plot(ds[k1].values, fx.values, "o-")
+        b.set_xlabel(f"{k1}", fontsize=8)
+        b.set_ylabel(f"front_x [{ds['front_x'].attrs.get('units', '')}]", fontsize=8)
+        b.set_title(ds["front_x"].attrs.get("long_name", "") + (
+            f" (at {', '.join(f'{k} = {ds[k].values[0]:g}' for k in rest[1:])})" if rest[1:] else ""), fontsize=8)
     ax.loglog(c, e, "o", color="0.5", label="combination (median of repeats)")
     front = pareto(c, e)
     if front:
         ax.loglog(c[front], e[front], "-o", color="C3", label="Pareto front")
     for i in range(len(c)):
         if np.isfinite(c[i]) and np.isfinite(e[i]):
-            ax.annotate(labels[i], (c[i], e[i]), fontsize=6, xytext=(3, 3), textcoords="offset points")
+            ax.annotate(labels[i], (c[i], e[i]), fontsize=5, xytext=(3, 3), textcoords="offset points")
     ax.set_xlabel(f"{ds[cost].attrs.get('long_name', cost)} [{ds[cost].attrs.get('units', '')}]", fontsize=8)
     ax.set_ylabel(f"{accuracy} [{ds[accuracy].attrs.get('units', '')}]", fontsize=8)
+    ax.set_title(ds[accuracy].attrs.get("long_name", ""), fontsize=8)
+    ax.margins(x=0.25, y=0.15)
     ax.legend(fontsize=7)
     fig.suptitle(f"{ds.attrs.get('title', 'sweep')}: accuracy against cost")
     fig.tight_layout()
