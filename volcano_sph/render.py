@@ -2,7 +2,7 @@
 
 What a frame shows (``render_run``):
 - **terrain**: a heightfield boundary is drawn from its own samples (exact elevations, at most
-  TERRAIN_MAX_TRIANGLES); every other boundary (walls, planes, obstacles) as a shaded surface of
+  HEIGHTFIELD_MAX_QUADS, over the framed box and one box width around it); every other boundary (walls, planes, obstacles) as a shaded surface of
   its particles (marching cubes of their volume fraction, the eq 12 field without temperature, at
   dx = r0, Taubin-smoothed). Walls are cut away where they hide the view: a near-vertical boundary
   particle (|n_z| < 0.3) whose fluid side faces away from the camera is a near wall, seen from
@@ -55,7 +55,8 @@ ROCK = (0.47, 0.42, 0.37)                                     # terrain colour (
 SMOKE = (0.42, 0.42, 0.42)
 WATER = (0.22, 0.42, 0.78)  # fluid of scenes without temperature and with water's density
 UNIFORM_T = 1250.0  # K: colour of lava in scenes without temperature
-TERRAIN_MAX_TRIANGLES = 20000
+TERRAIN_MAX_TRIANGLES = 20000  # particle surfaces (walls, planes) after decimation
+HEIGHTFIELD_MAX_QUADS = 60000  # a heightfield's samples drawn (every s-th in x and y), two triangles each
 #: VTK's 8x MSAA (PyVista's default) costs a third of a frame on a software renderer (Mesa llvmpipe),
 #: and FXAA falls back to SSAA there (slower still): no anti-aliasing
 MULTI_SAMPLES, ANTI_ALIASING = 1, None
@@ -241,7 +242,10 @@ def terrain_mesh(xb, nb, r0, h, lo, hi, to_camera, kernel="cubic_spline", fields
     vs, fs, n = [], [], 0
     taken = np.zeros(len(xb), bool)
     for H, cell, origin, layers in fields:
-        v, f = heightfield_mesh(H, cell, origin, lo - h, hi + h, TERRAIN_MAX_TRIANGLES // 2)
+        # the ground reaches past the framed box (one box width each side, within the heightfield):
+        # an oblique camera sees beyond the box, and the terrain should not end as a floating tile
+        ext = np.r_[hi[:2] - lo[:2], 0.0]
+        v, f = heightfield_mesh(H, cell, origin, lo - h - ext, hi + h + ext, HEIGHTFIELD_MAX_QUADS)
         vs.append(v); fs.append(f + n); n += len(v)
         if len(xb):
             taken |= on_heightfield(xb, H, cell, origin, (layers + 1.5) * r0)
