@@ -43,7 +43,7 @@ bench: setup
 # two repeats -> runs/sweep_dam_break/sweep.nc, copied with its figure to reports/sweeps/ (~6 min)
 sweep-demo: setup
 	$(BIN)/pip install -q -e ".[sweep]"
-	$(BIN)/volcano-sph sweep cases/dam_break.toml --set solver.end_time=0.5 --no-progress \
+	$(BIN)/volcano-sph sweep cases/dam_break.toml --set solver.end_time=0.25 --no-progress \
 	  --vary solver.particle_spacing=0.04,0.03,0.025 --vary solver.max_density_error=0.03,0.01,0.003 \
 	  --repeat 2 --out runs/sweep_dam_break
 	mkdir -p reports/sweeps && cp runs/sweep_dam_break/sweep.nc reports/sweeps/dam_break.nc \

@@ -420,33 +420,57 @@ def pareto(cost, err):
 
 
 def plot(ds, path, accuracy="compression_mean", cost="wall"):
+    """Accuracy against cost (medians over the repeats; colour: the first varied key, marker: the
+    second), the Pareto front in red; next to it the fluid front against the first varied key."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     if accuracy not in ds or cost not in ds:
         return
     vary = json.loads(ds.attrs["vary"])
+    keys = list(vary)
+    zipped = bool(int(ds.attrs.get("zip", 0)))
     med = ds[[accuracy, cost]].median("repeat")
-    c, e = med[cost].values.ravel(), med[accuracy].values.ravel()
-    labels = []
-    stacked = med.stack(point=[d for d in med[cost].dims]) if med[cost].ndim else med
-    for i in range(len(c)):
-        pt = stacked.isel(point=i) if "point" in stacked.dims else stacked
-        labels.append(", ".join(f"{k.split('.')[-1]}={pt[k].values.item():g}" if np.issubdtype(pt[k].dtype, np.number)
-                                else f"{k.split('.')[-1]}={pt[k].values.item()}" for k in vary))
-    second = "front_x" in ds and not int(ds.attrs.get("zip", 0))
+    second = "front_x" in ds and not zipped
     fig, axs = plt.subplots(1, 2 if second else 1, figsize=(12.0 if second else 6.4, 4.4), squeeze=False)
     ax = axs[0, 0]
+    markers = "osD^v<>ph*"
+    if zipped:
+        pts = [(med[cost].values[i], med[accuracy].values[i], 0, i) for i in range(med.sizes["combination"])]
+    else:
+        pts = []
+        for idx in np.ndindex(*med[cost].shape):
+            pts.append((med[cost].values[idx], med[accuracy].values[idx], idx[0], idx[1] if len(idx) > 1 else 0))
+    c = np.array([p[0] for p in pts], float)
+    e = np.array([p[1] for p in pts], float)
+    for cc, ee, i, j in pts:
+        ax.loglog(cc, ee, markers[j % len(markers)], color=f"C{i % 10}", ms=7, mfc="none" if j else None)
+    front = pareto(c, e)
+    if front:
+        ax.loglog(c[front], e[front], "-x", color="C3", lw=2.5, ms=12, alpha=0.6, label="Pareto front")
+    if not zipped:  # legend: colour = first key, marker = second key
+        for i, v in enumerate(vary[keys[0]]):
+            ax.plot([], [], "o", color=f"C{i % 10}", label=f"{keys[0].split('.')[-1]} = {v}")
+        if len(keys) > 1:
+            for j, v in enumerate(vary[keys[1]]):
+                ax.plot([], [], markers[j % len(markers)], color="0.3", mfc="none" if j else None,
+                        label=f"{keys[1].split('.')[-1]} = {v}")
+    ax.legend(fontsize=7)
+    ax.set_xlabel(f"{cost} [{ds[cost].attrs.get('units', '')}]: {ds[cost].attrs.get('long_name', '')}", fontsize=7)
+    ax.set_ylabel(f"{accuracy} [{ds[accuracy].attrs.get('units', '')}]", fontsize=8)
+    ax.set_title(ds[accuracy].attrs.get("long_name", ""), fontsize=8)
+    ax.margins(x=0.2, y=0.15)
     if second:  # convergence: the front against the first varied key, one line per value of the next
         b = axs[0, 1]
-        k1 = list(vary)[0]
+        k1 = keys[0]
         fx = ds["front_x"].median("repeat")
-        rest = [k for k in vary if k != k1]
+        rest = [k for k in keys if k != k1]
         if rest:
-            for v in ds[rest[0]].values:
+            for j, v in enumerate(ds[rest[0]].values):
                 sel = fx.sel({rest[0]: v})
                 sel = sel.isel({k: 0 for k in rest[1:]}) if rest[1:] else sel
-                b.plot(ds[k1].values, sel.values, "o-", label=f"{rest[0].split('.')[-1]} = {v:g}")
+                b.plot(ds[k1].values, sel.values, markers[j % len(markers)] + "-", color="0.3",
+                       mfc="none" if j else None, label=f"{rest[0].split('.')[-1]} = {v:g}")
             b.legend(fontsize=7)
         else:
             b.plot(ds[k1].values, fx.values, "o-")
@@ -454,18 +478,6 @@ def plot(ds, path, accuracy="compression_mean", cost="wall"):
         b.set_ylabel(f"front_x [{ds['front_x'].attrs.get('units', '')}]", fontsize=8)
         b.set_title(ds["front_x"].attrs.get("long_name", "") + (
             f" (at {', '.join(f'{k} = {ds[k].values[0]:g}' for k in rest[1:])})" if rest[1:] else ""), fontsize=8)
-    ax.loglog(c, e, "o", color="0.5", label="combination (median of repeats)")
-    front = pareto(c, e)
-    if front:
-        ax.loglog(c[front], e[front], "-o", color="C3", label="Pareto front")
-    for i in range(len(c)):
-        if np.isfinite(c[i]) and np.isfinite(e[i]):
-            ax.annotate(labels[i], (c[i], e[i]), fontsize=5, xytext=(3, 3), textcoords="offset points")
-    ax.set_xlabel(f"{ds[cost].attrs.get('long_name', cost)} [{ds[cost].attrs.get('units', '')}]", fontsize=8)
-    ax.set_ylabel(f"{accuracy} [{ds[accuracy].attrs.get('units', '')}]", fontsize=8)
-    ax.set_title(ds[accuracy].attrs.get("long_name", ""), fontsize=8)
-    ax.margins(x=0.25, y=0.15)
-    ax.legend(fontsize=7)
     fig.suptitle(f"{ds.attrs.get('title', 'sweep')}: accuracy against cost")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
