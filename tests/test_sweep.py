@@ -28,25 +28,36 @@ def scene_file(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def swept(scene_file, tmp_path_factory):
-    """One sweep, a worker SIGKILLed as soon as the first task reports (while the other runs)."""
+    """One sweep on a 2-worker LocalCluster; as soon as any task reports, the worker process of a
+    valid task that has started and not finished (its DIR/tasks/<key>.started marker names the
+    pid) is SIGKILLed: that task is lost mid-run and must come back from another process."""
     out = tmp_path_factory.mktemp("sweep")
-    killed = []
+    killed = {}
 
-    def kill_a_busy_worker(rec, client):
+    def kill_a_running_task(rec, client):
         if killed:
             return
-        busy = [w for w, keys in client.processing().items() if keys] or list(client.scheduler_info()["workers"])
-        pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
-        os.kill(pid, signal.SIGKILL)
-        killed.append(pid)
+        for m in sorted((out / "tasks").glob("*.started")):
+            key = m.name.split(".")[0]
+            if (out / "tasks" / f"{key}.json").exists():
+                continue
+            pid = json.loads(m.read_text())["pid"]
+            os.kill(pid, signal.SIGKILL)
+            killed[key] = pid
+            return
 
-    ds = sw.sweep(scene_file, VARY, out, workers=2, threads=1, progress=False, on_result=kill_a_busy_worker)
+    ds = sw.sweep(scene_file, VARY, out, workers=2, threads=1, progress=False, on_result=kill_a_running_task)
     return ds, out, killed
 
 
 def test_the_sweep_has_one_dimension_per_key_and_records_failures(swept):
     ds, out, killed = swept
-    assert killed, "no worker was killed"
+    # the invalid combinations were recorded by the client without running, so the one task that
+    # was running when the first valid one reported is the other valid one: it was killed mid-run
+    assert len(killed) == 1, "no task was running when the first one reported"
+    (key, pid), = killed.items()
+    rec = json.loads((out / "tasks" / f"{key}.json").read_text())
+    assert rec["status"] == "ok" and rec["pid"] != pid  # rerun to the end by another process
     assert ds["compression_mean"].dims == ("solver.particle_spacing", "solver.max_density_error", "repeat")
     assert ds["wall"].attrs["units"] == "s" and ds["compression_mean"].attrs["units"] == "1"
     st = ds["status"].values[..., 0]
@@ -71,30 +82,39 @@ def test_worker_results_equal_a_serial_run_bit_for_bit(swept, scene_file, tmp_pa
     assert float(got["steps"]) == rec["costs"]["steps"][0]
 
 
-def test_a_restarted_sweep_skips_what_is_done(swept, scene_file):
+def test_a_restarted_sweep_runs_only_what_is_missing(swept, scene_file):
+    """Restart after a crash lost one task's file and damaged another's: exactly those two run
+    again (on an in-process cluster: the kernels are compiled here already), nothing else."""
+    from distributed import Client
     ds, out, _ = swept
-    before = {p.name: p.stat().st_mtime_ns for p in (out / "tasks").glob("*.json")}
-    assert len(before) == 4
-    started = []
-    # no cluster is started when nothing is left: the client argument would be used otherwise
-    ds2 = sw.sweep(scene_file, VARY, out, progress=False, client="no cluster needed",
-                   on_result=lambda rec, c: started.append(rec))
-    assert not started
-    assert {p.name: p.stat().st_mtime_ns for p in (out / "tasks").glob("*.json")} == before
-    assert ds2["compression_mean"].equals(ds["compression_mean"])
-    # a task file lost (a crash before its rename): only that task runs again
-    victim = next(iter(sorted((out / "tasks").glob("*.json"))))
-    rec = json.loads(victim.read_text())
-    victim.unlink()
-    todo = [k for ov, r, k in sw.plan_tasks(scene_file, VARY) if not (out / "tasks" / f"{k}.json").exists()]
-    assert todo == [rec["key"]]
+    files = sorted((out / "tasks").glob("*.json"))
+    ok = [f for f in files if json.loads(f.read_text())["status"] == "ok"]
+    assert len(files) == 4 and len(ok) == 2
+    before = {f.name: f.stat().st_mtime_ns for f in files}
+    lost, damaged = ok
+    lost.unlink()
+    damaged.write_text('{"key": "trunc')  # a file cut short (not by us: we rename complete files)
+    ran = []
+    with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as c:
+        ds2 = sw.sweep(scene_file, VARY, out, progress=False, client=c, on_result=lambda rec, cl: ran.append(rec))
+    assert sorted(r["key"] for r in ran) == sorted(f.name[:-5] for f in (lost, damaged))
+    after = {f.name: f.stat().st_mtime_ns for f in sorted((out / "tasks").glob("*.json"))}
+    assert {k: v for k, v in after.items() if k not in (lost.name, damaged.name)} == \
+        {k: v for k, v in before.items() if k not in (lost.name, damaged.name)}
+    assert np.array_equal(ds2["compression_mean"].values, ds["compression_mean"].values, equal_nan=True)
+    # and with everything in place nothing runs at all (no cluster is needed: a string stands in)
+    ran.clear()
+    sw.sweep(scene_file, VARY, out, progress=False, client="no cluster", on_result=lambda rec, cl: ran.append(rec))
+    assert not ran
 
 
 def test_bad_sweep_arguments_give_one_line_and_exit_2(scene_file, tmp_path, capsys):
     from volcano_sph.cli import main
     for argv, key in ((["--vary", "solver.particle_spacing"], "--vary"), (["--vary", "a=1", "--repeat", "0"], "--repeat"),
                       (["--vary", "a=1,2", "--vary", "b=1", "--zip"], "--zip"),
-                      (["--vary", "a=1", "--workers", "64", "--threads", "64"], "--workers")):
+                      (["--vary", "solver.particle_spacing=0.05", "--workers", "64", "--threads", "64"], "--workers"),
+                      (["--vary", "solver.particle_spaceing=0.05,0.06"], "particle_spaceing"),
+                      (["--vary", "solver.particle_spacing=0.05", "--metric", "no_such_module:f"], "--metric")):
         assert main(["sweep", str(scene_file), "--out", str(tmp_path / "s"), "--no-progress"] + argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and key in err[0], err

@@ -26,6 +26,12 @@ def cli(argv=None):
     a = p.parse_args(argv)
     if a.stale:
         return print_stale(a.out)
+    if a.scheduler:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            print("error: --scheduler needs Dask distributed: pip install 'volcano-sph[sweep]'", file=sys.stderr)
+            return 2
     return main(a.cases, quick=a.quick, out=a.out, backend=a.backend, all_cases=a.all,
                 readme=False if a.no_readme else None, scheduler=a.scheduler, workers=a.workers, threads=a.threads)
 

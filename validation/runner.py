@@ -81,7 +81,9 @@ def _case_task(name, quick, out, backend, source_attrs, threads):
 
 
 def _run_distributed(names, quick, out, backend, pre, scheduler, workers=None, threads=None):
-    """The cases as tasks on Dask (volcano_sph/sweep.py's cluster rules); True when all passed."""
+    """The cases as tasks on Dask (volcano_sph/sweep.py's cluster rules: a local cluster of workers x
+    threads <= cores; on a remote scheduler ``threads`` numba threads per case, default 1); True
+    when all passed. Each case is one task (its resolution levels run inside it)."""
     from distributed import Client, as_completed
 
     from volcano_sph.sweep import local_cluster
@@ -98,8 +100,12 @@ def _run_distributed(names, quick, out, backend, pre, scheduler, workers=None, t
     try:
         futs = [client.submit(_case_task, n, quick, str(Path(out).resolve()), backend, pre[n], threads,
                               key=f"validate-{n}", pure=False, retries=1) for n in names]
+        names_of = dict(zip(futs, names))
         for f in as_completed(futs):
-            name, passed, wall, err = f.result()
+            try:
+                name, passed, wall, err = f.result()
+            except Exception as e:  # the worker died with the case (killed too often, a crash)
+                name, passed, wall, err = names_of[f], False, 0.0, f"{type(e).__name__}: {' '.join(str(e).split())}"
             ok &= passed
             print(f"{name}: {'PASS' if passed else 'FAIL'} ({wall:.1f} s)" + (f": {err}" if err else ""), flush=True)
     finally:

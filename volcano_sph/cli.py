@@ -200,7 +200,8 @@ def cmd_sweep(args):
         vary = parse_vary(args.vary)
         ds = sweep(args.scene, vary, args.out, repeat=args.repeat, zip_lists=args.zip, scheduler=args.scheduler,
                    workers=args.workers, threads=args.threads, metric=args.metric, retry_failed=args.retry_failed,
-                   progress=not args.no_progress, fixed=_overrides(args.set))
+                   progress=not args.no_progress, fixed=_overrides(args.set), accuracy=args.accuracy,
+                   cost=args.cost)
     except (SweepError, SceneError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -341,6 +342,8 @@ def main(argv=None):
     sw.add_argument("--workers", type=int, help="local cluster: worker processes (default: cores / --threads)")
     sw.add_argument("--threads", type=int, help="numba threads per task (default 1 locally)")
     sw.add_argument("--metric", help="MODULE:FUNCTION of the finished Solver -> {name: (value, unit)}")
+    sw.add_argument("--accuracy", default="compression_mean", help="the figure's error axis: a metric name")
+    sw.add_argument("--cost", default="wall", help="the figure's cost axis: a cost name (e.g. pair_evaluations)")
     sw.add_argument("--retry-failed", action="store_true", help="run the failed tasks of an earlier sweep again")
     sw.add_argument("--no-progress", action="store_true")
     sw.set_defaults(func=cmd_sweep)

@@ -11,20 +11,26 @@
   - costs: wall time of the run and of each solver stage [s], PCISPH iterations, neighbour pairs
     and pair evaluations (``COSTS``).
 - **Storage and restart.** Each task's result is written by the worker, as it finishes, to
-  ``DIR/tasks/<key>.json`` (a temporary file renamed into place: complete or absent). The key is a
-  hash of the scene file's text, the task's overrides and its repeat index. A sweep started again
+  ``DIR/tasks/<key>.json`` (a temporary file renamed into place: complete or absent), with the
+  revision, versions and source hash that made it. The key is a hash of the solver's source
+  (volcano_sph/), the scene file's text, the task's overrides and its repeat index. A sweep started again
   with the same arguments skips every task whose file exists (``--retry-failed`` reruns the failed
   ones), so an interrupted sweep loses at most the tasks that were running.
 - **Faults.** A task whose scene is invalid or whose run fails is recorded as failed with its
   one-line error, and the others go on. A worker that dies mid-task (killed, out of memory) loses
   nothing: Dask's scheduler resubmits its tasks to the remaining workers (and the nanny restarts the
-  worker); a task is allowed ``retries=2`` further attempts of its own.
+  worker); a task that kills workers again and again (Dask's ``allowed-failures``) is recorded as
+  failed by the client. Every combination's scene is checked before anything is sent: an invalid
+  one is recorded at once; when no combination is valid (a misspelled key) the sweep stops with
+  that one line.
 - **Cluster.** Without ``--scheduler``, a ``LocalCluster`` of ``workers`` processes with one Dask
   thread each (one task at a time per worker) and ``threads`` numba threads per task, with
   workers x threads <= the machine's cores (default: one numba thread per worker, as many workers
   as cores): nothing is oversubscribed. ``--scheduler ADDRESS`` uses any running Dask scheduler
-  (a real cluster); each task then takes ``--threads`` numba threads, default its worker's cores
-  divided by the worker's Dask threads. Workers must see DIR (a shared file system on a cluster).
+  (a real cluster); each task then takes ``--threads`` numba threads (default 1: start the
+  workers with ``--nthreads`` = cores / threads and nothing is oversubscribed). Workers must see
+  DIR (a shared file system on a cluster); the scene text travels with the task, a heightfield
+  file it names is read from the scene's folder.
 - **Result.** ``combine`` stacks the task files into ``DIR/sweep.nc``: one dimension per varied
   key (named after the key) and ``repeat``, every metric and cost as a variable with its unit, the
   task status and error text, the scene text, overrides and versions in the attributes; and
@@ -56,7 +62,8 @@ METRICS = {
 #: the cost of the run: name -> (unit, long name)
 COSTS = {
     "wall": ("s", "wall time of the run (steps only, the scene set-up excluded)"),
-    "setup": ("s", "wall time of the set-up (scene, particles; the first task of a process also compiles)"),
+    "setup": ("s", "wall time of the set-up (scene, particles, neighbour structures)"),
+    "warmup": ("s", "wall time of compiling or loading the kernels: a throwaway copy takes two steps"),
     "steps": ("1", "time steps"),
     "iterations_mean": ("1", "PCISPH iterations per step, mean"),
     "pairs_mean": ("1", "fluid-fluid neighbour pairs per step, mean"),
@@ -107,8 +114,16 @@ def combinations(vary: dict, zip_lists=False) -> list[dict]:
     return [dict(zip(keys, vals)) for vals in itertools.product(*vary.values())]
 
 
-def task_key(scene_text: str, overrides: dict, repeat: int, metric: str | None) -> str:
+def code_hash() -> str:
+    """Source hash of volcano_sph/ (provenance): results of other code are not reused."""
+    from . import provenance as pv
+    return pv.source_hash(pv.package_files())
+
+
+def task_key(scene_text: str, overrides: dict, repeat: int, metric: str | None, code: str = "") -> str:
+    """The task's identity: scene text, overrides, repeat index, metric and the solver's source hash."""
     h = hashlib.sha256()
+    h.update(code.encode())
     h.update(scene_text.encode())
     h.update(json.dumps(overrides, sort_keys=True, default=str).encode())
     h.update(f"|{repeat}|{metric or ''}".encode())
@@ -137,52 +152,53 @@ def _load_metric(spec):
     return getattr(importlib.import_module(mod), fn)
 
 
-_WARMED = set()
-
-
-def _warm(scene_path, scene):
-    """Compile the solver's kernels in this process before anything is timed: a throwaway copy of
-    the scene takes two steps, once per process and kind of run (kernel, effects, backend); the
-    compilation counts as set-up, not as the run's wall time."""
-    from .effects import scene_effects
+def _warm(scene):
+    """Compile (or load from the cache) the solver's kernels before anything is timed: a throwaway
+    copy of the scene takes two steps. Done for every task, so that no setting that selects other
+    kernels (pressure variant, integrator, kernel, effects) lets compilation into the timed run;
+    its time is the cost ``warmup``."""
     from .solver import Solver
-    key = (str(scene_path), scene.solver.kernel, scene.solver.backend,
-           tuple(sorted(type(e).__name__ for e in scene_effects(scene))))
-    if key in _WARMED:
-        return
     w = Solver(scene)
     for _ in range(2):
         if w.t >= scene.solver.end_time:
             break
         w.step()
-    _WARMED.add(key)
 
 
 def run_task(scene_path: str, overrides: dict, repeat: int, key: str, out_dir: str, metric: str | None = None,
-             threads: int | None = None) -> dict:
-    """Run one combination (on a worker) and write DIR/tasks/<key>.json; returns the record."""
+             threads: int | None = None, scene_text: str | None = None) -> dict:
+    """Run one combination (on a worker) and write DIR/tasks/<key>.json; returns the record.
+    ``scene_text``: the scene as the client read it (the worker does not reread the file; relative
+    heightfield paths resolve from the file's folder). ``threads``: numba threads for the task
+    (default 1); the caller's thread count is restored afterwards."""
     import socket
 
     import numba
+
+    from .io import git_rev, versions
     rec = {"key": key, "overrides": overrides, "repeat": repeat, "status": "failed", "error": "",
            "metrics": {}, "costs": {}, "host": socket.gethostname(), "pid": os.getpid(),
-           "started": time.time()}
+           "started": time.time(), "git_rev": git_rev(), "source_hash": code_hash(), "versions": versions()}
+    tasks = Path(out_dir) / "tasks"
+    tasks.mkdir(parents=True, exist_ok=True)
+    (tasks / f"{key}.started").write_text(json.dumps({"pid": os.getpid(), "host": rec["host"],
+                                                      "t": rec["started"]}))
+    before = numba.get_num_threads()
     try:
-        if threads is None:
-            try:
-                from distributed import get_worker
-                threads = max(1, (os.cpu_count() or 1) // max(1, get_worker().state.nthreads))
-            except Exception:
-                threads = int(numba.config.NUMBA_NUM_THREADS)
-        numba.set_num_threads(max(1, min(int(threads), int(numba.config.NUMBA_NUM_THREADS))))
+        numba.set_num_threads(max(1, min(int(threads or 1), int(numba.config.NUMBA_NUM_THREADS))))
         rec["numba_threads"] = int(numba.get_num_threads())
         from . import scene as sc
         from .solver import Solver
         t0 = time.perf_counter()
-        scene = sc.load(scene_path, dict(overrides))
-        _warm(scene_path, scene)
+        text = Path(scene_path).read_text() if scene_text is None else scene_text
+        scene = sc.loads(text, dict(overrides), base_dir=str(Path(scene_path).resolve().parent))
+        if scene.name == "scene":
+            scene.name = Path(scene_path).stem
+        _warm(scene)
+        tw = time.perf_counter()
         s = Solver(scene)
-        setup = time.perf_counter() - t0
+        setup = time.perf_counter() - tw
+        warmup = tw - t0
         sv = scene.solver
         ws = 1 if getattr(sv, "warm_start", False) else 0
         pairs, pairs_fb = [], []
@@ -207,7 +223,7 @@ def run_task(scene_path: str, overrides: dict, repeat: int, key: str, out_dir: s
         if metric:
             for k, (v, unit) in _load_metric(metric)(s).items():
                 rec["metrics"][k] = [float(v), str(unit)]
-        c = {"wall": wall, "setup": setup, "steps": float(s.step_count),
+        c = {"wall": wall, "setup": setup, "warmup": warmup, "steps": float(s.step_count),
              "iterations_mean": float(np.mean(it)) if len(it) else 0.0,
              "pairs_mean": float(np.mean(P)) if len(P) else 0.0, "pair_evaluations": evals,
              "n_fluid": float(s.n_fluid)}
@@ -217,10 +233,14 @@ def run_task(scene_path: str, overrides: dict, repeat: int, key: str, out_dir: s
         rec["status"] = "ok"
     except Exception as e:  # an invalid scene or a failed run: recorded, the sweep goes on
         rec["error"] = _one_line(e)
+    finally:
+        numba.set_num_threads(before)
     rec["finished"] = time.time()
-    tasks = Path(out_dir) / "tasks"
-    tasks.mkdir(parents=True, exist_ok=True)
     _write_json_atomic(tasks / f"{key}.json", rec)
+    try:
+        (tasks / f"{key}.started").unlink()
+    except OSError:
+        pass
     return rec
 
 
@@ -255,11 +275,13 @@ def plan_tasks(scene_path, vary, repeat=1, zip_lists=False, metric=None, fixed=N
     text = Path(scene_path).read_text()
     combos = combinations(vary, zip_lists)
     both = [({**(fixed or {}), **ov}) for ov in combos]
-    return [(ov, r, task_key(text, ov, r, metric)) for ov in both for r in range(repeat)]
+    code = code_hash()
+    return [(ov, r, task_key(text, ov, r, metric, code)) for ov in both for r in range(repeat)]
 
 
 def sweep(scene_path, vary, out, repeat=1, zip_lists=False, scheduler=None, workers=None, threads=None,
-          metric=None, retry_failed=False, progress=True, on_result=None, client=None, fixed=None):
+          metric=None, retry_failed=False, progress=True, on_result=None, client=None, fixed=None,
+          accuracy="compression_mean", cost="wall"):
     """Run the sweep (module docstring); returns the combined Dataset. ``on_result(rec, client)`` is
     called after each finished task (tests use it to kill a worker mid-sweep)."""
     out = Path(out)
@@ -267,7 +289,12 @@ def sweep(scene_path, vary, out, repeat=1, zip_lists=False, scheduler=None, work
     if repeat < 1:
         raise SweepError(f"--repeat: must be >= 1 (got {repeat})")
     if metric:
-        _load_metric(metric)
+        try:
+            _load_metric(metric)
+        except SweepError:
+            raise
+        except Exception as e:
+            raise SweepError(f"--metric {metric}: {_one_line(e)}") from None
     fixed = dict(fixed or {})
     if set(fixed) & set(vary):
         raise SweepError(f"--set and --vary name the same key(s): {sorted(set(fixed) & set(vary))}")
@@ -277,11 +304,33 @@ def sweep(scene_path, vary, out, repeat=1, zip_lists=False, scheduler=None, work
         f = out / "tasks" / f"{key}.json"
         if f.exists():
             try:
-                if not (retry_failed and json.loads(f.read_text())["status"] != "ok"):
+                status = json.loads(f.read_text())["status"]
+                if not (retry_failed and status != "ok"):
                     continue
             except Exception:
                 pass  # a damaged file: run the task again
         todo.append((ov, r, key))
+    # every combination's scene checked here first: an invalid one is recorded at once (not sent);
+    # when none is valid the arguments are wrong (a misspelled key): one line, exit 2
+    from .scene import loads
+    text = Path(scene_path).read_text()
+    base = str(Path(scene_path).resolve().parent)
+    valid, invalid = [], {}
+    for ov, r, key in todo:
+        try:
+            loads(text, dict(ov), base_dir=base)
+            valid.append((ov, r, key))
+        except Exception as e:
+            invalid[key] = (ov, r, _one_line(e))
+    if invalid and not valid and len(invalid) == len(tasks):
+        raise SweepError(next(iter(invalid.values()))[2])
+    for key, (ov, r, err) in invalid.items():
+        _write_json_atomic(out / "tasks" / f"{key}.json", {"key": key, "overrides": ov, "repeat": r,
+                                                           "status": "failed", "error": err, "metrics": {},
+                                                           "costs": {}, "finished": time.time()})
+        if progress:
+            print(f"sweep: invalid, recorded: {ov} repeat {r}: {err}", file=sys.stderr)
+    todo = valid
     meta = {"scene_path": str(scene_path), "vary": vary, "set": fixed, "repeat": repeat, "zip": bool(zip_lists),
             "metric": metric or ""}
     (out / "sweep.json").write_text(json.dumps(meta, indent=1, default=str))
@@ -293,51 +342,67 @@ def sweep(scene_path, vary, out, repeat=1, zip_lists=False, scheduler=None, work
                 where = f"local cluster: {len(client.scheduler_info()['workers'])} workers x {threads} numba thread(s)"
             else:
                 from distributed import Client
-                client = Client(scheduler)
-                where = f"scheduler {scheduler}"
-            if progress:
-                link = getattr(client, "dashboard_link", None) if own is None or own.dashboard_link else None
-                print(f"sweep: {len(todo)} of {len(tasks)} task(s) to run ({len(tasks) - len(todo)} done before) "
-                      f"on the {where}" + (f"; dashboard {link}" if link else ""), file=sys.stderr)
+                try:
+                    client = Client(scheduler, timeout="20s")
+                except Exception as e:
+                    raise SweepError(f"--scheduler {scheduler}: {_one_line(e)}") from None
+                threads = threads or 1
+                where = f"scheduler {scheduler} ({threads} numba thread(s) per task)"
+            link = getattr(client, "dashboard_link", None) if own is None or own.dashboard_link else None
+            print(f"sweep: {len(todo)} of {len(tasks)} task(s) to run ({len(tasks) - len(todo)} done or recorded "
+                  f"before) on the {where}" + (f"; dashboard {link}" if link else ""), file=sys.stderr)
         try:
-            _run_all(client, scene_path, todo, out, metric, threads, progress, on_result, len(tasks) - len(todo))
+            _run_all(client, scene_path, todo, out, metric, threads or 1, progress, on_result,
+                     len(tasks) - len(todo))
         finally:
             if own is not None:
                 client.close()
                 own.close()
     elif progress:
         print(f"sweep: all {len(tasks)} task(s) done before; combining", file=sys.stderr)
-    return combine(out, scene_path, vary, repeat, zip_lists, metric, fixed)
+    return combine(out, scene_path, vary, repeat, zip_lists, metric, fixed, accuracy, cost)
 
 
 def _run_all(client, scene_path, todo, out, metric, threads, progress, on_result, done_before):
     from distributed import as_completed
-    futs = [client.submit(run_task, str(Path(scene_path).resolve()), ov, r, key, str(out.resolve()), metric,
-                          threads, key=f"sweep-{key}", pure=False, retries=2) for ov, r, key in todo]
+    text = Path(scene_path).read_text()
+    futs = {}
+    for ov, r, key in todo:
+        f = client.submit(run_task, str(Path(scene_path).resolve()), ov, r, key, str(out.resolve()), metric,
+                          threads, text, key=f"sweep-{key}", pure=False)
+        futs[f] = (ov, r, key)
     n, done, failed = len(futs), 0, 0
+    total = n + done_before
     t0 = time.perf_counter()
-    for fut in as_completed(futs):
+    for fut in as_completed(list(futs)):
+        ov, r, key = futs[fut]
         try:
             rec = fut.result()
-        except Exception as e:  # the task itself could not run (it records its own failures)
-            rec = {"status": "failed", "error": _one_line(e)}
+        except Exception as e:  # the worker died with it (killed too often, a crash): recorded here
+            rec = {"key": key, "overrides": ov, "repeat": r, "status": "failed", "error": _one_line(e),
+                   "metrics": {}, "costs": {}, "finished": time.time()}
+            _write_json_atomic(out / "tasks" / f"{key}.json", rec)
         done += 1
         failed += rec.get("status") != "ok"
         if progress:
             el = time.perf_counter() - t0
             left = el / done * (n - done)
-            running = min(n - done, len(client.scheduler_info().get("workers", {})) or 1)
-            msg = (f"\rsweep: {done}/{n} done ({failed} failed), {running} running, {n - done - running} queued; "
-                   f"{el:.0f} s elapsed, ~{left:.0f} s left")
-            print(msg, end="" if done < n else "\n", file=sys.stderr, flush=True)
+            try:
+                running = sum(len(v) for v in client.processing().values())
+            except Exception:
+                running = 0
+            msg = (f"sweep: {done_before + done}/{total} done ({failed} failed this session), {running} running, "
+                   f"{max(0, n - done - running)} queued; {el:.0f} s elapsed, ~{left:.0f} s left")
+            print(msg, file=sys.stderr, flush=True)
             if rec.get("status") != "ok":
-                print(f"\n  failed: {rec.get('overrides')} repeat {rec.get('repeat')}: {rec.get('error')}",
+                print(f"  failed: {rec.get('overrides')} repeat {rec.get('repeat')}: {rec.get('error')}",
                       file=sys.stderr)
         if on_result is not None:
             on_result(rec, client)
 
 
-def combine(out, scene_path, vary, repeat=1, zip_lists=False, metric=None, fixed=None):
+def combine(out, scene_path, vary, repeat=1, zip_lists=False, metric=None, fixed=None, accuracy="compression_mean",
+            cost="wall"):
     """DIR/sweep.nc and DIR/sweep.png from the task files (module docstring)."""
     import xarray as xr
 
@@ -347,7 +412,10 @@ def combine(out, scene_path, vary, repeat=1, zip_lists=False, metric=None, fixed
     recs = {}
     for ov, r, key in tasks:
         f = out / "tasks" / f"{key}.json"
-        recs[key] = json.loads(f.read_text()) if f.exists() else None
+        try:
+            recs[key] = json.loads(f.read_text()) if f.exists() else None
+        except Exception:  # a damaged file counts as not run (the next sweep runs it again)
+            recs[key] = None
     keys = list(vary)
     if zip_lists:
         dims, shape = ["combination", "repeat"], (len(next(iter(vary.values()))), repeat)
@@ -396,11 +464,15 @@ def combine(out, scene_path, vary, repeat=1, zip_lists=False, metric=None, fixed
                      "zip": int(bool(zip_lists)), "metric": metric or "", "versions": json.dumps(versions()),
                      "git_rev": git_rev(), "n_ok": int((status == 1).sum()), "n_failed": int((status == 0).sum()),
                      "n_missing": int((status == -1).sum())})
-    tmp = out / ".sweep.nc.tmp"
+    tmp = out / f".sweep.nc.{os.getpid()}.tmp"
     ds.to_netcdf(tmp)
     os.replace(tmp, out / "sweep.nc")
+    if ds.attrs["n_ok"] and (accuracy not in ds or cost not in ds):
+        print(f"warning: sweep.png: no variable {accuracy if accuracy not in ds else cost!r} "
+              f"(metrics and costs: {', '.join(k for k in ds.data_vars if k not in ('status', 'error'))})",
+              file=sys.stderr)
     try:
-        plot(ds, out / "sweep.png")
+        plot(ds, out / "sweep.png", accuracy, cost)
     except Exception as e:  # the figure is a convenience: the data are written
         print(f"warning: sweep.png not drawn ({_one_line(e)})", file=sys.stderr)
     return ds
@@ -470,14 +542,14 @@ def plot(ds, path, accuracy="compression_mean", cost="wall"):
                 sel = fx.sel({rest[0]: v})
                 sel = sel.isel({k: 0 for k in rest[1:]}) if rest[1:] else sel
                 b.plot(ds[k1].values, sel.values, markers[j % len(markers)] + "-", color="0.3",
-                       mfc="none" if j else None, label=f"{rest[0].split('.')[-1]} = {v:g}")
+                       mfc="none" if j else None, label=f"{rest[0].split('.')[-1]} = {v}")
             b.legend(fontsize=7)
         else:
             b.plot(ds[k1].values, fx.values, "o-")
         b.set_xlabel(f"{k1}", fontsize=8)
         b.set_ylabel(f"front_x [{ds['front_x'].attrs.get('units', '')}]", fontsize=8)
         b.set_title(ds["front_x"].attrs.get("long_name", "") + (
-            f" (at {', '.join(f'{k} = {ds[k].values[0]:g}' for k in rest[1:])})" if rest[1:] else ""), fontsize=8)
+            f" (at {', '.join(f'{k} = {ds[k].values[0]}' for k in rest[1:])})" if rest[1:] else ""), fontsize=8)
     fig.suptitle(f"{ds.attrs.get('title', 'sweep')}: accuracy against cost")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
