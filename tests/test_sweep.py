@@ -140,6 +140,21 @@ def test_validate_on_dask_writes_the_reports_of_a_serial_run(tmp_path):
             if k not in timed:
                 assert np.array_equal(da[k].values, db[k].values, equal_nan=True), (c, k)
         assert (b / f"{c}.png").exists()
-        skip = {"wall_time_s", "numba_threads"}  # serial: the test process's threads; a task: 1
+        levels = {"damping_settle": 4}.get(c)  # quick: 2 rates x 2 dt, each its own task
+        assert db.attrs["execution"].startswith(f"dask: {levels} level tasks" if levels else "dask: one task")
+        assert da.attrs["execution"].startswith("serial")
+        skip = {"wall_time_s", "numba_threads", "execution"}  # serial: the test process's threads; a task: 1
         assert {k: v for k, v in da.attrs.items() if k not in skip} == {k: v for k, v in db.attrs.items()
                                                                          if k not in skip}
+
+
+def test_validate_on_dask_reports_a_failing_level_as_the_case_failing(tmp_path, capsys):
+    """Every level of damping_settle fails (a backend no scene accepts): the case is reported FAIL with
+    the level's one-line error, no report is written, and the exit status is 1."""
+    from validation.runner import main
+    assert main(["damping_settle"], quick=True, out=tmp_path, readme=False, scheduler="local", workers=2,
+                threads=1, backend="no-such-backend") == 1
+    out = capsys.readouterr().out
+    line = [x for x in out.splitlines() if x.split("] ")[-1].startswith("damping_settle: FAIL")]
+    assert len(line) == 1 and "backend" in line[0], out
+    assert "Traceback" not in out and not (tmp_path / "damping_settle.nc").exists()

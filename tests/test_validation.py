@@ -181,3 +181,23 @@ def test_empty_case_list_is_an_error(capsys):
     assert cli(["no_such_case"]) == 2
     assert main(["validate"]) == 2 and main(["validate", "--backend", "cpu"]) == 2
     assert "no case given" in capsys.readouterr().err
+
+
+def test_the_multi_run_cases_declare_their_levels():
+    """The cases with several resolutions / configurations declare them as levels (one Dask task each in
+    ``validate --scheduler``): unique names, picklable, and the three functions of the protocol."""
+    import pickle
+
+    from validation.runner import case_levels
+    multi = {"heat_vs_fipy", "pcisph_density_error", "surface_accuracy", "poiseuille_morris1997", "damping_settle"}
+    for name in CASES:
+        mod = importlib.import_module(f"validation.{name}")
+        for quick in (True, False):
+            lv = case_levels(name, quick)
+            if name not in multi:
+                assert lv is None, name
+                continue
+            assert len(lv) >= 4 and hasattr(mod, "run_level") and hasattr(mod, "assemble"), name
+            names = [x["name"] for x in lv]
+            assert len(set(names)) == len(names), (name, names)
+            assert pickle.loads(pickle.dumps(lv)) == lv

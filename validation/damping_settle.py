@@ -79,10 +79,32 @@ def _run(c, dt, backend):
     return err, v_off / v0, wall, s.step_count
 
 
+def _dts(quick):
+    return [0.004, 0.001] if quick else [0.004, 0.002, 0.001, 0.0005]
+
+
+RATES = [5.0, 1e4]  # 1/s
+
+
+def levels(quick=False):
+    """The case's independent runs, one per (rate, dt_max): the tasks of ``validate --scheduler``
+    (validation/runner.py); ``run`` runs them in this order and assembles them."""
+    return [{"name": f"c={c:g}/s dt={dt:g} s", "rate": c, "dt": dt} for c in RATES for dt in _dts(quick)]
+
+
+def run_level(level, quick=False, backend="cpu"):
+    """One run: (momentum error [-], speed ratio [-], wall time [s], steps)."""
+    return _run(level["rate"], level["dt"], backend)
+
+
 def run(quick=False, backend="cpu") -> xr.Dataset:
-    dts = [0.004, 0.001] if quick else [0.004, 0.002, 0.001, 0.0005]
-    rates = [5.0, 1e4]
-    out = np.array([[_run(c, dt, backend) for dt in dts] for c in rates])  # (rate, dt, 4)
+    return assemble([run_level(lv, quick, backend) for lv in levels(quick)], quick, backend)
+
+
+def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
+    """The report from the results of ``levels(quick)``, in that order."""
+    dts, rates = _dts(quick), list(RATES)
+    out = np.array(results, float).reshape(len(rates), len(dts), 4)  # (rate, dt, 4)
     err, v_rel, wall, steps = (out[..., k] for k in range(4))
     passed = int(np.all(np.isfinite(out)) and np.all(err <= 1e-9) and np.all(v_rel[1] <= 0.1 * v_rel[0]))
     dims = ("rate", "dt_max")

@@ -187,10 +187,23 @@ def _pulse(r0, t_end, quick):
     return T[sel] - ref[sel], wall, n, len(T)
 
 
-def run(quick=False, backend="cpu") -> xr.Dataset:
+def _spacings(quick):
     # all divide L, W and WP; both modes hold 5 mm (the criterion's bound). Full stops at 0.1/30 m:
     # 0.0025 m took 16 min (46k particles x 15k steps in two_media, twice) of the 45 min budget
-    spacings = [0.01, 0.1 / 15, 0.005] if quick else [0.01, 0.005, 0.1 / 30]
+    return [0.01, 0.1 / 15, 0.005] if quick else [0.01, 0.005, 0.1 / 30]
+
+
+PROBLEMS = ["slab", "two_media", "two_media_eq5", "pulse"]
+
+
+def levels(quick=False):
+    """The case's independent runs, one per (problem, spacing): the tasks of ``validate --scheduler``
+    (validation/runner.py); ``run`` runs them in this order and assembles them."""
+    return [{"name": f"{p} r0={r0:.4g} m", "problem": p, "r0": r0} for p in PROBLEMS for r0 in _spacings(quick)]
+
+
+def run_level(level, quick=False, backend="cpu"):
+    """One problem at one spacing: normalised RMS and max error [-], heat-stage wall time [s], steps, particles."""
     a_slab = 2.5 / (LAVA["rho"] * LAVA["c"])
     t_slab = (0.01 ** 2) / a_slab  # diffusion length 1 cm: smooth, far from the free faces
     problems = {
@@ -199,18 +212,22 @@ def run(quick=False, backend="cpu") -> xr.Dataset:
         "two_media_eq5": lambda r0: _two_media(r0, 4000.0, quick, form="paper"),
         "pulse": lambda r0: _pulse(r0, 0.5 * t_slab, quick),
     }
-    names = list(problems)
-    rms = np.zeros((len(names), len(spacings)))
-    mx = np.zeros_like(rms)
-    wall = np.zeros_like(rms)
-    steps = np.zeros_like(rms)
-    npart = np.zeros_like(rms)
-    for i, nm in enumerate(names):
-        for j, r0 in enumerate(spacings):
-            err, w, n, N = problems[nm](r0)
-            rms[i, j] = np.sqrt(np.mean(err ** 2)) / (T_HOT - T_COLD)
-            mx[i, j] = np.max(np.abs(err)) / (T_HOT - T_COLD)
-            wall[i, j], steps[i, j], npart[i, j] = w, n, N
+    err, w, n, N = problems[level["problem"]](level["r0"])
+    return dict(rms=float(np.sqrt(np.mean(err ** 2)) / (T_HOT - T_COLD)),
+                max=float(np.max(np.abs(err)) / (T_HOT - T_COLD)), wall=float(w), steps=int(n), particles=int(N))
+
+
+def run(quick=False, backend="cpu") -> xr.Dataset:
+    return assemble([run_level(lv, quick, backend) for lv in levels(quick)], quick, backend)
+
+
+def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
+    """The report from the results of ``levels(quick)``, in that order."""
+    spacings = _spacings(quick)
+    names = list(PROBLEMS)
+    shape = (len(names), len(spacings))
+    rms, mx, wall, steps, npart = (np.array([r[k] for r in results], float).reshape(shape)
+                                   for k in ("rms", "max", "wall", "steps", "particles"))
     order = np.array([np.polyfit(np.log(spacings), np.log(rms[i]), 1)[0] for i in range(len(names))])
     default = [i for i, nm in enumerate(names) if not nm.endswith("_eq5")]
     j5 = int(np.argmin(np.abs(np.asarray(spacings) - 0.005)))

@@ -128,18 +128,63 @@ def _monotone(cost, err):
     return bool(np.all(np.diff(e) <= 1e-12 * np.abs(e[:-1]) + 1e-15))
 
 
+CFG = [(e, MIN_IT_ETA) for e in ETAS] + [(ETA_LOOSE, m) for m in MIN_ITS if m != MIN_IT_ETA]  # (eta, min_it)
+_WARM = set()  # (quick, backend) this process has compiled (once: serial run or Dask worker)
+
+
+def _t_end(quick):
+    return 0.3 if quick else 0.6
+
+
+def _repeats(quick):
+    return 2 if quick else 3
+
+
+def _tank_spacings(quick):
+    return [0.025, 0.0125] if quick else [0.025, 0.01667, 0.0125]
+
+
+def _dam_levels(quick, repeats):
+    # round-robin (repeat outermost): load on the shared cores spreads over all points
+    return [{"name": f"dam eta={e:g} min_it={m} repeat {k}", "part": "dam", "run": i, "repeat": k}
+            for k in range(repeats) for i, (e, m) in enumerate(CFG)]
+
+
+def levels(quick=False):
+    """The case's independent runs: each dam-break configuration x timing repeat, then the tank at each
+    spacing; the tasks of ``validate --scheduler`` (validation/runner.py); ``run`` runs them in this
+    order and assembles them."""
+    return _dam_levels(quick, _repeats(quick)) + [{"name": f"tank r0={r0:g} m", "part": "tank", "r0": r0}
+                                                  for r0 in _tank_spacings(quick)]
+
+
+def run_level(level, quick=False, backend="cpu"):
+    """One dam-break run (per-step arrays and timed cost: _one_run) or one tank run (_tank_run)."""
+    if level["part"] == "tank":
+        return _tank_run(level["r0"], quick, backend)
+    if (quick, backend) not in _WARM:  # JIT warm-up, outside every timer
+        w0 = Solver(_dam(quick, ETAS[-1], 1, _t_end(quick)), backend)
+        for _ in range(3):
+            w0.step()
+        _WARM.add((quick, backend))
+    e, m = CFG[level["run"]]
+    return _one_run(_dam(quick, e, m, _t_end(quick)), backend)
+
+
 def sweep(quick=False, backend="cpu", repeats=None) -> xr.Dataset:
-    """The dam-break accuracy-cost sweep (both curves); the tank part is in run()."""
-    t_end = 0.3 if quick else 0.6
-    repeats = repeats or (2 if quick else 3)
-    cfg = [(e, MIN_IT_ETA) for e in ETAS] + [(ETA_LOOSE, m) for m in MIN_ITS if m != MIN_IT_ETA]
-    w0 = Solver(_dam(quick, ETAS[-1], 1, t_end), backend)  # JIT warm-up, outside every timer
-    for _ in range(3):
-        w0.step()
+    """The dam-break accuracy-cost sweep alone (both curves), run serially."""
+    repeats = repeats or _repeats(quick)
+    lv = _dam_levels(quick, repeats)
+    return _sweep_dataset(lv, [run_level(x, quick, backend) for x in lv], quick, repeats)
+
+
+def _sweep_dataset(lv, results, quick, repeats) -> xr.Dataset:
+    """The sweep's dataset from its dam levels and their results."""
+    t_end = _t_end(quick)
+    cfg = CFG
     res = [[None] * repeats for _ in cfg]
-    for k in range(repeats):  # round-robin: load on the shared cores spreads over all points
-        for i, (e, m) in enumerate(cfg):
-            res[i][k] = _one_run(_dam(quick, e, m, t_end), backend)
+    for x, r in zip(lv, results):
+        res[x["run"]][x["repeat"]] = r
     rows = [_row(r[0]) for r in res]
     wall = np.array([[x["wall"] / x["t_sim"] for x in r] for r in res])
     cpu = np.array([[x["cpu"] / x["t_sim"] for x in r] for r in res])
@@ -222,36 +267,40 @@ def sweep(quick=False, backend="cpu", repeats=None) -> xr.Dataset:
     return ds
 
 
-def _hydrostatic(quick, backend):
-    """Closed tank at rest at 2-3 spacings: dp/dz and floor pressure vs rho0 g and weight/area."""
-    spacings = [0.025, 0.0125] if quick else [0.025, 0.01667, 0.0125]
+def _tank_run(r0, quick, backend):
+    """Closed tank at rest at spacing r0: dp/dz and floor pressure vs rho0 g and weight/area."""
     tank_end = 0.6 if quick else 1.5
-    hyd = []
-    for r0 in spacings:
-        s = Solver(_tank(r0, tank_end), backend)
+    s = Solver(_tank(r0, tank_end), backend)
+    s.step()
+    t0 = time.perf_counter()
+    samples = []
+    while s.t < tank_end:
         s.step()
-        t0 = time.perf_counter()
-        samples = []
-        while s.t < tank_end:
-            s.step()
-            if s.t > 2 * tank_end / 3:
-                h = s.fluid_host(["x", "p", "m"])
-                z = h["x"][:, 2]
-                inner = (z > 1.5 * r0) & (z < z.max() - 1.5 * r0)  # away from floor and free surface
-                slope, p_floor = np.polyfit(z[inner], h["p"][inner], 1)
-                g = 9.81
-                samples.append((slope, p_floor, g * h["m"].sum() / (0.2 * 0.2)))
-        wall = time.perf_counter() - t0
-        slope, p_floor, p_ref = np.mean(samples, axis=0)
-        hyd.append(dict(r0=r0, n=s.n_fluid, slope_err=abs(slope / (-s.rho0 * 9.81) - 1.0),
-                        floor_err=abs(p_floor / p_ref - 1.0), p_floor=p_floor, p_ref=p_ref,
-                        wall_per_sim_s=wall / (s.t - s.diag["t"][0])))
-    return spacings, hyd
+        if s.t > 2 * tank_end / 3:
+            h = s.fluid_host(["x", "p", "m"])
+            z = h["x"][:, 2]
+            inner = (z > 1.5 * r0) & (z < z.max() - 1.5 * r0)  # away from floor and free surface
+            slope, p_floor = np.polyfit(z[inner], h["p"][inner], 1)
+            g = 9.81
+            samples.append((slope, p_floor, g * h["m"].sum() / (0.2 * 0.2)))
+    wall = time.perf_counter() - t0
+    slope, p_floor, p_ref = np.mean(samples, axis=0)
+    return dict(r0=r0, n=s.n_fluid, slope_err=abs(slope / (-s.rho0 * 9.81) - 1.0),
+                floor_err=abs(p_floor / p_ref - 1.0), p_floor=p_floor, p_ref=p_ref,
+                wall_per_sim_s=wall / (s.t - s.diag["t"][0]))
 
 
 def run(quick=False, backend="cpu") -> xr.Dataset:
-    ds = sweep(quick, backend)
-    spacings, hyd = _hydrostatic(quick, backend)
+    return assemble([run_level(lv, quick, backend) for lv in levels(quick)], quick, backend)
+
+
+def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
+    """The report from the results of ``levels(quick)``, in that order."""
+    lv = levels(quick)
+    dam = [(x, r) for x, r in zip(lv, results) if x["part"] == "dam"]
+    ds = _sweep_dataset([x for x, _ in dam], [r for _, r in dam], quick, _repeats(quick))
+    spacings = _tank_spacings(quick)
+    hyd = [r for x, r in zip(lv, results) if x["part"] == "tank"]
     fin = hyd[-1]
     hydro_err = max(fin["slope_err"], fin["floor_err"])
     for k, u, ln in [("n", "1", "fluid particles"), ("slope_err", "1", "relative error of fitted dp/dz vs -rho0 g"),

@@ -141,33 +141,62 @@ def _run(r0, dt, t_end, form, times):
     return out, wall, n
 
 
-def run(quick=False, backend="cpu") -> xr.Dataset:
-    times = [0.05, 0.5]
-    res = [L / 10, L / 20] if quick else [L / 10, L / 20, L / 40]
-    t_end = 0.5
-    # resolution sweep: explicit at its limit dt_e, implicit at 4 dt_e (it needs no small step)
-    forms = [("explicit", 1), ("implicit", 4), ("solver", 1)]
-    rms_r = np.zeros((len(forms), len(res), len(times)))
-    wall_r = np.zeros((len(forms), len(res)))
-    for j, r0 in enumerate(res):
-        dte = 0.125 * r0 ** 2 / NU  # (h/2)^2 = r0^2
-        for i, (fm, fa) in enumerate(forms):
-            o, w, _ = _run(r0, fa * dte, t_end, fm, times)
-            rms_r[i, j] = [o.get(t, (np.inf, np.inf))[0] for t in times]
-            wall_r[i, j] = w
-    # time-step sweep at r0 = L/20 (explicit beyond its limit blows up: inf)
-    r0 = L / 20
-    dte = 0.125 * r0 ** 2 / NU
-    facs = [1, 4, 16, 64]
-    rms_dt = np.full((len(forms), len(facs), len(times)), np.nan)
-    wall_dt = np.full((len(forms), len(facs)), np.nan)
-    for j, fa in enumerate(facs):
-        for i, fm in enumerate(("explicit", "implicit")):
+TIMES = [0.05, 0.5]  # s: where the error is measured
+T_END = 0.5  # s
+# resolution sweep: explicit at its limit dt_e, implicit at 4 dt_e (it needs no small step)
+FORMS = [("explicit", 1), ("implicit", 4), ("solver", 1)]
+DT_FACTORS = [1, 4, 16, 64]  # time-step sweep at r0 = L/20 (explicit beyond its limit blows up: inf)
+
+
+def _res(quick):
+    return [L / 10, L / 20] if quick else [L / 10, L / 20, L / 40]
+
+
+def _dte(r0):
+    return 0.125 * r0 ** 2 / NU  # (h/2)^2 = r0^2
+
+
+def levels(quick=False):
+    """The case's independent runs: the resolution sweep (form x r0) and the time-step sweep (form x
+    dt factor at r0 = L/20), the tasks of ``validate --scheduler`` (validation/runner.py); ``run`` runs
+    them in this order and assembles them."""
+    lv = [{"name": f"{fm} r0=L/{round(L / r0)}", "sweep": "r0", "form": fm, "r0": r0, "dt": fa * _dte(r0)}
+          for r0 in _res(quick) for fm, fa in FORMS]
+    for fa in DT_FACTORS:
+        for fm in ("explicit", "implicit"):
             if fm == "implicit" and fa == 1 or (quick and fm == "implicit" and fa == 4):
                 continue  # the slowest implicit runs (they match the explicit ones there)
-            o, w, _ = _run(r0, fa * dte, t_end, fm, times)
-            rms_dt[i, j] = [o.get(t, (np.inf, np.inf))[0] for t in times]
-            wall_dt[i, j] = w
+            lv.append({"name": f"{fm} dt={fa}dt_e", "sweep": "dt", "form": fm, "factor": fa, "r0": L / 20,
+                       "dt": fa * _dte(L / 20)})
+    return lv
+
+
+def run_level(level, quick=False, backend="cpu"):
+    """One run to T_END: RMS error / u_max at TIMES (inf: blew up) and the wall time [s]."""
+    o, w, _ = _run(level["r0"], level["dt"], T_END, level["form"], TIMES)
+    return dict(rms=[o.get(t, (np.inf, np.inf))[0] for t in TIMES], wall=w)
+
+
+def run(quick=False, backend="cpu") -> xr.Dataset:
+    return assemble([run_level(lv, quick, backend) for lv in levels(quick)], quick, backend)
+
+
+def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
+    """The report from the results of ``levels(quick)``, in that order."""
+    times, res, forms, facs = TIMES, _res(quick), FORMS, DT_FACTORS
+    names = [fm for fm, _ in forms]
+    rms_r = np.zeros((len(forms), len(res), len(times)))
+    wall_r = np.zeros((len(forms), len(res)))
+    rms_dt = np.full((len(forms), len(facs), len(times)), np.nan)
+    wall_dt = np.full((len(forms), len(facs)), np.nan)
+    for lv, r in zip(levels(quick), results):
+        i = names.index(lv["form"])
+        if lv["sweep"] == "r0":
+            j = res.index(lv["r0"])
+            rms_r[i, j], wall_r[i, j] = r["rms"], r["wall"]
+        else:
+            j = facs.index(lv["factor"])
+            rms_dt[i, j], wall_dt[i, j] = r["rms"], r["wall"]
     fin = rms_r[:, -1, -1]
     ok = bool(np.all(np.diff(rms_r[:, :, -1], axis=1) < 0) and np.all(fin <= 0.02)
               and np.isfinite(rms_dt[1, -1, -1]) and rms_dt[1, -1, -1] <= 0.05)

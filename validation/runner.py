@@ -38,17 +38,36 @@ def resolve_cases(cases=None, all_cases=False):
     return cases
 
 
-def run_case(name, quick=False, out="reports", backend="cpu", source_attrs=None):
+def case_levels(name, quick):
+    """A case's independent runs (its resolution levels, configurations, repeats): a list of dicts,
+    each with a ``name``, or None for a case that is one run. A case with levels defines
+    ``levels(quick)``, ``run_level(level, quick, backend)`` (a picklable result) and
+    ``assemble(results, quick, backend)`` (the report's dataset), and its ``run`` is
+    ``assemble([run_level(lv) for lv in levels(quick)])``: the serial and the Dask path compute
+    the same runs and assemble them with the same function."""
+    mod = importlib.import_module(f"validation.{name}")
+    return list(mod.levels(quick)) if hasattr(mod, "levels") else None
+
+
+def run_case(name, quick=False, out="reports", backend="cpu", source_attrs=None,
+             execution="serial: one process"):
     """Run one case, write out/<name>.nc and .png; returns the dataset. ``source_attrs``: provenance
     computed before the case's code was imported (the hash of the code that runs)."""
     from volcano_sph import provenance as pv
-    out = Path(out)
     before = source_attrs or pv.provenance(name, quick, 0.0)
     mod = importlib.import_module(f"validation.{name}")
     t0 = time.perf_counter()
     ds = mod.run(quick=quick, backend=backend)
-    wall = time.perf_counter() - t0
-    attrs = dict(before, wall_time_s=float(wall), quick=int(bool(quick)))
+    return _write_case(name, mod, ds, time.perf_counter() - t0, quick, out, backend, before, execution)
+
+
+def _write_case(name, mod, ds, wall, quick, out, backend, before, execution):
+    """Record provenance, cost and how it ran on the case's dataset; write out/<name>.nc and .png."""
+    from volcano_sph import provenance as pv
+    out = Path(out)
+    attrs = dict(before, wall_time_s=float(wall), quick=int(bool(quick)), execution=execution)
+    if hasattr(mod, "levels"):
+        attrs["level_runs"] = len(mod.levels(quick))
     after = pv.source_hash(pv.case_sources(name))
     if after != attrs["source_hash"]:
         print(f"warning: {name}: sources changed while it ran; the report records the hash of the code it "
@@ -67,47 +86,109 @@ def run_case(name, quick=False, out="reports", backend="cpu", source_attrs=None)
     return ds
 
 
-def _case_task(name, quick, out, backend, source_attrs, threads):
-    """One case as a Dask task: ``threads`` numba threads, the report written by the worker; returns
-    (name, passed, wall time [s], error line or "")."""
+def _one_line(e):
+    return f"{type(e).__name__}: {' '.join(str(e).split())}"
+
+
+def _set_threads(threads):
     import numba
     numba.set_num_threads(max(1, min(int(threads), int(numba.config.NUMBA_NUM_THREADS))))
+
+
+def _case_task(name, quick, out, backend, source_attrs, threads):
+    """A one-run case as a Dask task: ``threads`` numba threads, the report written by the worker;
+    returns (name, passed, wall time [s], error line or "")."""
+    _set_threads(threads)
     t0 = time.perf_counter()
     try:
-        ds = run_case(name, quick=quick, out=out, backend=backend, source_attrs=source_attrs)
+        ds = run_case(name, quick=quick, out=out, backend=backend, source_attrs=source_attrs,
+                      execution=f"dask: one task of {threads} numba thread(s)")
         return name, bool(int(ds.attrs["passed"])), time.perf_counter() - t0, ""
     except Exception as e:
-        return name, False, time.perf_counter() - t0, f"{type(e).__name__}: {' '.join(str(e).split())}"
+        return name, False, time.perf_counter() - t0, _one_line(e)
+
+
+def _level_task(name, level, quick, backend, threads):
+    """One level of a case as a Dask task; returns (result, wall time [s]). A failure raises: the
+    case's assembly task then fails with this error (and the worker's retry runs it once more)."""
+    _set_threads(threads)
+    mod = importlib.import_module(f"validation.{name}")
+    t0 = time.perf_counter()
+    r = mod.run_level(level, quick=quick, backend=backend)
+    return r, time.perf_counter() - t0
+
+
+def _assemble_task(name, quick, out, backend, source_attrs, threads, *done):
+    """A case's report from its level tasks' results (same function as the serial run's);
+    the report's wall_time_s is the sum over its tasks (the serial-equivalent cost)."""
+    _set_threads(threads)
+    mod = importlib.import_module(f"validation.{name}")
+    t0 = time.perf_counter()
+    ds = mod.assemble([r for r, _ in done], quick=quick, backend=backend)
+    wall = sum(w for _, w in done) + time.perf_counter() - t0
+    ds = _write_case(name, mod, ds, wall, quick, out, backend, source_attrs,
+                     f"dask: {len(done)} level tasks of {threads} numba thread(s); wall_time_s is their sum")
+    return name, bool(int(ds.attrs["passed"])), wall, ""
 
 
 def _run_distributed(names, quick, out, backend, pre, scheduler, workers=None, threads=None):
     """The cases as tasks on Dask (volcano_sph/sweep.py's cluster rules: a local cluster of workers x
-    threads <= cores; on a remote scheduler ``threads`` numba threads per case, default 1); True
-    when all passed. Each case is one task (its resolution levels run inside it)."""
+    threads <= cores; on a remote scheduler ``threads`` numba threads per task, default 1); True
+    when all passed. A case with levels (case_levels) is one task per level plus an assembly task
+    that writes its report; any other case is one task."""
     from distributed import Client, as_completed
 
     from volcano_sph.sweep import local_cluster
     own = None
+    plan = {n: case_levels(n, quick) for n in names}
+    n_tasks = sum(len(lv) + 1 if lv else 1 for lv in plan.values())
     if scheduler == "local":
         client, own, threads = local_cluster(workers, threads)
-        print(f"validate: {len(names)} case(s) on a local cluster of {len(client.scheduler_info()['workers'])} "
-              f"workers x {threads} numba thread(s)" + (f"; dashboard {own.dashboard_link}"
-                                                         if own.dashboard_link else ""), flush=True)
+        where = (f"a local cluster of {len(client.scheduler_info()['workers'])} workers x {threads} numba "
+                 f"thread(s)" + (f"; dashboard {own.dashboard_link}" if own.dashboard_link else ""))
     else:
         client = Client(scheduler)
         threads = threads or 1
+        where = f"{scheduler} ({threads} numba thread(s) per task)"
+    print(f"validate: {len(names)} case(s), {n_tasks} task(s) on {where}", flush=True)
     ok = True
+    out = str(Path(out).resolve())
+    t_start = time.perf_counter()
     try:
-        futs = [client.submit(_case_task, n, quick, str(Path(out).resolve()), backend, pre[n], threads,
-                              key=f"validate-{n}", pure=False, retries=1) for n in names]
-        names_of = dict(zip(futs, names))
-        for f in as_completed(futs):
+        finals, level_of, n_done = {}, {}, 0
+        for n in names:
+            if plan[n]:
+                lf = []
+                for j, lv in enumerate(plan[n]):
+                    f = client.submit(_level_task, n, lv, quick, backend, threads, key=f"validate-{n}-{j}",
+                                      pure=False, retries=1)
+                    level_of[f] = (n, lv["name"])
+                    lf.append(f)
+                f = client.submit(_assemble_task, n, quick, out, backend, pre[n], threads, *lf,
+                                  key=f"validate-{n}-report", pure=False, retries=1)
+            else:
+                f = client.submit(_case_task, n, quick, out, backend, pre[n], threads, key=f"validate-{n}",
+                                  pure=False, retries=1)
+            finals[f] = n
+        for f in as_completed(list(level_of) + list(finals)):
+            n_done += 1
+            el = time.perf_counter() - t_start
+            if f in level_of:
+                n, lv = level_of[f]
+                try:
+                    _, w = f.result()
+                    msg = f"done ({w:.1f} s)"
+                except Exception as e:
+                    msg = f"FAILED: {_one_line(e)}"
+                print(f"  [{n_done}/{n_tasks}, {el:.0f} s] {n} / {lv}: {msg}", flush=True)
+                continue
             try:
                 name, passed, wall, err = f.result()
-            except Exception as e:  # the worker died with the case (killed too often, a crash)
-                name, passed, wall, err = names_of[f], False, 0.0, f"{type(e).__name__}: {' '.join(str(e).split())}"
+            except Exception as e:  # a level failed, or the worker died with the case (killed too often, a crash)
+                name, passed, wall, err = finals[f], False, 0.0, _one_line(e)
             ok &= passed
-            print(f"{name}: {'PASS' if passed else 'FAIL'} ({wall:.1f} s)" + (f": {err}" if err else ""), flush=True)
+            print(f"[{n_done}/{n_tasks}, {el:.0f} s] {name}: {'PASS' if passed else 'FAIL'} ({wall:.1f} s)"
+                  + (f": {err}" if err else ""), flush=True)
     finally:
         if own is not None:
             client.close()

@@ -42,32 +42,53 @@ def _particles(shape):
     return x, a * b * c, 2 * (a * b + b * c + a * c)
 
 
-def run(quick=False, backend="cpu") -> xr.Dataset:
-    dxs = [R0, R0 / 2] if quick else [R0, R0 / 2, R0 / 4]
-    shapes = ["sphere", "box"]
+def _dxs(quick):
+    return [R0, R0 / 2] if quick else [R0, R0 / 2, R0 / 4]
+
+
+SHAPES = ["sphere", "box"]
+_WARM = []  # this process compiled the extraction (once: serial run or Dask worker)
+
+
+def levels(quick=False):
+    """The case's independent runs, one per (shape, grid spacing): the tasks of ``validate --scheduler``
+    (validation/runner.py); ``run`` runs them in this order and assembles them."""
+    return [{"name": f"{shp} dx={dx:.4g} m", "shape": shp, "dx": dx} for shp in SHAPES for dx in _dxs(quick)]
+
+
+def run_level(level, quick=False, backend="cpu"):
+    """One shape at one grid spacing: volume/area errors [-], vertex T error [K], watertight, wall times [s]."""
+    if not _WARM:  # JIT outside every timer
+        su.extract(*[np.zeros((8, 3)) + np.arange(8)[:, None] * R0, np.full(8, R0 ** 3), np.full(8, 1.0)], H, R0)
+        _WARM.append(1)
     m = lattice_mass(1000.0, R0, H, KERNELS["cubic_spline"][0])
-    vol_err = np.zeros((2, len(dxs)))
-    area_err = np.zeros_like(vol_err)
-    T_err = np.zeros_like(vol_err)
-    wall = np.zeros_like(vol_err)
-    wall_noT = np.zeros_like(vol_err)
-    tight = np.zeros_like(vol_err, dtype=np.int8)
-    su.extract(*[np.zeros((8, 3)) + np.arange(8)[:, None] * R0, np.full(8, R0 ** 3), np.full(8, 1.0)], H, R0)  # JIT
-    for i, shp in enumerate(shapes):
-        x, V_ex, A_ex = _particles(shp)
-        vol = np.full(len(x), m / 1000.0)
-        T = 1000.0 + GRAD * x[:, 0]
-        for j, dx in enumerate(dxs):
-            t0 = time.perf_counter()
-            mesh = su.extract(x, vol, T, H, dx)
-            wall[i, j] = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            su.extract(x, vol, None, H, dx, with_temperature=False)
-            wall_noT[i, j] = time.perf_counter() - t0
-            A, V = su.area_volume(mesh["verts"], mesh["faces"])
-            vol_err[i, j], area_err[i, j] = abs(V / V_ex - 1), abs(A / A_ex - 1)
-            T_err[i, j] = np.max(np.abs(mesh["T_vert"] - (1000.0 + GRAD * mesh["verts"][:, 0])))
-            tight[i, j] = int(su.is_watertight(mesh["faces"]))
+    x, V_ex, A_ex = _particles(level["shape"])
+    vol = np.full(len(x), m / 1000.0)
+    T = 1000.0 + GRAD * x[:, 0]
+    dx = level["dx"]
+    t0 = time.perf_counter()
+    mesh = su.extract(x, vol, T, H, dx)
+    wall = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    su.extract(x, vol, None, H, dx, with_temperature=False)
+    wall_noT = time.perf_counter() - t0
+    A, V = su.area_volume(mesh["verts"], mesh["faces"])
+    return dict(vol=abs(V / V_ex - 1), area=abs(A / A_ex - 1),
+                T=float(np.max(np.abs(mesh["T_vert"] - (1000.0 + GRAD * mesh["verts"][:, 0])))),
+                tight=int(su.is_watertight(mesh["faces"])), wall=wall, wall_noT=wall_noT)
+
+
+def run(quick=False, backend="cpu") -> xr.Dataset:
+    return assemble([run_level(lv, quick, backend) for lv in levels(quick)], quick, backend)
+
+
+def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
+    """The report from the results of ``levels(quick)``, in that order."""
+    dxs, shapes = _dxs(quick), list(SHAPES)
+    shape = (len(shapes), len(dxs))
+    vol_err, area_err, T_err, wall, wall_noT = (np.array([r[k] for r in results], float).reshape(shape)
+                                                for k in ("vol", "area", "T", "wall", "wall_noT"))
+    tight = np.array([r["tight"] for r in results], np.int8).reshape(shape)
     T_bound = GRAD * H / 2
     ok = bool(np.all(tight == 1) and np.all(np.diff(vol_err[0]) < 0) and vol_err[0, -1] <= 0.01
               and np.all(area_err[0] <= 0.05) and np.all(T_err <= T_bound))
