@@ -126,12 +126,20 @@ def test_pareto_front():
     assert sw.pareto(cost, err) == [0, 1, 4, 3]
 
 
-def test_validate_on_dask_writes_the_reports_of_a_serial_run(tmp_path):
+def test_validate_on_dask_writes_the_reports_of_a_serial_run(tmp_path, capsys):
     from validation.runner import main
     cases = ["seeton_curves", "damping_settle"]
     a, b = tmp_path / "serial", tmp_path / "dask"
     assert main(cases, quick=True, out=a, readme=False) == 0
+    capsys.readouterr()
     assert main(cases, quick=True, out=b, readme=False, scheduler="local", workers=2, threads=1) == 0
+    out = capsys.readouterr().out
+    # one task per level of damping_settle (2 rates x 2 dt), its assembly, and seeton_curves
+    assert "6 task(s)" in out.splitlines()[0], out
+    assert sum("] damping_settle / c=" in x and x.endswith(": done") for x in out.splitlines()) == 4, out
+    d = xr.load_dataset(b / "damping_settle.nc")
+    for dt in d.dt_max.values:  # each level's result at its own coordinates: the steps follow from dt alone
+        assert (d.steps.sel(dt_max=dt) == round(0.15 / dt)).all(), d.steps.values
     for c in cases:
         da, db = xr.load_dataset(a / f"{c}.nc"), xr.load_dataset(b / f"{c}.nc")
         # measured times differ run to run: every variable in a time unit is left out
@@ -156,5 +164,5 @@ def test_validate_on_dask_reports_a_failing_level_as_the_case_failing(tmp_path, 
                 threads=1, backend="no-such-backend") == 1
     out = capsys.readouterr().out
     line = [x for x in out.splitlines() if x.split("] ")[-1].startswith("damping_settle: FAIL")]
-    assert len(line) == 1 and "backend" in line[0], out
+    assert len(line) == 1 and "backend" in line[0] and "cancelled" in line[0], out
     assert "Traceback" not in out and not (tmp_path / "damping_settle.nc").exists()

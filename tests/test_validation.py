@@ -201,3 +201,61 @@ def test_the_multi_run_cases_declare_their_levels():
             names = [x["name"] for x in lv]
             assert len(set(names)) == len(names), (name, names)
             assert pickle.loads(pickle.dumps(lv)) == lv
+
+
+def _tagged(name, i, lv):
+    """A synthetic result of level i of a case, with the value i + 1 in one field (no computation)."""
+    t = float(i + 1)
+    if name == "damping_settle":
+        return (t, 0.01, 0.1, 10)
+    if name == "heat_vs_fipy":
+        return dict(rms=t, max=t, wall=0.1, steps=10, particles=100)
+    if name == "surface_accuracy":
+        return dict(vol=t, area=t, T=t, tight=1, wall=0.1, wall_noT=0.1)
+    if name == "poiseuille_morris1997":
+        return dict(rms=[t, t], wall=0.1)
+
+
+@pytest.mark.parametrize("name", ["damping_settle", "heat_vs_fipy", "surface_accuracy", "poiseuille_morris1997"])
+def test_assemble_puts_each_level_at_its_coordinates(name):
+    """``assemble`` fed tagged results (level i carries i + 1): every level's value lands at the
+    coordinates its level names (a swapped or transposed axis fails here, though both the serial and the
+    Dask path would share the mistake)."""
+    mod = importlib.import_module(f"validation.{name}")
+    lv = mod.levels(quick=False)
+    ds = mod.assemble([_tagged(name, i, x) for i, x in enumerate(lv)], quick=False)
+    for i, x in enumerate(lv):
+        if name == "damping_settle":
+            v = ds.momentum_error.sel(rate=x["rate"], dt_max=x["dt"])
+        elif name == "heat_vs_fipy":
+            v = ds.rms_error.sel(problem=x["problem"], r0=x["r0"])
+        elif name == "surface_accuracy":
+            v = ds.volume_error.sel(shape=x["shape"], dx=x["dx"])
+        elif x["sweep"] == "r0":
+            v = ds.rms_error_r0.sel(form=x["form"], r0=x["r0"], time=0.5)
+        else:
+            v = ds.rms_error_dt.sel(form=x["form"], dt_factor=x["factor"], time=0.5)
+        assert float(v) == i + 1, (name, x, float(v))
+
+
+def test_pcisph_assemble_puts_each_run_and_repeat_in_place():
+    """pcisph_density_error's ``assemble`` with tagged synthetic runs: level i's wall time i + 1 lands at
+    its (run, repeat), each tank spacing's error at its r0."""
+    from validation import pcisph_density_error as case
+    lv = case.levels(quick=True)
+    res = []
+    for i, x in enumerate(lv):
+        if x["part"] == "tank":
+            res.append(dict(r0=x["r0"], n=100, slope_err=float(i + 1), floor_err=0.0, p_floor=1.0, p_ref=1.0,
+                            wall_per_sim_s=1.0))
+            continue
+        one = np.ones(4)
+        res.append(dict(t_sim=1.0, wall=float(i + 1), cpu=1.0, n_fluid=10, dt=one, it=one, cap=0 * one,
+                        pred_mean=one, pred_max=one, real_mean=one, real_max=one, pairs=one, evals=one,
+                        min_it=1, eta=0.01))
+    ds = case.assemble(res, quick=True)
+    for i, x in enumerate(lv):
+        if x["part"] == "tank":
+            assert float(ds.tank_slope_err.sel(r0=x["r0"])) == i + 1
+        else:
+            assert float(ds.wall_per_sim_s_all.isel(run=x["run"], repeat=x["repeat"])) == i + 1

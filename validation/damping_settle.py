@@ -92,8 +92,16 @@ def levels(quick=False):
     return [{"name": f"c={c:g}/s dt={dt:g} s", "rate": c, "dt": dt} for c in RATES for dt in _dts(quick)]
 
 
+_WARM = set()  # backends this process has compiled (once: serial run or Dask worker)
+
+
 def run_level(level, quick=False, backend="cpu"):
     """One run: (momentum error [-], speed ratio [-], wall time [s], steps)."""
+    if backend not in _WARM:  # JIT (or its cache load) outside every timer
+        w = Solver(sc.loads(BOX, {"solver.backend": backend, "effects.damping": {"rate": 5.0, "until": UNTIL}}))
+        for _ in range(2):
+            w.step()
+        _WARM.add(backend)
     return _run(level["rate"], level["dt"], backend)
 
 

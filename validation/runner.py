@@ -109,8 +109,9 @@ def _case_task(name, quick, out, backend, source_attrs, threads):
 
 
 def _level_task(name, level, quick, backend, threads):
-    """One level of a case as a Dask task; returns (result, wall time [s]). A failure raises: the
-    case's assembly task then fails with this error (and the worker's retry runs it once more)."""
+    """One level of a case as a Dask task; returns (result, wall time [s]). A failure raises (no
+    retry: a run that failed fails again; a killed worker's task is rescheduled by the scheduler
+    itself), and the client then cancels the case's other levels and reports the case failed."""
     _set_threads(threads)
     mod = importlib.import_module(f"validation.{name}")
     t0 = time.perf_counter()
@@ -119,8 +120,9 @@ def _level_task(name, level, quick, backend, threads):
 
 
 def _assemble_task(name, quick, out, backend, source_attrs, threads, *done):
-    """A case's report from its level tasks' results (same function as the serial run's);
-    the report's wall_time_s is the sum over its tasks (the serial-equivalent cost)."""
+    """A case's report from its level tasks' results (the same ``assemble`` as the serial run's);
+    the report's wall_time_s is the sum of the level tasks' times and the assembly's (each worker's
+    first level of a case also carries its warm-up: JIT cache load, a reference solve)."""
     _set_threads(threads)
     mod = importlib.import_module(f"validation.{name}")
     t0 = time.perf_counter()
@@ -135,7 +137,8 @@ def _run_distributed(names, quick, out, backend, pre, scheduler, workers=None, t
     """The cases as tasks on Dask (volcano_sph/sweep.py's cluster rules: a local cluster of workers x
     threads <= cores; on a remote scheduler ``threads`` numba threads per task, default 1); True
     when all passed. A case with levels (case_levels) is one task per level plus an assembly task
-    that writes its report; any other case is one task."""
+    that writes its report; any other case is one task. The first failing level of a case cancels
+    its other levels and its report; the other cases go on."""
     from distributed import Client, as_completed
 
     from volcano_sph.sweep import local_cluster
@@ -155,40 +158,68 @@ def _run_distributed(names, quick, out, backend, pre, scheduler, workers=None, t
     out = str(Path(out).resolve())
     t_start = time.perf_counter()
     try:
-        finals, level_of, n_done = {}, {}, 0
+        # futures are referenced only by their case (and by as_completed until yielded): a finished
+        # case's level results are released from the workers' memory, never sent to the client
+        level_of, case_futs, final_of, ended = {}, {}, {}, set()
+        futs = []
         for n in names:
             if plan[n]:
                 lf = []
                 for j, lv in enumerate(plan[n]):
                     f = client.submit(_level_task, n, lv, quick, backend, threads, key=f"validate-{n}-{j}",
-                                      pure=False, retries=1)
-                    level_of[f] = (n, lv["name"])
+                                      pure=False)
+                    level_of[f.key] = (n, lv["name"])
                     lf.append(f)
                 f = client.submit(_assemble_task, n, quick, out, backend, pre[n], threads, *lf,
-                                  key=f"validate-{n}-report", pure=False, retries=1)
+                                  key=f"validate-{n}-report", pure=False)
+                case_futs[n] = lf + [f]
             else:
                 f = client.submit(_case_task, n, quick, out, backend, pre[n], threads, key=f"validate-{n}",
-                                  pure=False, retries=1)
-            finals[f] = n
-        for f in as_completed(list(level_of) + list(finals)):
+                                  pure=False)
+                case_futs[n] = [f]
+            final_of[f.key] = n
+            futs += case_futs[n]
+        n_done = 0
+
+        def cancel_rest(n):
+            rest = [g for g in case_futs.pop(n, []) if not g.done()]
+            client.cancel(rest)
+            ended.add(n)
+            return len(rest)
+
+        seq = as_completed(futs)
+        del futs
+        for f in seq:
+            if f.key in level_of:
+                n, lv = level_of[f.key]
+                if n in ended:  # a level of a failed case, cancelled or finished after the failure
+                    continue
+                n_done += 1
+                el = time.perf_counter() - t_start
+                if f.status != "error":
+                    print(f"  [{n_done}/{n_tasks}, {el:.0f} s] {n} / {lv}: done", flush=True)
+                    continue
+                err = _one_line(f.exception())
+                k = cancel_rest(n)
+                n_tasks -= k
+                ok = False
+                print(f"  [{n_done}/{n_tasks}, {el:.0f} s] {n} / {lv}: FAILED", flush=True)
+                print(f"[{n_done}/{n_tasks}, {el:.0f} s] {n}: FAIL (level {lv}: {err}; {k} other task(s) "
+                      "cancelled)", flush=True)
+                continue
+            n = final_of[f.key]
+            if n in ended:
+                continue
             n_done += 1
             el = time.perf_counter() - t_start
-            if f in level_of:
-                n, lv = level_of[f]
-                try:
-                    _, w = f.result()
-                    msg = f"done ({w:.1f} s)"
-                except Exception as e:
-                    msg = f"FAILED: {_one_line(e)}"
-                print(f"  [{n_done}/{n_tasks}, {el:.0f} s] {n} / {lv}: {msg}", flush=True)
-                continue
             try:
                 name, passed, wall, err = f.result()
-            except Exception as e:  # a level failed, or the worker died with the case (killed too often, a crash)
-                name, passed, wall, err = finals[f], False, 0.0, _one_line(e)
+            except Exception as e:  # a level failed (seen here first), the worker died too often, a crash
+                name, passed, wall, err = n, False, 0.0, _one_line(e)
+            n_tasks -= cancel_rest(n)
             ok &= passed
-            print(f"[{n_done}/{n_tasks}, {el:.0f} s] {name}: {'PASS' if passed else 'FAIL'} ({wall:.1f} s)"
-                  + (f": {err}" if err else ""), flush=True)
+            print(f"[{n_done}/{n_tasks}, {el:.0f} s] {name}: {'PASS' if passed else 'FAIL'} "
+                  f"({'sum of its tasks ' if plan[n] else ''}{wall:.1f} s)" + (f": {err}" if err else ""), flush=True)
     finally:
         if own is not None:
             client.close()
