@@ -51,7 +51,7 @@ WHAT = {
 }
 
 #: SPlisHSPlasH 2.19 reference timings (external, measured once by hand; not ours): fluid count -> cell
-SPLISH = {9522: "2.0 µs at 9k + 17k, ~2 it", 28743: "2.3 µs at 30k + 37k, ~2 it"}
+PEER_GOAL = 0.67  # issue 15: ours / SPlisHSPlasH, per particle-step and per simulated second
 PAPER_HEAT_SHARE = "13-18 %"  # the paper's Table 2 (Zhang et al. 2017), heat + state share of the step
 PAPER_SURFACE_RATIO = "9.5-16x"  # the paper's Table 2: surface extraction time / simulation time per frame
 HEAT_TARGET = 0.10
@@ -128,6 +128,44 @@ def _k(n):
     return f"{n / 1000:.1f}k" if n < 10_000 else f"{n / 1000:.0f}k"
 
 
+def _peer_block(results):
+    """The side-by-side table of benchmarks/bench_peer.py (ours and SPlisHSPlasH in one sitting)."""
+    f = Path(results) / "bench_peer.nc"
+    if not f.exists():
+        return []
+    d = _open(f)
+    a = d.attrs
+    ours, peer = [str(c) for c in d.code.values]
+    out = ["", f"Side by side with SPlisHSPlasH 2.19 (`python -m benchmarks.bench_peer`, "
+               f"`benchmarks/results/bench_peer.nc`, made at {a.get('git_rev', '?')}, both codes in one sitting, "
+               f"alternating, {d.sizes['repeat']} whole runs each, median (min-max)): {a.get('geometry', '')}; ours: "
+               f"{a.get('ours', '')}; SPlisHSPlasH: {a.get('peer', '')}. Realised compression: "
+               f"{a.get('compression', '')}, dt-weighted run average.", "",
+           "| fluid particles (ours / its) | µs per particle-step, ours / its | ratio | µs per particle per "
+           "simulated s, ours / its | ratio | iterations/step | mean compression % | max compression % |",
+           "|---|---|---|---|---|---|---|---|"]
+    worst = 0.0
+    for t in d.target.values:
+        x = d.sel(target=t)
+        o, p = x.sel(code=ours), x.sel(code=peer)
+
+        def rng(v, k, fmt):
+            return (f"{format(float(v[k + '_median']), fmt)} ({format(float(v[k + '_min']), fmt)}-"
+                    f"{format(float(v[k + '_max']), fmt)})")
+        r1, r2 = float(x.us_per_particle_step_ratio), float(x.us_per_particle_sim_s_ratio)
+        worst = max(worst, r1, r2)
+        out.append(f"| {int(o.n_fluid[0]):,} / {int(p.n_fluid[0]):,} | {rng(o, 'us_per_particle_step', '.2f')} / "
+                   f"{rng(p, 'us_per_particle_step', '.2f')} | {r1:.2f}x | {rng(o, 'us_per_particle_sim_s', '.0f')} / "
+                   f"{rng(p, 'us_per_particle_sim_s', '.0f')} | {r2:.2f}x | {float(o.iterations.median()):.1f} / "
+                   f"{float(p.iterations.median()):.1f} | {100 * float(o.compression_mean_avg.median()):.3f} / "
+                   f"{100 * float(p.compression_mean_avg.median()):.3f} | "
+                   f"{100 * float(o.compression_max_avg.median()):.2f} / {100 * float(p.compression_max_avg.median()):.2f} |")
+    out += ["", f"Goal (issue 15): ours <= {PEER_GOAL}x its time per particle-step and per simulated second at "
+                f"equal or lower realised compression: " + ("met." if worst <= PEER_GOAL else
+                                                           f"not met (worst ratio {worst:.2f}x).")]
+    return out
+
+
 def performance_block(reports="reports", results=None) -> str:
     import tomllib
 
@@ -143,21 +181,30 @@ def performance_block(reports="reports", results=None) -> str:
             "min_iterations")
         eta = tomllib.loads((ROOT / "cases" / "dam_break.toml").read_text()).get("solver", {}).get(
             "max_density_error")
+        a = ds.attrs
+        whole = "us_min" in (rows[0] if rows else {})
         out += [f"Dam break (`cases/dam_break.toml`), PCISPH with the wall constraint, eta = "
-                f"{100 * eta:g} % (mean compression), {ds.attrs.get('device', '')} "
-                f"(`benchmarks/results/bench_cpu.nc`):", "",
-                "| fluid + boundary particles | µs per fluid particle-step | PCISPH iterations/step | "
-                "SPlisHSPlasH 2.19 target |", "|---|---|---|---|"]
+                f"{100 * eta:g} % (mean compression), {a.get('device', '')} "
+                f"(`benchmarks/results/bench_cpu.nc`"
+                + (f", made at {a['git_rev']}" if "git_rev" in a else "") + "). "
+                + (f"Each number is the median (min-max) of {a.get('repeats', '?')} whole runs to "
+                   f"{float(a.get('end_time_s', 1.0)):.2f} s (collapse, run-up and splash), stepping loop only; "
+                   "setup and the JIT compile (or cache load) are timed apart:" if whole else
+                   "20 steps after 3 warm-up steps (the quiet start of the run):"), "",
+                "| fluid + boundary particles | µs per fluid particle-step | steps | PCISPH iterations/step | "
+                "setup / JIT [s] |", "|---|---|---|---|---|"]
         for r in rows:
             it = f"{r['iterations']:.1f}" + (f" (min {min_it})" if min_it and r["iterations"] <= min_it else "")
-            out.append(f"| {r['n_fluid']:,} + {r['n_boundary']:,} | {r['us_per_particle_step']:.2f} | {it} | "
-                       f"{SPLISH.get(r['n_fluid'], '')} |")
+            us = f"{r['us_per_particle_step']:.2f}" + (f" ({r['us_min']:.2f}-{r['us_max']:.2f})" if whole else "")
+            extra = f"{r['steps']} | {it} | {r['setup_s']:.1f} / {r['jit_s']:.1f}" if whole else f"20 | {it} | -"
+            out.append(f"| {r['n_fluid']:,} + {r['n_boundary']:,} | {us} | {extra} |")
         if rows:
             r = min(rows, key=lambda r: abs(r["n_fluid"] - 30_000))
             st = r["stages_us"]
             names = {"neighbour_search": "neighbour search", "pressure": "pressure loop"}
             out += ["", f"Per stage at {_k(r['n_fluid'])} (µs/particle-step): "
                     + ", ".join(f"{names.get(k, k)} {v:.2f}" for k, v in st.items() if v >= 0.005) + "."]
+    out += _peer_block(results)
     th, ts = results / "bench_cpu_thermal.nc", results / "bench_cpu_thermal_tspread.nc"
     if th.exists():
         rows = _bench_rows(_open(th))

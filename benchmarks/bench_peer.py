@@ -1,0 +1,304 @@
+"""Side by side with SPlisHSPlasH 2.19 (PCISPH): the same dam break, the same machine, one command.
+
+The geometry of ../shared/PEER_SPLISHSPLASH.md: a water column 0.5 (x) x 0.5 (y) x 1 (z) m in the
+corner of a tank 2.0 x 0.5 x 1.2 m, particle spacing r0 chosen for ~N fluid particles (the same r0
+for both codes; support radius 2 r0 in both), run as a whole to END_TIME (the collapse, the run-up on
+the far wall and the splash: not the quiet start). Each code runs with its own stable settings:
+  ours          cases/dam_break.toml's solver (PCISPH with the wall constraint, eta = 1 % mean
+                compression, min 3 iterations, CFL 0.4, dt_max 2 ms), at this geometry;
+  SPlisHSPlasH  PCISPH (simulationMethod 1), Akinci 2012 boundary particles, maxError 1 %,
+                minIterations 2 (its default), CFL (method 1, factor 1) with the step capped at
+                0.2 (2 r)/sqrt(2 g H) (its default 5 ms cap blew up at 100k, PEER_SPLISHSPLASH.md).
+For every run: wall time of the stepping loop alone (setup, JIT and boundary sampling timed apart),
+per fluid particle-step and per fluid particle per simulated second, steps, mean dt, PCISPH
+iterations per step, and the realised compression of both, measured the same way: the density of
+the state each step starts from (the one the previous step accepted), err_i = max(0, rho_i/rho0 - 1),
+its mean over the fluid and its max, each averaged over the steps (dt-weighted) and its peak.
+SPlisHSPlasH's own stop rule uses the signed mean (negative at free surfaces), so it always stops at
+minIterations; compare at the realised compression, not at maxError.
+Repeats alternate the two codes (ours, its, ours, its, ...) so that machine drift hits both; median
+and min-max are reported. Machines vary +-30 % between sittings: compare only within one output.
+
+Usage (needs the ``peer`` extra: pip install 'volcano-sph[peer]'):
+  python -m benchmarks.bench_peer --counts 10000 30000 100000 --repeats 3
+Writes benchmarks/results/bench_peer.nc (an xarray Dataset, units in attributes) and prints a table.
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import math
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from volcano_sph import scene as sc
+from volcano_sph.solver import Solver
+
+ROOT = Path(__file__).resolve().parents[1]
+COLUMN = (0.5, 0.5, 1.0)  # m: x, y, z (z up)
+TANK = (2.0, 0.5, 1.2)  # m
+END_TIME = 0.55  # s: the column collapses, runs up the far wall (~0.4 s) and splashes back
+G = 9.81  # m/s^2
+RHO0 = 1000.0  # kg/m^3
+ETA = 0.01  # 1 % compression, both codes
+
+
+def spacing_for(n_fluid):
+    """Particle spacing r0 [m] for ~n_fluid particles in the column."""
+    return (COLUMN[0] * COLUMN[1] * COLUMN[2] / n_fluid) ** (1 / 3)
+
+
+def our_scene(r0):
+    """The dam break of cases/dam_break.toml at this geometry and spacing."""
+    return sc.load(ROOT / "cases" / "dam_break.toml", {
+        "solver.particle_spacing": float(r0), "solver.end_time": END_TIME,
+        "domain.lower": [-0.1, -0.1, -0.1], "domain.upper": [TANK[0] + 0.1, TANK[1] + 0.1, TANK[2] + 0.1],
+        "fluid[0].upper": list(COLUMN), "boundary[0].upper": list(TANK)})
+
+
+def _stats(dt, mean, mx):
+    dt, mean, mx = (np.asarray(a, float) for a in (dt, mean, mx))
+    w = dt / dt.sum()
+    return dict(compression_mean_avg=float(np.sum(w * mean)), compression_mean_peak=float(mean.max()),
+                compression_max_avg=float(np.sum(w * mx)), compression_max_peak=float(mx.max()))
+
+
+def run_ours(r0, backend="cpu"):
+    """One whole run of ours; the stepping loop is timed alone (setup and JIT apart)."""
+    t0 = time.perf_counter()
+    s = Solver(our_scene(r0), backend)
+    w = Solver(our_scene(r0), backend)  # JIT (or its cache load) on a throw-away copy, outside the timer
+    w.step()
+    del w
+    setup = time.perf_counter() - t0
+    c0, t0 = time.process_time(), time.perf_counter()
+    while s.t < END_TIME - 1e-12:
+        s.step()
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    d = {k: np.asarray(v, float) for k, v in s.diag.items()}
+    n = len(d["dt"])
+    s.step()  # outside the timer: its density stage measures the state the last timed step accepted
+    d2 = {k: np.asarray(v, float) for k, v in s.diag.items()}
+    # step k's record holds the compression of the state it started from; shifted by one: the states
+    # the timed steps accepted (as in validation/pcisph_density_error.py)
+    st = _stats(d["dt"], d2["rho_err_mean"][1:n + 1], d2["rho_err_max"][1:n + 1])
+    return dict(code="volcano-sph", n_fluid=s.n_fluid, n_boundary=s.n_boundary, steps=n, t_sim=float(s.t - 0.0),
+                wall=wall, cpu=cpu, setup=setup, dt_mean=float(d["dt"].mean()),
+                iterations=float(d["iterations"][:n].mean()), **st)
+
+
+def _load_splish():
+    # PEER_SPLISHSPLASH.md: the wheel's bundled libGLU pulls in the system libGL while the wheel ships
+    # its own libGLdispatch; loading the system one first avoids a segfault at import
+    try:
+        ctypes.CDLL("libGLdispatch.so.0", mode=ctypes.RTLD_GLOBAL)
+    except OSError:
+        pass
+    import pysplishsplash
+    return pysplishsplash
+
+
+_BOX_OBJ = """# unit cube, centred at the origin
+v -0.5 -0.5 -0.5
+v 0.5 -0.5 -0.5
+v 0.5 0.5 -0.5
+v -0.5 0.5 -0.5
+v -0.5 -0.5 0.5
+v 0.5 -0.5 0.5
+v 0.5 0.5 0.5
+v -0.5 0.5 0.5
+f 1 3 2
+f 1 4 3
+f 5 6 7
+f 5 7 8
+f 1 2 6
+f 1 6 5
+f 4 8 7
+f 4 7 3
+f 1 5 8
+f 1 8 4
+f 2 3 7
+f 2 7 6
+"""
+
+
+def splish_scene(r0, min_iterations=2):
+    """The SPlisHSPlasH scene (its y is our z: y up). Particle radius r0/2, so the same spacing."""
+    r = r0 / 2
+    dt_cap = 0.2 * (2 * r) / math.sqrt(2 * G * COLUMN[2])
+    return {
+        "Configuration": {
+            "particleRadius": r, "simulationMethod": 1, "boundaryHandlingMethod": 0, "gravitation": [0, -G, 0],
+            "timeStepSize": dt_cap, "cflMethod": 1, "cflFactor": 1.0, "cflMaxTimeStepSize": dt_cap,
+            "maxError": 100 * ETA, "minIterations": min_iterations, "maxIterations": 100, "stopAt": END_TIME,
+            "enableVTKExport": False, "enablePartioExport": False, "numberOfStepsPerRenderUpdate": 1},
+        "Materials": [{"id": "Fluid", "density0": RHO0, "viscosityMethod": 1, "viscosity": 0.001}],
+        "RigidBodies": [{"geometryFile": "box.obj", "translation": [TANK[0] / 2, TANK[2] / 2, TANK[1] / 2],
+                         "scale": [TANK[0], TANK[2], TANK[1]], "isDynamic": False, "isWall": True,
+                         "mapInvert": True, "mapThickness": 0.0, "mapResolution": [40, 30, 15]}],
+        # the fluid starts half a spacing off the walls (without the gap it starts ~12 % over-dense there)
+        "FluidBlocks": [{"denseMode": 0, "start": [r, r, r], "end": [COLUMN[0] - r, COLUMN[2] - r, COLUMN[1] - r],
+                         "translation": [0, 0, 0], "scale": [1, 1, 1]}]}
+
+
+def run_splish(r0, min_iterations=2):
+    """One whole run of SPlisHSPlasH: only the loop of its time steps is timed; the realised
+    compression is read from its density field between steps (outside the timer)."""
+    pss = _load_splish()
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        (d / "box.obj").write_text(_BOX_OBJ)
+        (d / "scene.json").write_text(json.dumps(splish_scene(r0, min_iterations)))
+        t0 = time.perf_counter()
+        base = pss.Exec.SimulatorBase()
+        base.init(sceneFile=str(d / "scene.json"), useCache=False, outputDir=str(d / "out"), initialPause=False,
+                  useGui=False, stopAt=END_TIME)
+        base.initSimulation()
+        base.runSimulation()  # the deferred init (boundary sampling) and one step
+        sim = pss.Simulation.getCurrent()
+        tm = pss.TimeManager.getCurrent()
+        fluid = sim.getFluidModel(0)
+        n_fluid = fluid.numActiveParticles()
+        n_bnd = sum(sim.getBoundaryModel(i).numberOfParticles() for i in range(sim.numberOfBoundaryModels()))
+        setup = time.perf_counter() - t0
+        t_start = tm.getTime()
+        wall = cpu = 0.0
+        dts, its, cm, cx = [], [], [], []
+        while True:
+            c0, t0 = time.process_time(), time.perf_counter()
+            more = base.timeStepNoGUI()
+            wall += time.perf_counter() - t0
+            cpu += time.process_time() - c0
+            if not more:
+                break
+            dts.append(tm.getTimeStepSize())
+            its.append(sim.getTimeStep().getNumIterations())
+            rho = np.array(fluid.getFieldBuffer("density"), copy=False)[:n_fluid]  # re-read: z-sort reorders
+            e = np.maximum(rho / RHO0 - 1.0, 0.0)  # the density this step started from
+            cm.append(float(e.mean()))
+            cx.append(float(e.max()))
+        t_sim = tm.getTime() - t_start
+        base.cleanup()
+    # the density read after step k is the one step k started from (the state step k-1 accepted):
+    # pair it with step k-1's dt
+    st = _stats(dts[:-1], cm[1:], cx[1:])
+    return dict(code="SPlisHSPlasH 2.19 PCISPH", n_fluid=int(n_fluid), n_boundary=int(n_bnd), steps=len(dts),
+                t_sim=float(t_sim), wall=wall, cpu=cpu, setup=setup, dt_mean=float(np.mean(dts)),
+                iterations=float(np.mean(its)), **st)
+
+
+def _versions():
+    v = {"python": platform.python_version()}
+    for m in ("numba", "numpy"):
+        v[m] = __import__(m).__version__
+    try:
+        from importlib.metadata import version
+        v["pysplishsplash"] = version("pysplishsplash")
+        v["volcano_sph"] = version("volcano-sph")
+    except Exception:
+        pass
+    return v
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--counts", type=int, nargs="+", default=[10_000, 30_000, 100_000])
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--peer-min-iterations", type=int, default=2)
+    p.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "bench_peer.nc"))
+    a = p.parse_args(argv)
+    try:
+        _load_splish()
+    except ImportError:
+        print("error: bench_peer needs SPlisHSPlasH: pip install 'volcano-sph[peer]' (pysplishsplash 2.19.0)",
+              file=sys.stderr)
+        return 2
+    import numba
+    import xarray as xr
+
+    from volcano_sph import provenance as pv
+    runs = []
+    t_all = time.perf_counter()
+    for n in a.counts:
+        r0 = spacing_for(n)
+        for k in range(a.repeats):  # alternate the codes: drift of the machine hits both
+            for code in ("ours", "peer"):
+                r = run_ours(r0) if code == "ours" else run_splish(r0, a.peer_min_iterations)
+                r.update(target=n, r0=r0, repeat=k,
+                         us_per_particle_step=1e6 * r["wall"] / (r["steps"] * r["n_fluid"]),
+                         us_per_particle_sim_s=1e6 * r["wall"] / (r["t_sim"] * r["n_fluid"]))
+                runs.append(r)
+                print(f"{r['code']:>26s} {r['n_fluid']:>7d} + {r['n_boundary']:>7d}  repeat {k}: "
+                      f"{r['wall']:7.1f} s, {r['steps']} steps, {r['us_per_particle_step']:.2f} us/particle-step, "
+                      f"{r['us_per_particle_sim_s']:.0f} us per particle per simulated s, {r['iterations']:.2f} it, "
+                      f"compression mean {100 * r['compression_mean_avg']:.3f} % (peak "
+                      f"{100 * r['compression_mean_peak']:.3f} %), max {100 * r['compression_max_avg']:.2f} %",
+                      flush=True)
+    codes = ["volcano-sph", "SPlisHSPlasH 2.19 PCISPH"]
+    keys = [("wall", "s", "wall time of the stepping loop"), ("cpu", "s", "process CPU time of the stepping loop"),
+            ("setup", "s", "setup, boundary sampling and JIT (not in wall)"),
+            ("us_per_particle_step", "us", "wall time per fluid particle-step"),
+            ("us_per_particle_sim_s", "us", "wall time per fluid particle per simulated second"),
+            ("steps", "1", "time steps"), ("dt_mean", "s", "mean time step"),
+            ("iterations", "1", "mean PCISPH iterations per step"),
+            ("compression_mean_avg", "1", "dt-weighted run average of the mean realised compression"),
+            ("compression_mean_peak", "1", "peak over steps of the mean realised compression"),
+            ("compression_max_avg", "1", "dt-weighted run average of the max realised compression"),
+            ("compression_max_peak", "1", "peak over steps of the max realised compression"),
+            ("n_fluid", "1", "fluid particles"), ("n_boundary", "1", "boundary particles")]
+    shape = (len(a.counts), len(codes), a.repeats)
+    data = {}
+    for key, unit, ln in keys:
+        arr = np.full(shape, np.nan)
+        for r in runs:
+            arr[a.counts.index(r["target"]), codes.index(r["code"]), r["repeat"]] = r[key]
+        data[key] = (("target", "code", "repeat"), arr, {"units": unit, "long_name": ln})
+    ds = xr.Dataset(data, coords={
+        "target": ("target", a.counts, {"units": "1", "long_name": "requested fluid particles"}),
+        "code": ("code", codes), "repeat": ("repeat", np.arange(a.repeats), {"units": "1"}),
+        "r0": ("target", [spacing_for(n) for n in a.counts], {"units": "m", "long_name": "particle spacing"})})
+    for key in ("us_per_particle_step", "us_per_particle_sim_s"):
+        med = ds[key].median("repeat")
+        ds[f"{key}_median"] = med.assign_attrs(units="us", long_name=ds[key].attrs["long_name"] + ", median")
+        ds[f"{key}_min"] = ds[key].min("repeat").assign_attrs(units="us")
+        ds[f"{key}_max"] = ds[key].max("repeat").assign_attrs(units="us")
+        ratio = med.sel(code=codes[0]) / med.sel(code=codes[1])
+        ds[f"{key}_ratio"] = ratio.assign_attrs(units="1", long_name="ours / SPlisHSPlasH, medians")
+    ds.attrs.update({
+        "geometry": f"column {COLUMN} m in a tank {TANK} m (x, y, z; z up), whole run to {END_TIME} s",
+        "ours": "cases/dam_break.toml solver at this geometry (PCISPH + wall constraint, eta 1 % mean, min 3 it)",
+        "peer": f"SPlisHSPlasH PCISPH, Akinci boundary, maxError 1 %, minIterations {a.peer_min_iterations}, "
+                "CFL factor 1, dt cap 0.2 (2r)/sqrt(2 g H)",
+        "compression": "err_i = max(0, rho_i/rho0 - 1) of the state each step starts from, mean over the fluid / max",
+        "goal": "ratio <= 0.67 per particle-step and per simulated second at equal or lower realised compression "
+                "(issue 15)",
+        "numba_threads": int(numba.get_num_threads()), "machine": platform.processor() or platform.machine(),
+        "versions": json.dumps(_versions()), "git_rev": pv.git_rev(),
+        "source_hash": pv.source_hash(pv.package_files() + ["benchmarks/bench_peer.py"]),
+        "wall_time_s": time.perf_counter() - t_all, "runs": json.dumps(runs)})
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    ds.to_netcdf(out)
+    print("\n| fluid (ours / its) | µs per particle-step (ours / its, ratio) | µs per particle per sim. s (ratio) | "
+          "it/step | mean compression % (ours / its) |")
+    for n in a.counts:
+        x = ds.sel(target=n)
+        o, s_ = x.sel(code=codes[0]), x.sel(code=codes[1])
+        print(f"| {int(o.n_fluid[0])} / {int(s_.n_fluid[0])} | {float(o.us_per_particle_step_median):.2f} / "
+              f"{float(s_.us_per_particle_step_median):.2f} ({float(x.us_per_particle_step_ratio):.2f}x) | "
+              f"{float(o.us_per_particle_sim_s_median):.0f} / {float(s_.us_per_particle_sim_s_median):.0f} "
+              f"({float(x.us_per_particle_sim_s_ratio):.2f}x) | {float(o.iterations.median()):.1f} / "
+              f"{float(s_.iterations.median()):.1f} | {100 * float(o.compression_mean_avg.median()):.3f} / "
+              f"{100 * float(s_.compression_mean_avg.median()):.3f} |")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
