@@ -16,8 +16,10 @@ the state each step starts from (the one the previous step accepted), err_i = ma
 its mean over the fluid and its max, each averaged over the steps (dt-weighted) and its peak.
 SPlisHSPlasH's own stop rule uses the signed mean (negative at free surfaces), so it always stops at
 minIterations; compare at the realised compression, not at maxError.
-Repeats alternate the two codes (ours, its, ours, its, ...) so that machine drift hits both; median
-and min-max are reported. Machines vary +-30 % between sittings: compare only within one output.
+SPlisHSPlasH runs in variants of minIterations (default 2 and 3: its usual setting, and ours, which
+brings its realised compression to ours); the ratios are ours / each variant. Repeats alternate the
+codes (ours, it, it, ours, it, it, ...) so that machine drift hits all; median and min-max are
+reported. Machines vary +-30 % between sittings: compare only within one output.
 
 Usage (needs the ``peer`` extra: pip install 'volcano-sph[peer]'):
   python -m benchmarks.bench_peer --counts 10000 30000 100000 --repeats 3
@@ -136,14 +138,18 @@ def splish_scene(r0, min_iterations=2):
         "Configuration": {
             "particleRadius": r, "simulationMethod": 1, "boundaryHandlingMethod": 0, "gravitation": [0, -G, 0],
             "timeStepSize": dt_cap, "cflMethod": 1, "cflFactor": 1.0, "cflMaxTimeStepSize": dt_cap,
-            "maxError": 100 * ETA, "minIterations": min_iterations, "maxIterations": 100, "stopAt": END_TIME,
             "enableVTKExport": False, "enablePartioExport": False, "numberOfStepsPerRenderUpdate": 1},
         "Materials": [{"id": "Fluid", "density0": RHO0, "viscosityMethod": 1, "viscosity": 0.001}],
-        "RigidBodies": [{"geometryFile": "box.obj", "translation": [TANK[0] / 2, TANK[2] / 2, TANK[1] / 2],
-                         "scale": [TANK[0], TANK[2], TANK[1]], "isDynamic": False, "isWall": True,
-                         "mapInvert": True, "mapThickness": 0.0, "mapResolution": [40, 30, 15]}],
-        # the fluid starts half a spacing off the walls (without the gap it starts ~12 % over-dense there)
-        "FluidBlocks": [{"denseMode": 0, "start": [r, r, r], "end": [COLUMN[0] - r, COLUMN[2] - r, COLUMN[1] - r],
+        # the same fluid particles as ours (a lattice from r0/2 off the column's faces, 0.5 + r0/2
+        # overall): its block [-r0/2, column + r0/2] puts them there. Its Akinci boundary particles sit
+        # on the mesh surface, so the tank walls go 0.75 r0 out (the fluid then starts at rest density;
+        # walls at 0.5 r0 out start it 12 % over-dense there): its tank is 1.5 r0 wider and longer
+        "RigidBodies": [{"geometryFile": "box.obj",
+                         "translation": [TANK[0] / 2, (TANK[2] - 0.75 * r0) / 2, TANK[1] / 2],
+                         "scale": [TANK[0] + 1.5 * r0, TANK[2] + 0.75 * r0, TANK[1] + 1.5 * r0], "isDynamic": False,
+                         "isWall": True, "mapInvert": True, "mapThickness": 0.0, "mapResolution": [40, 30, 15]}],
+        "FluidBlocks": [{"denseMode": 0, "start": [-r0 / 2] * 3,
+                         "end": [COLUMN[0] + r0 / 2, COLUMN[2] + r0 / 2, COLUMN[1] + r0 / 2],
                          "translation": [0, 0, 0], "scale": [1, 1, 1]}]}
 
 
@@ -157,11 +163,24 @@ def run_splish(r0, min_iterations=2):
         (d / "scene.json").write_text(json.dumps(splish_scene(r0, min_iterations)))
         t0 = time.perf_counter()
         base = pss.Exec.SimulatorBase()
+        # PEER_SPLISHSPLASH.md: headless, runSimulation() does the deferred init (boundary sampling) and
+        # runs to stopAt; so stop at once there, then raise STOP_AT and loop over timeStepNoGUI()
         base.init(sceneFile=str(d / "scene.json"), useCache=False, outputDir=str(d / "out"), initialPause=False,
-                  useGui=False, stopAt=END_TIME)
+                  useGui=False, stopAt=1e-4)
         base.initSimulation()
-        base.runSimulation()  # the deferred init (boundary sampling) and one step
+        base.runSimulation()
+        base.setValueFloat(base.STOP_AT, END_TIME)
         sim = pss.Simulation.getCurrent()
+        # its pressure solver's parameters, set on the solver object (neither the scene's
+        # "Configuration" nor a "PCISPH" block reached it: it kept minIterations 3, maxError 0.01 %);
+        # read back and recorded. maxError is in percent
+        ts = sim.getTimeStep()
+        ts.setValueUInt(ts.MIN_ITERATIONS, int(min_iterations))
+        ts.setValueUInt(ts.MAX_ITERATIONS, 100)
+        ts.setValueFloat(ts.MAX_ERROR, 100.0 * ETA)
+        used = dict(min_iterations=int(ts.getValueUInt(ts.MIN_ITERATIONS)),
+                    max_iterations=int(ts.getValueUInt(ts.MAX_ITERATIONS)),
+                    max_error_percent=float(ts.getValueFloat(ts.MAX_ERROR)))
         tm = pss.TimeManager.getCurrent()
         fluid = sim.getFluidModel(0)
         n_fluid = fluid.numActiveParticles()
@@ -188,9 +207,9 @@ def run_splish(r0, min_iterations=2):
     # the density read after step k is the one step k started from (the state step k-1 accepted):
     # pair it with step k-1's dt
     st = _stats(dts[:-1], cm[1:], cx[1:])
-    return dict(code="SPlisHSPlasH 2.19 PCISPH", n_fluid=int(n_fluid), n_boundary=int(n_bnd), steps=len(dts),
+    return dict(code=f"SPlisHSPlasH min_it {min_iterations}", n_fluid=int(n_fluid), n_boundary=int(n_bnd), steps=len(dts),
                 t_sim=float(t_sim), wall=wall, cpu=cpu, setup=setup, dt_mean=float(np.mean(dts)),
-                iterations=float(np.mean(its)), **st)
+                iterations=float(np.mean(its)), solver_parameters=used, **st)
 
 
 def _versions():
@@ -210,7 +229,9 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--counts", type=int, nargs="+", default=[10_000, 30_000, 100_000])
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--peer-min-iterations", type=int, default=2)
+    p.add_argument("--peer-min-iterations", type=int, nargs="+", default=[2, 3],
+                   help="SPlisHSPlasH variants: its PCISPH minIterations (2: its usual setting; its signed-mean "
+                        "stop rule always stops there; 3: ours, for equal compression)")
     p.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "bench_peer.nc"))
     a = p.parse_args(argv)
     try:
@@ -228,8 +249,8 @@ def main(argv=None):
     for n in a.counts:
         r0 = spacing_for(n)
         for k in range(a.repeats):  # alternate the codes: drift of the machine hits both
-            for code in ("ours", "peer"):
-                r = run_ours(r0) if code == "ours" else run_splish(r0, a.peer_min_iterations)
+            for code in ["ours"] + a.peer_min_iterations:
+                r = run_ours(r0) if code == "ours" else run_splish(r0, code)
                 r.update(target=n, r0=r0, repeat=k,
                          us_per_particle_step=1e6 * r["wall"] / (r["steps"] * r["n_fluid"]),
                          us_per_particle_sim_s=1e6 * r["wall"] / (r["t_sim"] * r["n_fluid"]))
@@ -240,7 +261,7 @@ def main(argv=None):
                       f"compression mean {100 * r['compression_mean_avg']:.3f} % (peak "
                       f"{100 * r['compression_mean_peak']:.3f} %), max {100 * r['compression_max_avg']:.2f} %",
                       flush=True)
-    codes = ["volcano-sph", "SPlisHSPlasH 2.19 PCISPH"]
+    codes = ["volcano-sph"] + [f"SPlisHSPlasH min_it {m}" for m in a.peer_min_iterations]
     keys = [("wall", "s", "wall time of the stepping loop"), ("cpu", "s", "process CPU time of the stepping loop"),
             ("setup", "s", "setup, boundary sampling and JIT (not in wall)"),
             ("us_per_particle_step", "us", "wall time per fluid particle-step"),
@@ -268,13 +289,15 @@ def main(argv=None):
         ds[f"{key}_median"] = med.assign_attrs(units="us", long_name=ds[key].attrs["long_name"] + ", median")
         ds[f"{key}_min"] = ds[key].min("repeat").assign_attrs(units="us")
         ds[f"{key}_max"] = ds[key].max("repeat").assign_attrs(units="us")
-        ratio = med.sel(code=codes[0]) / med.sel(code=codes[1])
-        ds[f"{key}_ratio"] = ratio.assign_attrs(units="1", long_name="ours / SPlisHSPlasH, medians")
+        ratio = med.sel(code=codes[0]) / med  # per code: ours / that code (1 for ours)
+        ds[f"{key}_ratio"] = ratio.assign_attrs(units="1", long_name="ours / this code, medians")
     ds.attrs.update({
         "geometry": f"column {COLUMN} m in a tank {TANK} m (x, y, z; z up), whole run to {END_TIME} s",
         "ours": "cases/dam_break.toml solver at this geometry (PCISPH + wall constraint, eta 1 % mean, min 3 it)",
-        "peer": f"SPlisHSPlasH PCISPH, Akinci boundary, maxError 1 %, minIterations {a.peer_min_iterations}, "
-                "CFL factor 1, dt cap 0.2 (2r)/sqrt(2 g H)",
+        "peer": "SPlisHSPlasH 2.19 PCISPH, Akinci boundary, maxError 1 %, minIterations "
+                f"{' and '.join(map(str, a.peer_min_iterations))} (one variant each), CFL factor 1, dt cap "
+                "0.2 (2r)/sqrt(2 g H)",
+        "peer_parameters": json.dumps({r["code"]: r["solver_parameters"] for r in runs if "solver_parameters" in r}),
         "compression": "err_i = max(0, rho_i/rho0 - 1) of the state each step starts from, mean over the fluid / max",
         "goal": "ratio <= 0.67 per particle-step and per simulated second at equal or lower realised compression "
                 "(issue 15)",
@@ -285,17 +308,16 @@ def main(argv=None):
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     ds.to_netcdf(out)
-    print("\n| fluid (ours / its) | µs per particle-step (ours / its, ratio) | µs per particle per sim. s (ratio) | "
-          "it/step | mean compression % (ours / its) |")
+    print("\n| fluid | code | µs per particle-step (ours / it) | µs per particle per sim. s (ours / it) | it/step | "
+          "mean compression % |")
     for n in a.counts:
         x = ds.sel(target=n)
-        o, s_ = x.sel(code=codes[0]), x.sel(code=codes[1])
-        print(f"| {int(o.n_fluid[0])} / {int(s_.n_fluid[0])} | {float(o.us_per_particle_step_median):.2f} / "
-              f"{float(s_.us_per_particle_step_median):.2f} ({float(x.us_per_particle_step_ratio):.2f}x) | "
-              f"{float(o.us_per_particle_sim_s_median):.0f} / {float(s_.us_per_particle_sim_s_median):.0f} "
-              f"({float(x.us_per_particle_sim_s_ratio):.2f}x) | {float(o.iterations.median()):.1f} / "
-              f"{float(s_.iterations.median()):.1f} | {100 * float(o.compression_mean_avg.median()):.3f} / "
-              f"{100 * float(s_.compression_mean_avg.median()):.3f} |")
+        for c in codes:
+            y = x.sel(code=c)
+            print(f"| {int(y.n_fluid[0])} | {c} | {float(y.us_per_particle_step_median):.2f} "
+                  f"({float(y.us_per_particle_step_ratio):.2f}x) | {float(y.us_per_particle_sim_s_median):.0f} "
+                  f"({float(y.us_per_particle_sim_s_ratio):.2f}x) | {float(y.iterations.median()):.1f} | "
+                  f"{100 * float(y.compression_mean_avg.median()):.3f} |")
     print(f"wrote {out}")
     return 0
 
