@@ -16,8 +16,9 @@ the state each step starts from (the one the previous step accepted), err_i = ma
 its mean over the fluid and its max, each averaged over the steps (dt-weighted) and its peak.
 SPlisHSPlasH's own stop rule uses the signed mean (negative at free surfaces), so it always stops at
 minIterations; compare at the realised compression, not at maxError.
-SPlisHSPlasH runs in variants of minIterations (default 2 and 3: its usual setting, and ours, which
-brings its realised compression to ours); the ratios are ours / each variant. Repeats alternate the
+SPlisHSPlasH runs in variants of minIterations (default 2 and 3: its usual setting, and ours). Ours
+runs twice: with its own step limits, and like for like with SPlisHSPlasH's dt cap (the same steps,
+so the compression of the two can be compared at equal dt). Ratios: ours (own settings) / each. Repeats alternate the
 codes (ours, it, it, ours, it, it, ...) so that machine drift hits all; median and min-max are
 reported. Machines vary +-30 % between sittings: compare only within one output.
 
@@ -56,10 +57,16 @@ def spacing_for(n_fluid):
     return (COLUMN[0] * COLUMN[1] * COLUMN[2] / n_fluid) ** (1 / 3)
 
 
-def our_scene(r0):
-    """The dam break of cases/dam_break.toml at this geometry and spacing."""
+def peer_dt_cap(r0):
+    """SPlisHSPlasH's step cap here [s]: 0.2 (2 r)/sqrt(2 g H) (PEER_SPLISHSPLASH.md: its stable one)."""
+    return 0.2 * r0 / math.sqrt(2 * G * COLUMN[2])
+
+
+def our_scene(r0, dt_max=None):
+    """The dam break of cases/dam_break.toml at this geometry and spacing (``dt_max`` [s]: its cap)."""
+    extra = {"solver.dt_max": float(dt_max)} if dt_max else {}
     return sc.load(ROOT / "cases" / "dam_break.toml", {
-        "solver.particle_spacing": float(r0), "solver.end_time": END_TIME,
+        **extra, "solver.particle_spacing": float(r0), "solver.end_time": END_TIME,
         "domain.lower": [-0.1, -0.1, -0.1], "domain.upper": [TANK[0] + 0.1, TANK[1] + 0.1, TANK[2] + 0.1],
         "fluid[0].upper": list(COLUMN), "boundary[0].upper": list(TANK)})
 
@@ -71,11 +78,13 @@ def _stats(dt, mean, mx):
                 compression_max_avg=float(np.sum(w * mx)), compression_max_peak=float(mx.max()))
 
 
-def run_ours(r0, backend="cpu"):
-    """One whole run of ours; the stepping loop is timed alone (setup and JIT apart)."""
+def run_ours(r0, backend="cpu", same_dt=False):
+    """One whole run of ours; the stepping loop is timed alone (setup and JIT apart). ``same_dt``:
+    with SPlisHSPlasH's step cap (peer_dt_cap) instead of our own dt_max, like for like."""
+    dt_max = peer_dt_cap(r0) if same_dt else None
     t0 = time.perf_counter()
-    s = Solver(our_scene(r0), backend)
-    w = Solver(our_scene(r0), backend)  # JIT (or its cache load) on a throw-away copy, outside the timer
+    s = Solver(our_scene(r0, dt_max), backend)
+    w = Solver(our_scene(r0, dt_max), backend)  # JIT (or its cache load) on a throw-away copy, outside the timer
     w.step()
     del w
     setup = time.perf_counter() - t0
@@ -90,7 +99,7 @@ def run_ours(r0, backend="cpu"):
     # step k's record holds the compression of the state it started from; shifted by one: the states
     # the timed steps accepted (as in validation/pcisph_density_error.py)
     st = _stats(d["dt"], d2["rho_err_mean"][1:n + 1], d2["rho_err_max"][1:n + 1])
-    return dict(code="volcano-sph", n_fluid=s.n_fluid, n_boundary=s.n_boundary, steps=n, t_sim=float(s.t - 0.0),
+    return dict(code="volcano-sph, its dt cap" if same_dt else "volcano-sph", n_fluid=s.n_fluid, n_boundary=s.n_boundary, steps=n, t_sim=float(s.t - 0.0),
                 wall=wall, cpu=cpu, setup=setup, dt_mean=float(d["dt"].mean()),
                 iterations=float(d["iterations"][:n].mean()), **st)
 
@@ -133,7 +142,7 @@ f 2 7 6
 def splish_scene(r0, min_iterations=2):
     """The SPlisHSPlasH scene (its y is our z: y up). Particle radius r0/2, so the same spacing."""
     r = r0 / 2
-    dt_cap = 0.2 * (2 * r) / math.sqrt(2 * G * COLUMN[2])
+    dt_cap = peer_dt_cap(r0)
     return {
         "Configuration": {
             "particleRadius": r, "simulationMethod": 1, "boundaryHandlingMethod": 0, "gravitation": [0, -G, 0],
@@ -249,8 +258,9 @@ def main(argv=None):
     for n in a.counts:
         r0 = spacing_for(n)
         for k in range(a.repeats):  # alternate the codes: drift of the machine hits both
-            for code in ["ours"] + a.peer_min_iterations:
-                r = run_ours(r0) if code == "ours" else run_splish(r0, code)
+            for code in ["ours", "ours_same_dt"] + a.peer_min_iterations:
+                r = (run_ours(r0) if code == "ours" else run_ours(r0, same_dt=True) if code == "ours_same_dt"
+                     else run_splish(r0, code))
                 r.update(target=n, r0=r0, repeat=k,
                          us_per_particle_step=1e6 * r["wall"] / (r["steps"] * r["n_fluid"]),
                          us_per_particle_sim_s=1e6 * r["wall"] / (r["t_sim"] * r["n_fluid"]))
@@ -261,7 +271,7 @@ def main(argv=None):
                       f"compression mean {100 * r['compression_mean_avg']:.3f} % (peak "
                       f"{100 * r['compression_mean_peak']:.3f} %), max {100 * r['compression_max_avg']:.2f} %",
                       flush=True)
-    codes = ["volcano-sph"] + [f"SPlisHSPlasH min_it {m}" for m in a.peer_min_iterations]
+    codes = ["volcano-sph", "volcano-sph, its dt cap"] + [f"SPlisHSPlasH min_it {m}" for m in a.peer_min_iterations]
     keys = [("wall", "s", "wall time of the stepping loop"), ("cpu", "s", "process CPU time of the stepping loop"),
             ("setup", "s", "setup, boundary sampling and JIT (not in wall)"),
             ("us_per_particle_step", "us", "wall time per fluid particle-step"),
@@ -289,7 +299,7 @@ def main(argv=None):
         ds[f"{key}_median"] = med.assign_attrs(units="us", long_name=ds[key].attrs["long_name"] + ", median")
         ds[f"{key}_min"] = ds[key].min("repeat").assign_attrs(units="us")
         ds[f"{key}_max"] = ds[key].max("repeat").assign_attrs(units="us")
-        ratio = med.sel(code=codes[0]) / med  # per code: ours / that code (1 for ours)
+        ratio = med.sel(code=codes[0]) / med  # per code: ours (own settings) / that code (1 for ours)
         ds[f"{key}_ratio"] = ratio.assign_attrs(units="1", long_name="ours / this code, medians")
     ds.attrs.update({
         "geometry": f"column {COLUMN} m in a tank {TANK} m (x, y, z; z up), whole run to {END_TIME} s",

@@ -135,34 +135,47 @@ def _peer_block(results):
         return []
     d = _open(f)
     a = d.attrs
-    ours, peer = [str(c) for c in d.code.values]
+    codes = [str(c) for c in d.code.values]
+    ours = codes[0]
     out = ["", f"Side by side with SPlisHSPlasH 2.19 (`python -m benchmarks.bench_peer`, "
-               f"`benchmarks/results/bench_peer.nc`, made at {a.get('git_rev', '?')}, both codes in one sitting, "
-               f"alternating, {d.sizes['repeat']} whole runs each, median (min-max)): {a.get('geometry', '')}; ours: "
-               f"{a.get('ours', '')}; SPlisHSPlasH: {a.get('peer', '')}. Realised compression: "
-               f"{a.get('compression', '')}, dt-weighted run average.", "",
-           "| fluid particles (ours / its) | µs per particle-step, ours / its | ratio | µs per particle per "
-           "simulated s, ours / its | ratio | iterations/step | mean compression % | max compression % |",
-           "|---|---|---|---|---|---|---|---|"]
-    worst = 0.0
+               f"`benchmarks/results/bench_peer.nc`, made at {a.get('git_rev', '?')}; all in one sitting, "
+               f"alternating, {d.sizes['repeat']} whole runs each, median (min-max)): {a.get('geometry', '')}. "
+               f"Ours: {a.get('ours', '')}. SPlisHSPlasH: {a.get('peer', '')}. Realised compression: "
+               f"{a.get('compression', '')}, dt-weighted run average. Ratio: ours / that code.", "",
+           "| fluid particles | code | µs per particle-step | ratio | µs per particle per simulated s | ratio | "
+           "iterations/step | mean compression % | max compression % |",
+           "|---|---|---|---|---|---|---|---|---|"]
+
+    def rng(v, k, fmt):
+        return (f"{format(float(v[k + '_median']), fmt)} ({format(float(v[k + '_min']), fmt)}-"
+                f"{format(float(v[k + '_max']), fmt)})")
+    verdict = []
     for t in d.target.values:
         x = d.sel(target=t)
-        o, p = x.sel(code=ours), x.sel(code=peer)
-
-        def rng(v, k, fmt):
-            return (f"{format(float(v[k + '_median']), fmt)} ({format(float(v[k + '_min']), fmt)}-"
-                    f"{format(float(v[k + '_max']), fmt)})")
-        r1, r2 = float(x.us_per_particle_step_ratio), float(x.us_per_particle_sim_s_ratio)
-        worst = max(worst, r1, r2)
-        out.append(f"| {int(o.n_fluid[0]):,} / {int(p.n_fluid[0]):,} | {rng(o, 'us_per_particle_step', '.2f')} / "
-                   f"{rng(p, 'us_per_particle_step', '.2f')} | {r1:.2f}x | {rng(o, 'us_per_particle_sim_s', '.0f')} / "
-                   f"{rng(p, 'us_per_particle_sim_s', '.0f')} | {r2:.2f}x | {float(o.iterations.median()):.1f} / "
-                   f"{float(p.iterations.median()):.1f} | {100 * float(o.compression_mean_avg.median()):.3f} / "
-                   f"{100 * float(p.compression_mean_avg.median()):.3f} | "
-                   f"{100 * float(o.compression_max_avg.median()):.2f} / {100 * float(p.compression_max_avg.median()):.2f} |")
-    out += ["", f"Goal (issue 15): ours <= {PEER_GOAL}x its time per particle-step and per simulated second at "
-                f"equal or lower realised compression: " + ("met." if worst <= PEER_GOAL else
-                                                           f"not met (worst ratio {worst:.2f}x).")]
+        o = x.sel(code=ours)
+        for c in codes:
+            y = x.sel(code=c)
+            r1, r2 = float(y.us_per_particle_step_ratio), float(y.us_per_particle_sim_s_ratio)
+            out.append(f"| {int(y.n_fluid[0]):,} | {c} | {rng(y, 'us_per_particle_step', '.2f')} | "
+                       f"{'' if c == ours else f'{r1:.2f}x'} | {rng(y, 'us_per_particle_sim_s', '.0f')} | "
+                       f"{'' if c == ours else f'{r2:.2f}x'} | {float(y.iterations.median()):.1f} | "
+                       f"{100 * float(y.compression_mean_avg.median()):.3f} | "
+                       f"{100 * float(y.compression_max_avg.median()):.2f} |")
+            if c != ours:
+                # the goal holds against a variant only where ours is not more compressed than it
+                if float(o.compression_mean_avg.median()) <= float(y.compression_mean_avg.median()) * 1.02:
+                    verdict.append((max(r1, r2), f"{int(t / 1000)}k vs {c}"))
+    if not verdict:
+        out += ["", f"Goal (issue 15): ours <= {PEER_GOAL}x its time at equal or lower realised compression: not "
+                    "judged here, because ours ends more compressed than every SPlisHSPlasH variant of this run "
+                    "(a variant at our compression is needed: a lower minIterations or a larger dt cap)."]
+    else:
+        worst = max(verdict)
+        out += ["", f"Goal (issue 15): ours <= {PEER_GOAL}x its time per particle-step and per simulated second "
+                    "against every variant whose realised mean compression is equal to ours (within 2 %) or higher: "
+                    + ("met." if worst[0] <= PEER_GOAL else
+                       f"not met (worst {worst[0]:.2f}x, {worst[1]}; best "
+                       f"{min(verdict)[0]:.2f}x, {min(verdict)[1]}).")]
     return out
 
 
