@@ -14,6 +14,8 @@ per fluid particle-step and per fluid particle per simulated second, steps, mean
 iterations per step, and the realised compression of both, measured the same way: the density of
 the state each step starts from (the one the previous step accepted), err_i = max(0, rho_i/rho0 - 1),
 its mean over the fluid and its max, each averaged over the steps (dt-weighted) and its peak.
+"Iterations" are each code's own count of PCISPH iterations (predict, correct); both also evaluate
+the start-of-step density, so the per-iteration work is comparable but not identical.
 SPlisHSPlasH's own stop rule uses the signed mean (negative at free surfaces), so it always stops at
 minIterations; compare at the realised compression, not at maxError.
 SPlisHSPlasH runs in variants of minIterations (default 2 and 3: its usual setting, and ours). Ours
@@ -32,6 +34,7 @@ import argparse
 import ctypes
 import json
 import math
+import os
 import platform
 import sys
 import tempfile
@@ -53,8 +56,11 @@ ETA = 0.01  # 1 % compression, both codes
 
 
 def spacing_for(n_fluid):
-    """Particle spacing r0 [m] for ~n_fluid particles in the column."""
-    return (COLUMN[0] * COLUMN[1] * COLUMN[2] / n_fluid) ** (1 / 3)
+    """Particle spacing r0 [m] for ~n_fluid particles in the column, rounded so that every side of
+    the column is a whole number of spacings (the lattice then fills it exactly, r0/2 off each face,
+    in both codes)."""
+    nominal = (COLUMN[0] * COLUMN[1] * COLUMN[2] / n_fluid) ** (1 / 3)
+    return COLUMN[0] / round(COLUMN[0] / nominal)
 
 
 def peer_dt_cap(r0):
@@ -99,12 +105,17 @@ def run_ours(r0, backend="cpu", same_dt=False):
     # step k's record holds the compression of the state it started from; shifted by one: the states
     # the timed steps accepted (as in validation/pcisph_density_error.py)
     st = _stats(d["dt"], d2["rho_err_mean"][1:n + 1], d2["rho_err_max"][1:n + 1])
-    return dict(code="volcano-sph, its dt cap" if same_dt else "volcano-sph", n_fluid=s.n_fluid, n_boundary=s.n_boundary, steps=n, t_sim=float(s.t - 0.0),
-                wall=wall, cpu=cpu, setup=setup, dt_mean=float(d["dt"].mean()),
+    st["compression_mean_start"] = float(d["rho_err_mean"][0])  # the initial column (rest: ~0)
+    return dict(code="volcano-sph, its dt cap" if same_dt else "volcano-sph", n_fluid=s.n_fluid,
+                n_boundary=s.n_boundary, steps=n, t_sim=float(np.sum(d["dt"])),  # the timed steps only
+                wall=wall, cpu=cpu, setup=setup, dt_mean=float(d["dt"].mean()), dt_max=float(d["dt"].max()),
                 iterations=float(d["iterations"][:n].mean()), **st)
 
 
 def _load_splish():
+    # its OpenMP threads = our numba threads (set before the library loads)
+    import numba
+    os.environ.setdefault("OMP_NUM_THREADS", str(numba.get_num_threads()))
     # PEER_SPLISHSPLASH.md: the wheel's bundled libGLU pulls in the system libGL while the wheel ships
     # its own libGLdispatch; loading the system one first avoids a segfault at import
     try:
@@ -148,7 +159,7 @@ def splish_scene(r0, min_iterations=2):
             "particleRadius": r, "simulationMethod": 1, "boundaryHandlingMethod": 0, "gravitation": [0, -G, 0],
             "timeStepSize": dt_cap, "cflMethod": 1, "cflFactor": 1.0, "cflMaxTimeStepSize": dt_cap,
             "enableVTKExport": False, "enablePartioExport": False, "numberOfStepsPerRenderUpdate": 1},
-        "Materials": [{"id": "Fluid", "density0": RHO0, "viscosityMethod": 1, "viscosity": 0.001}],
+        "Materials": [{"id": "Fluid", "density0": RHO0, "viscosityMethod": 1}],  # Standard: set in run_splish
         # the same fluid particles as ours (a lattice from r0/2 off the column's faces, 0.5 + r0/2
         # overall): its block [-r0/2, column + r0/2] puts them there. Its Akinci boundary particles sit
         # on the mesh surface, so the tank walls go 0.75 r0 out (the fluid then starts at rest density;
@@ -187,11 +198,18 @@ def run_splish(r0, min_iterations=2):
         ts.setValueUInt(ts.MIN_ITERATIONS, int(min_iterations))
         ts.setValueUInt(ts.MAX_ITERATIONS, 100)
         ts.setValueFloat(ts.MAX_ERROR, 100.0 * ETA)
+        fluid = sim.getFluidModel(0)
+        visc = fluid.getViscosityBase()  # water, kinematic 1e-6 m^2/s; no wall term (ours: free slip)
+        visc.setValueFloat(visc.VISCOSITY_COEFFICIENT, 1e-6)
+        visc.setValueFloat(visc.VISCOSITY_COEFFICIENT_BOUNDARY, 0.0)
         used = dict(min_iterations=int(ts.getValueUInt(ts.MIN_ITERATIONS)),
                     max_iterations=int(ts.getValueUInt(ts.MAX_ITERATIONS)),
-                    max_error_percent=float(ts.getValueFloat(ts.MAX_ERROR)))
+                    max_error_percent=float(ts.getValueFloat(ts.MAX_ERROR)),
+                    cfl_max_time_step=float(sim.getValueFloat(sim.CFL_MAX_TIMESTEPSIZE)),
+                    viscosity=type(visc).__name__, viscosity_coefficient=float(visc.getValueFloat(
+                        visc.VISCOSITY_COEFFICIENT)), fluid_volume=float(fluid.getVolume(0)),
+                    omp_num_threads=os.environ.get("OMP_NUM_THREADS", ""))
         tm = pss.TimeManager.getCurrent()
-        fluid = sim.getFluidModel(0)
         n_fluid = fluid.numActiveParticles()
         n_bnd = sum(sim.getBoundaryModel(i).numberOfParticles() for i in range(sim.numberOfBoundaryModels()))
         setup = time.perf_counter() - t0
@@ -216,8 +234,10 @@ def run_splish(r0, min_iterations=2):
     # the density read after step k is the one step k started from (the state step k-1 accepted):
     # pair it with step k-1's dt
     st = _stats(dts[:-1], cm[1:], cx[1:])
+    st["compression_mean_start"] = float(cm[0])  # the density the first timed step started from
     return dict(code=f"SPlisHSPlasH min_it {min_iterations}", n_fluid=int(n_fluid), n_boundary=int(n_bnd), steps=len(dts),
                 t_sim=float(t_sim), wall=wall, cpu=cpu, setup=setup, dt_mean=float(np.mean(dts)),
+                dt_max=float(np.max(dts)),
                 iterations=float(np.mean(its)), solver_parameters=used, **st)
 
 
@@ -237,12 +257,17 @@ def _versions():
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--counts", type=int, nargs="+", default=[10_000, 30_000, 100_000])
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int, nargs="+", default=[3],
+                   help="whole runs per code and count: one value, or one per count (e.g. 3 3 1)")
     p.add_argument("--peer-min-iterations", type=int, nargs="+", default=[2, 3],
                    help="SPlisHSPlasH variants: its PCISPH minIterations (2: its usual setting; its signed-mean "
                         "stop rule always stops there; 3: ours, for equal compression)")
     p.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "bench_peer.nc"))
     a = p.parse_args(argv)
+    if len(a.repeats) not in (1, len(a.counts)) or min(a.repeats) < 1:
+        print(f"error: --repeats: one value or one per count ({len(a.counts)}), each >= 1", file=sys.stderr)
+        return 2
+    reps = a.repeats * len(a.counts) if len(a.repeats) == 1 else a.repeats
     try:
         _load_splish()
     except ImportError:
@@ -255,9 +280,9 @@ def main(argv=None):
     from volcano_sph import provenance as pv
     runs = []
     t_all = time.perf_counter()
-    for n in a.counts:
+    for n, nrep in zip(a.counts, reps):
         r0 = spacing_for(n)
-        for k in range(a.repeats):  # alternate the codes: drift of the machine hits both
+        for k in range(nrep):  # alternate the codes: drift of the machine hits both
             for code in ["ours", "ours_same_dt"] + a.peer_min_iterations:
                 r = (run_ours(r0) if code == "ours" else run_ours(r0, same_dt=True) if code == "ours_same_dt"
                      else run_splish(r0, code))
@@ -277,13 +302,15 @@ def main(argv=None):
             ("us_per_particle_step", "us", "wall time per fluid particle-step"),
             ("us_per_particle_sim_s", "us", "wall time per fluid particle per simulated second"),
             ("steps", "1", "time steps"), ("dt_mean", "s", "mean time step"),
+            ("dt_max", "s", "largest time step taken"),
+            ("compression_mean_start", "1", "mean realised compression of the initial column"),
             ("iterations", "1", "mean PCISPH iterations per step"),
             ("compression_mean_avg", "1", "dt-weighted run average of the mean realised compression"),
             ("compression_mean_peak", "1", "peak over steps of the mean realised compression"),
             ("compression_max_avg", "1", "dt-weighted run average of the max realised compression"),
             ("compression_max_peak", "1", "peak over steps of the max realised compression"),
             ("n_fluid", "1", "fluid particles"), ("n_boundary", "1", "boundary particles")]
-    shape = (len(a.counts), len(codes), a.repeats)
+    shape = (len(a.counts), len(codes), max(reps))  # NaN where a count has fewer repeats
     data = {}
     for key, unit, ln in keys:
         arr = np.full(shape, np.nan)
@@ -292,7 +319,8 @@ def main(argv=None):
         data[key] = (("target", "code", "repeat"), arr, {"units": unit, "long_name": ln})
     ds = xr.Dataset(data, coords={
         "target": ("target", a.counts, {"units": "1", "long_name": "requested fluid particles"}),
-        "code": ("code", codes), "repeat": ("repeat", np.arange(a.repeats), {"units": "1"}),
+        "code": ("code", codes), "repeat": ("repeat", np.arange(max(reps)), {"units": "1"}),
+        "repeats": ("target", reps, {"units": "1", "long_name": "whole runs per code at this count"}),
         "r0": ("target", [spacing_for(n) for n in a.counts], {"units": "m", "long_name": "particle spacing"})})
     for key in ("us_per_particle_step", "us_per_particle_sim_s"):
         med = ds[key].median("repeat")

@@ -84,8 +84,10 @@ def bench(n, backend="cpu", repeats=3, end_time=None, thermal=False, active_set=
                          iterations=float(np.mean(its)), iterations_max=int(np.max(its)), dt_mean=float(np.mean(dts)),
                          stages_us={k: v / steps / s.n_fluid * 1e6 for k, v in s.timers.items()}))
     us = np.array([r["us_per_particle_step"] for r in reps])
-    med = reps[int(np.argsort(us)[len(us) // 2])]  # the median repeat (upper median for even counts)
-    return dict(n_fluid=s.n_fluid, n_boundary=s.n_boundary, us_per_particle_step=float(np.median(us)),
+    # the median repeat (the lower one of the middle two for an even count): its total and its
+    # stages are one run's, so the stages add up to the total
+    med = reps[int(np.argsort(us, kind="stable")[(len(us) - 1) // 2])]
+    return dict(n_fluid=s.n_fluid, n_boundary=s.n_boundary, us_per_particle_step=med["us_per_particle_step"],
                 us_min=float(us.min()), us_max=float(us.max()), iterations=med["iterations"],
                 iterations_max=med["iterations_max"], steps=med["steps"], t_sim=med["t_sim"], dt_mean=med["dt_mean"],
                 stages_us=med["stages_us"], jit_s=jit, setup_s=float(np.median([r["setup_s"] for r in reps])),
@@ -126,7 +128,7 @@ def main(argv=None):
     stages = list(rows[0]["stages_us"])
     ds = xr.Dataset(
         {"us_per_particle_step": ("n", [r["us_per_particle_step"] for r in rows],
-                                  {"units": "us", "long_name": "wall time per fluid particle-step, median of the repeats"}),
+                                  {"units": "us", "long_name": "wall time per fluid particle-step, the median repeat (lower middle for even counts)"}),
          "us_per_particle_step_min": ("n", [r["us_min"] for r in rows], {"units": "us"}),
          "us_per_particle_step_max": ("n", [r["us_max"] for r in rows], {"units": "us"}),
          "steps": ("n", [r["steps"] for r in rows], {"units": "1", "long_name": "steps of the whole run"}),

@@ -1,11 +1,12 @@
 """Side-by-side timing of two revisions of the solver on the same machine, in one command.
 
     python -m benchmarks.compare_revs OLD_REV [NEW_REV] [--counts 10000 30000 100000] [--thermal 10000 30000]
-                                      [--repeats 3] [--steps 20]
+                                      [--repeats 3] [--end-time 1.0]
 
 Each revision is checked out into its own git worktree under /tmp; every measurement is a fresh
-process that imports that tree's volcano_sph and runs ``benchmarks.bench_step.bench`` (the dam break
-at n fluid particles: 3 warm-up steps outside the timer, then ``--steps`` timed steps). The runs
+process that imports that tree's volcano_sph and times the dam break of that tree's
+``benchmarks.bench_step.dam_break_with`` (at n fluid particles: one warm-up step on a throw-away solver, then a timed run from t = 0 to
+``--end-time``, 1.0 s: the whole run). The timing loop is this file's, the same in both trees. The runs
 alternate between the revisions (old, new, new, old, ...) so that a drift of the machine's speed
 hits both alike. Prints the median and the spread (min-max) of the time per fluid particle-step
 per revision and case, and their ratio; writes benchmarks/results/compare_<old>_<new>.nc.
@@ -30,12 +31,27 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# the timing loop lives here, not in the trees' bench_step (whose signature and method changed): both
+# trees run exactly this; from each tree only the scene builder is imported
 SNIPPET = """
-import json, sys
+import json, sys, time
 sys.path.insert(0, {tree!r})
-from benchmarks.bench_step import bench
-r = bench({n}, "cpu", {steps}, thermal={thermal})
-print("RESULT " + json.dumps({{"us": r["us_per_particle_step"], "n_fluid": r["n_fluid"], "it": r["iterations"]}}))
+import benchmarks.bench_step as B
+from volcano_sph import scene as sc
+from volcano_sph.solver import Solver
+scene = B.dam_break_with({n})
+if {thermal}:
+    scene = sc.load(B.ROOT / "cases/dam_break.toml", {{"solver.particle_spacing": scene.solver.particle_spacing,
+                                                     "domain.lower": [-0.1, -0.1, -0.1], **B.THERMAL}})
+Solver(scene).step()  # JIT or cache load, outside the timer
+s = Solver(scene)
+its = []
+t0 = time.perf_counter()
+while s.t < {end_time} - 1e-12:
+    its.append(s.step()["iterations"])
+wall = time.perf_counter() - t0
+print("RESULT " + json.dumps({{"us": wall / len(its) / s.n_fluid * 1e6, "n_fluid": s.n_fluid,
+                               "it": sum(its) / len(its)}}))
 """
 
 
@@ -51,9 +67,9 @@ def tree_of(rev):
     return str(path), sha
 
 
-def measure(tree, n, steps, thermal):
+def measure(tree, n, end_time, thermal):
     env = dict(os.environ, PYTHONPATH=tree)
-    r = subprocess.run([sys.executable, "-c", SNIPPET.format(tree=tree, n=n, steps=steps, thermal=thermal)],
+    r = subprocess.run([sys.executable, "-c", SNIPPET.format(tree=tree, n=n, end_time=end_time, thermal=thermal)],
                        cwd=tree, env=env, capture_output=True, text=True, timeout=1800)
     line = [ln for ln in r.stdout.splitlines() if ln.startswith("RESULT ")]
     if r.returncode != 0 or not line:
@@ -102,7 +118,7 @@ def main(argv=None):
     p.add_argument("--thermal", type=int, nargs="*", default=[10_000, 30_000],
                    help="fluid counts of the thermal bench (heat transfer + state transition)")
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--steps", type=int, default=20)
+    p.add_argument("--end-time", type=float, default=1.0, help="simulated end [s] of each timed run (whole run: 1.0)")
     p.add_argument("--results", action="store_true", help="compare the results of the open scenes instead of timing")
     a = p.parse_args(argv)
     trees = [tree_of(a.old), tree_of(a.new)]
@@ -114,12 +130,13 @@ def main(argv=None):
     for rep in range(a.repeats):
         for c in cases:
             for k in ((0, 1) if rep % 2 == 0 else (1, 0)):
-                r = measure(trees[k][0], c[0], a.steps, c[1])
+                r = measure(trees[k][0], c[0], a.end_time, c[1])
                 res[(c, k)].append(r["us"])
                 nfl[c] = r["n_fluid"]
                 print(f"  rep {rep} {'thermal ' if c[1] else ''}{c[0]:>7d} {trees[k][1]:>9s}: {r['us']:.3f} us, "
                       f"{r['it']:.1f} it/step", flush=True)
-    print(f"\nus per fluid particle-step, median (min-max) of {a.repeats}, {a.steps} steps after 3 warm-up:")
+    print(f"\nus per fluid particle-step, median (min-max) of {a.repeats}, runs to t = {a.end_time} s after a "
+          "warm-up step on a throw-away solver:")
     print(f"{'case':>22s} {trees[0][1]:>22s} {trees[1][1]:>22s}  new/old")
     rows = []
     for c in cases:
@@ -135,7 +152,7 @@ def main(argv=None):
          "us_new": (("case", "repeat"), [r[2] for r in rows], {"units": "us", "long_name": f"rev {trees[1][1]}"}),
          "ratio_of_medians": ("case", [r[3] for r in rows], {"units": "1"})},
         coords={"case": [f"{'thermal_' if c[1] else ''}{nfl[c]}" for c in cases]},
-        attrs={"old": trees[0][1], "new": trees[1][1], "steps": a.steps, "repeats": a.repeats,
+        attrs={"old": trees[0][1], "new": trees[1][1], "end_time_s": a.end_time, "repeats": a.repeats,
                "scene": "cases/dam_break.toml (thermal: + conduction + phase, benchmarks/bench_step.py)",
                "machine": f"{os.cpu_count()} cores, NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'default')}"})
     out = ROOT / "benchmarks" / "results"

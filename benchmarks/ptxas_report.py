@@ -6,8 +6,10 @@ PTX for the target (sm_90 = H100 by default) and assembled by NVIDIA's ptxas wit
 reports per kernel the registers per thread, spill stores and loads [bytes], stack frame [bytes] and
 shared memory [bytes]. A kernel that spills moves registers through local memory on every access:
 the report lists them and exits 1 when any spills (the issue-15 criterion: no kernel spilling).
-Occupancy follows from the registers: an SM has 65,536 registers; 256 threads per block at R
-registers per thread fit floor(65536 / (256 R)) blocks (at most 8 at 256 threads on sm_90).
+Occupancy follows from the registers: an SM has 65,536 registers; blocks of T threads (the solver's
+THREADS, volcano_sph/backends/cuda.py) at R registers per thread fit floor(65536 / (T R)) blocks per
+SM (at most 2048 / T resident threads' worth on sm_90). Compiled for the cubic spline kernel (the
+one every coverage scene uses); the compile loop follows volcano_sph/backends/ptx.py compile_all.
 
 ptxas: $PTXAS, or ``ptxas`` on PATH, or the one of the ``nvidia-cuda-nvcc`` wheel (the ``ptxas``
 extra: pip install 'volcano-sph[ptxas]'; no GPU or CUDA driver needed).
@@ -28,7 +30,6 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-THREADS = 256  # threads per block of the solver's launches (volcano_sph/backends/cuda.py THREADS)
 
 
 def find_ptxas():
@@ -46,6 +47,7 @@ def find_ptxas():
 
 
 _FN = re.compile(r"Compiling entry function '([^']+)' for '(sm_\d+)'")
+_PROPS = re.compile(r"Function properties for (\S+)")
 _USED = re.compile(r"Used (\d+) registers")
 _SPILL = re.compile(r"(\d+) bytes stack frame, (\d+) bytes spill stores, (\d+) bytes spill loads")
 _SMEM = re.compile(r"(\d+) bytes smem")
@@ -53,18 +55,23 @@ _SMEM = re.compile(r"(\d+) bytes smem")
 
 def parse_ptxas(text):
     """ptxas -v output -> list of dicts (entry, registers, stack, spill_stores, spill_loads, smem)."""
-    out, cur = [], None
+    out, cur, props = [], None, None
     for line in text.splitlines():
         m = _FN.search(line)
         if m:
             cur = {"entry": m.group(1), "registers": None, "stack": 0, "spill_stores": 0, "spill_loads": 0,
                    "smem": 0}
             out.append(cur)
+            props = None
             continue
         if cur is None:
             continue
+        m = _PROPS.search(line)
+        if m:  # the properties that follow are this function's (the entry's, or a callee's: not counted)
+            props = m.group(1)
+            continue
         m = _SPILL.search(line)
-        if m:
+        if m and props == cur["entry"]:
             cur["stack"], cur["spill_stores"], cur["spill_loads"] = map(int, m.groups())
         m = _USED.search(line)
         if m:
@@ -85,6 +92,11 @@ def kernel_ptx(cc):
     b = P.dry_backend("cubic_spline")
     with np.errstate(all="ignore"):  # dry arrays are zeros (as in compile_all)
         P.exercise(b, coverage_scenes(), 2)
+    from volcano_sph.backends import cuda as cb
+    from volcano_sph.stages import table
+    missing = sorted((set(P._all_kernels(cb)) | set(table())) - set(b.records))
+    if missing:
+        raise RuntimeError(f"kernels no coverage scene launched (not reported): {missing}")
     saved = disp.get_current_device
     disp.get_current_device = lambda: P._FakeDevice(cc)
     try:
@@ -112,6 +124,7 @@ def main(argv=None):
         return 2
     sys.path.insert(0, str(ROOT))
     arch = f"sm_{cc[0]}{cc[1]}"
+    from volcano_sph.backends.cuda import THREADS as threads
     rows = []
     with tempfile.TemporaryDirectory() as d:
         for name, ptxs in kernel_ptx(cc).items():
@@ -125,18 +138,19 @@ def main(argv=None):
                     return 1
                 for e in parse_ptxas(r.stdout + r.stderr):
                     regs = e["registers"] or 0
-                    e.update(kernel=name, signature=k, blocks_per_sm_at_256=min(8, 65536 // max(1, THREADS * regs))
-                             if regs else 8)
+                    e.update(kernel=name, signature=k, threads_per_block=threads,
+                             blocks_per_sm=min(2048 // threads, 65536 // max(1, threads * regs)))
                     rows.append(e)
     rows.sort(key=lambda e: (-e["spill_stores"] - e["spill_loads"], -(e["registers"] or 0)))
     spilling = [e for e in rows if e["spill_stores"] or e["spill_loads"]]
     ver = subprocess.run([ptxas, "--version"], capture_output=True, text=True).stdout.strip().splitlines()[-1:]
     print(f"{len(rows)} kernel entries ({len({e['kernel'] for e in rows})} kernels) for {arch}, ptxas "
           f"{' '.join(ver)}")
-    print(f"{'kernel':40s} {'regs':>5s} {'spill st/ld [B]':>16s} {'stack [B]':>9s} {'smem [B]':>8s} blocks/SM@256")
+    print(f"{'kernel':40s} {'regs':>5s} {'spill st/ld [B]':>16s} {'stack [B]':>9s} {'smem [B]':>8s} "
+          f"blocks/SM at {threads} threads")
     for e in rows:
         print(f"{e['kernel'][:40]:40s} {e['registers'] or 0:5d} {e['spill_stores']:7d}/{e['spill_loads']:<8d} "
-              f"{e['stack']:9d} {e['smem']:8d} {e['blocks_per_sm_at_256']:3d}")
+              f"{e['stack']:9d} {e['smem']:8d} {e['blocks_per_sm']:3d}")
     regs = [e["registers"] or 0 for e in rows]
     print(f"registers per thread: max {max(regs)}, median {sorted(regs)[len(regs) // 2]}; "
           f"{len(spilling)} entr{'y' if len(spilling) == 1 else 'ies'} spill")

@@ -129,53 +129,71 @@ def _k(n):
 
 
 def _peer_block(results):
-    """The side-by-side table of benchmarks/bench_peer.py (ours and SPlisHSPlasH in one sitting)."""
+    """The side-by-side table of benchmarks/bench_peer.py (ours and SPlisHSPlasH in one sitting) and the
+    issue-15 verdict: per SPlisHSPlasH variant, our best time ratio among our variants whose realised
+    mean and max compression (run averages) are both equal or lower."""
     f = Path(results) / "bench_peer.nc"
     if not f.exists():
         return []
     d = _open(f)
     a = d.attrs
     codes = [str(c) for c in d.code.values]
-    ours = codes[0]
+    ours = [c for c in codes if c.startswith("volcano-sph")]
+    peers = [c for c in codes if c not in ours]
+    if not ours or not peers:
+        return []
     out = ["", f"Side by side with SPlisHSPlasH 2.19 (`python -m benchmarks.bench_peer`, "
                f"`benchmarks/results/bench_peer.nc`, made at {a.get('git_rev', '?')}; all in one sitting, "
-               f"alternating, {d.sizes['repeat']} whole runs each, median (min-max)): {a.get('geometry', '')}. "
-               f"Ours: {a.get('ours', '')}. SPlisHSPlasH: {a.get('peer', '')}. Realised compression: "
-               f"{a.get('compression', '')}, dt-weighted run average. Ratio: ours / that code.", "",
-           "| fluid particles | code | µs per particle-step | ratio | µs per particle per simulated s | ratio | "
+               f"alternating, " + "/".join(str(int(v)) for v in (d.repeats.values if "repeats" in d else
+                                                                   [d.sizes["repeat"]] * d.sizes["target"]))
+               + f" whole runs each at {' / '.join(f'{int(t) // 1000}k' for t in d.target.values)}, median "
+               f"(min-max)): {a.get('geometry', '')}. "
+               f"Ours: {a.get('ours', '')}; also with SPlisHSPlasH's dt cap. SPlisHSPlasH: {a.get('peer', '')}. "
+               f"Realised compression: {a.get('compression', '')}, dt-weighted run average.", "",
+           "| fluid particles | code | µs per particle-step | µs per particle per simulated s | steps | "
            "iterations/step | mean compression % | max compression % |",
-           "|---|---|---|---|---|---|---|---|---|"]
+           "|---|---|---|---|---|---|---|---|"]
 
     def rng(v, k, fmt):
         return (f"{format(float(v[k + '_median']), fmt)} ({format(float(v[k + '_min']), fmt)}-"
                 f"{format(float(v[k + '_max']), fmt)})")
-    verdict = []
+
+    def med(v, k):
+        return float(v[k + "_median"]) if k + "_median" in v else float(v[k].median())
+    lines, verdict = [], []
     for t in d.target.values:
         x = d.sel(target=t)
-        o = x.sel(code=ours)
         for c in codes:
             y = x.sel(code=c)
-            r1, r2 = float(y.us_per_particle_step_ratio), float(y.us_per_particle_sim_s_ratio)
             out.append(f"| {int(y.n_fluid[0]):,} | {c} | {rng(y, 'us_per_particle_step', '.2f')} | "
-                       f"{'' if c == ours else f'{r1:.2f}x'} | {rng(y, 'us_per_particle_sim_s', '.0f')} | "
-                       f"{'' if c == ours else f'{r2:.2f}x'} | {float(y.iterations.median()):.1f} | "
-                       f"{100 * float(y.compression_mean_avg.median()):.3f} | "
+                       f"{rng(y, 'us_per_particle_sim_s', '.0f')} | {float(y.steps.median()):.0f} | "
+                       f"{float(y.iterations.median()):.1f} | {100 * float(y.compression_mean_avg.median()):.3f} | "
                        f"{100 * float(y.compression_max_avg.median()):.2f} |")
-            if c != ours:
-                # the goal holds against a variant only where ours is not more compressed than it
-                if float(o.compression_mean_avg.median()) <= float(y.compression_mean_avg.median()) * 1.02:
-                    verdict.append((max(r1, r2), f"{int(t / 1000)}k vs {c}"))
-    if not verdict:
-        out += ["", f"Goal (issue 15): ours <= {PEER_GOAL}x its time at equal or lower realised compression: not "
-                    "judged here, because ours ends more compressed than every SPlisHSPlasH variant of this run "
-                    "(a variant at our compression is needed: a lower minIterations or a larger dt cap)."]
-    else:
-        worst = max(verdict)
-        out += ["", f"Goal (issue 15): ours <= {PEER_GOAL}x its time per particle-step and per simulated second "
-                    "against every variant whose realised mean compression is equal to ours (within 2 %) or higher: "
-                    + ("met." if worst[0] <= PEER_GOAL else
-                       f"not met (worst {worst[0]:.2f}x, {worst[1]}; best "
-                       f"{min(verdict)[0]:.2f}x, {min(verdict)[1]}).")]
+        for p in peers:
+            y = x.sel(code=p)
+            cp = float(y.compression_mean_avg.median())
+            cx = float(y.compression_max_avg.median())
+            best = None
+            for o in ours:
+                z = x.sel(code=o)
+                if float(z.compression_mean_avg.median()) <= cp and float(z.compression_max_avg.median()) <= cx:
+                    r = (med(z, "us_per_particle_step") / med(y, "us_per_particle_step"),
+                         med(z, "us_per_particle_sim_s") / med(y, "us_per_particle_sim_s"), o)
+                    best = r if best is None or max(r[:2]) < max(best[:2]) else best
+            n = f"{int(y.n_fluid[0]) / 1000:.0f}k"
+            if best is None:
+                lines.append(f"{n} vs {p}: none of ours ends at its compression (mean {100 * cp:.3f} %, max "
+                             f"{100 * cx:.2f} %) or lower")
+                verdict.append((float("inf"), f"{n} vs {p}"))
+            else:
+                lines.append(f"{n} vs {p}: {best[0]:.2f}x per particle-step, {best[1]:.2f}x per simulated second "
+                             f"({best[2]})")
+                verdict.append((max(best[:2]), f"{n} vs {p}"))
+    worst = max(verdict)
+    out += ["", "Ours / SPlisHSPlasH where ours ends at equal or lower realised compression (mean and max; "
+                "our fastest variant that does): " + "; ".join(lines) + ".", "",
+            f"Goal (issue 15): <= {PEER_GOAL}x per particle-step and per simulated second against every variant: "
+            + ("met." if worst[0] <= PEER_GOAL else f"not met (worst: {worst[1]}).")]
     return out
 
 
@@ -222,7 +240,9 @@ def performance_block(reports="reports", results=None) -> str:
     if th.exists():
         rows = _bench_rows(_open(th))
         sh = [_share(r) for r in rows]
-        s = ("With heat transfer and the state transition (`--thermal`, 1400 K fluid on 300 K walls; each "
+        mode = ("whole runs, median of the repeats" if rows and "us_min" in rows[0] else
+                "measured on 20 steps after 3 warm-up steps, before bench_step timed whole runs: not rerun since")
+        s = (f"With heat transfer and the state transition (`--thermal`, {mode}; 1400 K fluid on 300 K walls; each "
              "fluid-boundary pair evaluated once, the heat stage's active set on, pairs at equal temperature "
              "skipped in the Cleary form): heat + state is "
              + " and ".join(f"{100 * x:.1f} % of the step at {_k(r['n_fluid'])}" for x, r in zip(sh, rows))
