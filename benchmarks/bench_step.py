@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -103,7 +104,8 @@ def main(argv=None):
     p = argparse.ArgumentParser()
     p.add_argument("--counts", type=int, nargs="+", default=[10_000, 30_000, 100_000])
     p.add_argument("--backend", default="cpu")
-    p.add_argument("--repeats", type=int, default=3, help="whole runs per count (median, min and max reported)")
+    p.add_argument("--repeats", type=int, nargs="+", default=[3],
+                   help="whole runs per count (median, min and max reported): one value, or one per count")
     p.add_argument("--end-time", type=float, default=None, help="simulated end [s] (default: the scene's, 1.0 s)")
     p.add_argument("--thermal", action="store_true", help="add heat transfer and state transition")
     p.add_argument("--no-active-set", action="store_true",
@@ -112,9 +114,13 @@ def main(argv=None):
                    help="with --thermal: fluid starts at 1400 K +- this [K] (uniform random), so every pair "
                         "carries heat (the equal-temperature skip of the heat term never applies)")
     a = p.parse_args(argv)
+    if len(a.repeats) not in (1, len(a.counts)) or min(a.repeats) < 1:
+        print(f"error: --repeats: one value or one per count ({len(a.counts)}), each >= 1", file=sys.stderr)
+        return 2
+    reps = a.repeats * len(a.counts) if len(a.repeats) == 1 else a.repeats
     rows = []
-    for n in a.counts:
-        r = bench(n, a.backend, a.repeats, a.end_time, thermal=a.thermal, active_set=not a.no_active_set,
+    for n, nrep in zip(a.counts, reps):
+        r = bench(n, a.backend, nrep, a.end_time, thermal=a.thermal, active_set=not a.no_active_set,
                   t_spread=a.t_spread)
         rows.append(r)
         print(f"{r['n_fluid']:>8d} fluid {r['n_boundary']:>8d} boundary  {r['us_per_particle_step']:7.3f} us/particle/step"
@@ -139,7 +145,7 @@ def main(argv=None):
          "stage_us_per_particle_step": (("n", "stage"), [[r["stages_us"][k] for k in stages] for r in rows],
                                         {"units": "us"})},
         coords={"n": ("n", [r["n_fluid"] for r in rows], {"long_name": "fluid particles"}), "stage": stages},
-        attrs={"device": rows[0]["device"], "backend": a.backend, "repeats": a.repeats,
+        attrs={"device": rows[0]["device"], "backend": a.backend, "repeats": " ".join(map(str, reps)),
                "timed": "whole runs to the end time, stepping loop only (setup and JIT apart)",
                "end_time_s": rows[0]["t_sim"], "git_rev": pv.git_rev(), "numba_threads": _threads(),
                "source_hash": pv.source_hash(pv.package_files() + ["benchmarks/bench_step.py"]),

@@ -218,16 +218,17 @@ def performance_block(reports="reports", results=None) -> str:
                 f"{100 * eta:g} % (mean compression), {a.get('device', '')} "
                 f"(`benchmarks/results/bench_cpu.nc`"
                 + (f", made at {a['git_rev']}" if "git_rev" in a else "") + "). "
-                + (f"Each number is the median (min-max) of {a.get('repeats', '?')} whole runs to "
+                + (f"Each number is the median repeat (min-max) of whole runs to "
                    f"{float(a.get('end_time_s', 1.0)):.2f} s (collapse, run-up and splash), stepping loop only; "
                    "setup and the JIT compile (or cache load) are timed apart:" if whole else
                    "20 steps after 3 warm-up steps (the quiet start of the run):"), "",
-                "| fluid + boundary particles | µs per fluid particle-step | steps | PCISPH iterations/step | "
-                "setup / JIT [s] |", "|---|---|---|---|---|"]
+                "| fluid + boundary particles | µs per fluid particle-step | repeats | steps | PCISPH iterations/step | "
+                "setup / JIT [s] |", "|---|---|---|---|---|---|"]
         for r in rows:
             it = f"{r['iterations']:.1f}" + (f" (min {min_it})" if min_it and r["iterations"] <= min_it else "")
             us = f"{r['us_per_particle_step']:.2f}" + (f" ({r['us_min']:.2f}-{r['us_max']:.2f})" if whole else "")
-            extra = f"{r['steps']} | {it} | {r['setup_s']:.1f} / {r['jit_s']:.1f}" if whole else f"20 | {it} | -"
+            extra = (f"{r['repeats']} | {r['steps']} | {it} | {r['setup_s']:.1f} / {r['jit_s']:.1f}" if whole
+                     else f"1 | 20 | {it} | -")
             out.append(f"| {r['n_fluid']:,} + {r['n_boundary']:,} | {us} | {extra} |")
         if rows:
             r = min(rows, key=lambda r: abs(r["n_fluid"] - 30_000))
