@@ -134,7 +134,7 @@ def main(argv=None):
                 r = subprocess.run([ptxas, "-v", f"-arch={arch}", "-o", os.devnull, str(f)], capture_output=True,
                                    text=True)
                 if r.returncode != 0:
-                    print(f"error: ptxas failed on {name}: {r.stderr.strip().splitlines()[-1:]}", file=sys.stderr)
+                    print(f"error: ptxas failed on {name}: " + " | ".join(r.stderr.strip().splitlines()[:3]), file=sys.stderr)
                     return 1
                 for e in parse_ptxas(r.stdout + r.stderr):
                     regs = e["registers"] or 0
