@@ -11,8 +11,8 @@ THREADS, volcano_sph/backends/cuda.py) at R registers per thread fit floor(65536
 SM (at most 2048 / T resident threads' worth on sm_90). Compiled for the cubic spline kernel (the
 one every coverage scene uses); the compile loop follows volcano_sph/backends/ptx.py compile_all.
 
-ptxas: $PTXAS, or ``ptxas`` on PATH, or the one of the ``nvidia-cuda-nvcc`` wheel (the ``ptxas``
-extra: pip install 'volcano-sph[ptxas]'; no GPU or CUDA driver needed).
+ptxas: $PTXAS, or the one of the ``nvidia-cuda-nvcc`` wheel (the ``ptxas`` extra: pip install
+'volcano-sph[ptxas]'; no GPU or CUDA driver needed), or ``ptxas`` on PATH.
 Usage: python -m benchmarks.ptxas_report [--cc 9.0] [--out benchmarks/results/ptxas_sm90.json]
 """
 from __future__ import annotations
@@ -33,17 +33,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def find_ptxas():
-    """Path of ptxas, or None."""
+    """Path of ptxas, or None: $PTXAS, else the nvidia-cuda-nvcc wheel's (the same CUDA release as the
+    environment's NVVM, so it accepts the PTX version numba emits), else the one on PATH (a system
+    CUDA may be older: 13.0's ptxas rejects the PTX ISA 9.5 of NVVM 13.5)."""
     if os.environ.get("PTXAS"):
         return os.environ["PTXAS"]
-    if shutil.which("ptxas"):
-        return shutil.which("ptxas")
     for base in {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}:
         hits = sorted(glob.glob(os.path.join(base, "nvidia", "*", "bin", "ptxas"))
                       + glob.glob(os.path.join(base, "nvidia", "cuda_nvcc", "bin", "ptxas")))
         if hits:
             return hits[-1]
-    return None
+    return shutil.which("ptxas")
 
 
 _FN = re.compile(r"Compiling entry function '([^']+)' for '(sm_\d+)'")
