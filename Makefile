@@ -37,12 +37,7 @@ test: setup
 	$(BIN)/python -m pytest -q -m "not slow"
 
 bench: setup
-	$(BIN)/python -m benchmarks.bench_step --counts 10000 30000 100000 --repeats 3 3 1
-
-# ours and SPlisHSPlasH 2.19 side by side (the peer extra), whole dam breaks, alternating
-bench-peer: setup
-	$(BIN)/pip install -q -e '.[peer]'
-	$(BIN)/python -m benchmarks.bench_peer --counts 10000 30000 100000 --repeats 3 3 1
+	$(BIN)/python -m benchmarks.bench_step --counts 10000 30000
 
 # The dam break's accuracy-cost surface on a local Dask cluster (README "Sweeps"): resolution x eta,
 # two repeats -> runs/sweep_dam_break/sweep.nc, copied with its figure to reports/sweeps/ (~6 min)
@@ -54,4 +49,4 @@ sweep-demo: setup
 	mkdir -p reports/sweeps && cp runs/sweep_dam_break/sweep.nc reports/sweeps/dam_break.nc \
 	  && cp runs/sweep_dam_break/sweep.png reports/sweeps/dam_break.png
 
-.PHONY: setup demo test bench bench-peer figures sweep-demo
+.PHONY: setup demo test bench figures sweep-demo
