@@ -189,7 +189,9 @@ def test_the_multi_run_cases_declare_their_levels():
     import pickle
 
     from validation.runner import case_levels
-    multi = {"heat_vs_fipy", "pcisph_density_error", "surface_accuracy", "poiseuille_morris1997", "damping_settle"}
+    multi = {"heat_vs_fipy", "pcisph_density_error", "surface_accuracy", "poiseuille_morris1997", "damping_settle",
+             "huppert_bm1"}
+    fewest = {"huppert_bm1": 2}  # quick: one resolution and its dt / 2 (full: 3 resolutions + dt / 2)
     for name in CASES:
         mod = importlib.import_module(f"validation.{name}")
         for quick in (True, False):
@@ -197,7 +199,7 @@ def test_the_multi_run_cases_declare_their_levels():
             if name not in multi:
                 assert lv is None, name
                 continue
-            assert len(lv) >= 4 and hasattr(mod, "run_level") and hasattr(mod, "assemble"), name
+            assert len(lv) >= fewest.get(name, 4) and hasattr(mod, "run_level") and hasattr(mod, "assemble"), name
             names = [x["name"] for x in lv]
             assert len(set(names)) == len(names), (name, names)
             assert pickle.loads(pickle.dumps(lv)) == lv
@@ -259,3 +261,42 @@ def test_pcisph_assemble_puts_each_run_and_repeat_in_place():
             assert float(ds.tank_slope_err.sel(r0=x["r0"])) == i + 1
         else:
             assert float(ds.wall_per_sim_s_all.isel(run=x["run"], repeat=x["repeat"])) == i + 1
+
+
+def test_huppert_eta_n_from_the_similarity_profile():
+    """eta_N = 1.411 of the fixed-area 2D current, rederived from Huppert's profile h ~ (1 - (x/x_N)^2)^(1/3)
+    and the volume integral (independent of the case's constant): eta_N = (10 / (3 I^3))^(1/5),
+    I = int_0^1 (1 - y^2)^(1/3) dy."""
+    from scipy.integrate import quad
+
+    from validation import huppert_bm1 as c
+    i = quad(lambda y: (1.0 - y * y) ** (1.0 / 3.0), 0.0, 1.0)[0]
+    eta = (10.0 / (3.0 * i ** 3)) ** 0.2
+    assert abs(eta - c.ETA_N) < 5e-4
+    # and the law's own numbers for BM1 proper (LAVA_BENCHMARKS.md: 10.7 m at 100 s, 15.1 m at 550 s for
+    # A = 6.6 m^2, nu = 1e4 / 2700 m^2/s)
+    x = eta * (9.81 * 6.6 ** 3 * np.array([100.0, 550.0]) / (3 * 1e4 / 2700)) ** 0.2
+    assert np.allclose(x, [10.7, 15.1], atol=0.05)
+
+
+def test_huppert_assemble_scores_known_fronts():
+    """``assemble`` fed fronts of the reference times (1 + eps_i) (level i: eps = 0.01 (i + 1)): each
+    level's relative error lands at its run, the exponent of a pure power law is 0.2, NRMSE is
+    RMSE / range of the reference over the window, and the dt / 2 change is the last level's against
+    the first."""
+    from validation import huppert_bm1 as c
+    lv = c.levels(quick=False)
+    t = np.arange(0.0, c.T_END + 0.5 * c.EVERY, c.EVERY)
+    ref = c.huppert_front(t)
+    res = [dict(front=ref * (1 + 0.01 * (i + 1)), height=np.full(t.size, 0.6), wall=1.0, steps=10, n_fluid=100,
+                n_boundary=10, iterations=3.0, cg_iterations=5.0, dt_mean=0.004) for i in range(len(lv))]
+    ds = c.assemble(res, quick=False)
+    win = ref >= 2 * c.L
+    span = ref[win].max() - ref[win].min()
+    for i, x in enumerate(lv):
+        e = 0.01 * (i + 1)
+        assert abs(float(ds.relative_rms_error.sel(run=x["name"])) - e) < 1e-12
+        assert abs(float(ds.nrmse.sel(run=x["name"])) - e * np.sqrt(np.mean(ref[win] ** 2)) / span) < 1e-12
+        assert abs(float(ds.exponent.sel(run=x["name"])) - 0.2) < 1e-9
+    assert abs(float(ds.dt_halving_change) - (1.04 / 1.01 - 1)) < 1e-12
+    assert int(ds.attrs["passed"]) == 0  # the finest 3 % off (NRMSE ~13 %) and a 3 % change at dt / 2

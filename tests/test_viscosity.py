@@ -112,3 +112,33 @@ def test_implicit_is_stable_far_beyond_the_explicit_limit():
     assert r["cg_iterations"] < 200 and r["cg_residual"] <= 1e-6
     # a 1e6 Pa s lava column barely moves under gravity within 0.2 s
     assert np.max(np.linalg.norm(s.fluid_host(["v"])["v"], axis=1)) < 0.05
+
+
+def _spread(coupling, dt, t_end=3.0):
+    """Front [m] at t_end of validation/huppert_bm1.py's viscous dam break at r0 = H/6 (coarse, short)."""
+    from validation import huppert_bm1 as c
+    text = c.scene_text(1.0 / 6.0, dt, t_end).replace('"incremental"', f'"{coupling}"')
+    s = Solver(sc.loads(text))
+    while s.t < t_end - 1e-9:
+        s.step()
+    x = s.fluid_host(["x"])["x"][:, 0]
+    return 0.5 * (x.max() - x.min())
+
+
+def test_incremental_pressure_coupling_removes_the_dt_proportional_creep_error():
+    """Creeping flow driven by the pressure (a viscous current, nu = 0.5 m^2/s, 3 s): with the split
+    order the velocity carries dt times the net force undamped, so the front moves with dt; the
+    incremental coupling takes the last pressure into the implicit solve and the front changes far
+    less when dt halves (physics/viscosity_implicit.py INCREMENTAL)."""
+    split = [_spread("split", dt) for dt in (0.008, 0.004)]
+    incr = [_spread("incremental", dt) for dt in (0.008, 0.004)]
+    d_split = abs(split[0] - split[1]) / split[1]
+    d_incr = abs(incr[0] - incr[1]) / incr[1]
+    assert d_split > 0.005 and d_incr < 0.4 * d_split, (split, incr)
+
+
+def test_incremental_coupling_needs_implicit_viscosity():
+    from validation import huppert_bm1 as c
+    text = c.scene_text(1.0 / 6.0, 0.004, 1.0).replace('integration = "implicit"', 'integration = "explicit"')
+    with pytest.raises(sc.SceneError, match="pressure_coupling"):
+        sc.loads(text)

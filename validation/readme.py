@@ -48,6 +48,9 @@ WHAT = {
                                "residual speed, compression, clamping, leaks",
     "eruption_table2": "`cases/eruption.toml` (Fig 8, every effect): the paper's Table 2 (counts and times per "
                        "frame, below), leaks into the rock, heat-stage share",
+    "huppert_bm1": "BM1 (Cordonnier 2015 / Dietterich 2017) scaled to Re ~0.02: 2D isoviscous viscous dam break "
+                   "(periodic-y slab, no-slip ground, implicit viscosity) vs Huppert 1982's fixed-area law; front "
+                   "NRMSE, exponent and wall time at 3 resolutions, dt halved",
 }
 
 #: SPlisHSPlasH 2.19 reference timings (external, measured once by hand; not ours): fluid count -> cell

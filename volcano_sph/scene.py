@@ -412,6 +412,9 @@ def validate(scene: Scene) -> Scene:
         if not v.preset and v.q == 0.0 and v.y == 0.0:
             raise SceneError("effects.viscosity: seeton2006 needs preset (one of "
                              f"{', '.join(p for p in _seeton_presets() if p)}) or q and y")
+        if v.pressure_coupling == "incremental" and v.integration != "implicit":
+            raise SceneError('effects.viscosity.pressure_coupling: "incremental" needs integration = "implicit" '
+                             f'(got integration = "{v.integration}"; allowed with it: "split")')
         if not v.mu_min < v.mu_max:
             raise SceneError(f"effects.viscosity.mu_min: must be < effects.viscosity.mu_max ({v.mu_max}) "
                              f"(got {v.mu_min})")

@@ -129,13 +129,17 @@ def accel_from_i(i, v, u, dt, a_np):
         a_np[i, d] = (u[i, d] - v[i, d]) / dt
 
 
-def solve(ctx, mu, mu_b, wall, tol, max_iter, work=None):
+def solve(ctx, mu, mu_b, wall, tol, max_iter, work=None, incremental=False):
     """Backward-Euler viscosity step on the current state (a StepContext); overwrites s["a_np"].
     ``work``: a dict the calling effect owns, holding the per-pair slot factors between steps
-    (None: allocated for this call only). Returns (CG iterations, relative M-norm residual)."""
+    (None: allocated for this call only). ``incremental``: the pressure of the previous step enters the
+    solve (see ``INCREMENTAL`` below). Returns (CG iterations, relative M-norm residual)."""
     b, f, s = ctx.backend, ctx.f, ctx.s
     work = {} if work is None else work
     dt = ctx.dt_next
+    if incremental:  # a_p of the last pressure field at the current positions, into the right-hand side
+        b.pressure_accel(f["x"], f["m"], f["p"], ctx.rho0, ctx.nb, ctx.bnd, ctx.h, s["a_p"])
+        b.axpy(1.0, s["a_p"], s["a_np"])
     nf, nbd = ctx.nb[1].shape[0], ctx.nb[3].shape[0]
     lap = work.get("lap")  # slot factors, grown with the neighbour lists
     if lap is None or lap[0].shape[0] < nf or lap[1].shape[0] < nbd:
@@ -169,7 +173,24 @@ def solve(ctx, mu, mu_b, wall, tol, max_iter, work=None):
         b.xpby(z, rz_new / rz, p)
         rz = rz_new
     b.cg_accel(f["v"], u, dt, s["a_np"])
+    if incremental:  # the pressure stage adds this step's whole a_p: hand on the increment only
+        b.axpy(-1.0, s["a_p"], s["a_np"])
     return it, res
+
+
+INCREMENTAL = """Why ``pressure_coupling = "incremental"`` (the effect's key): with the split order of
+Algorithm 2 the implicit solve sees gravity and the other non-pressure forces, and PCISPH then adds
+its whole pressure acceleration a_p undamped: v_n+1 = (I - dt L)^-1 (v_n + dt a_np) + dt a_p. Its fixed
+point is not the creeping-flow balance -L v = a_np + a_p but v = v_true + dt (a_np + a_p), a velocity
+error of dt times the net force, relative size ~3 nu dt / H^2 in a current of thickness H (measured:
+a viscous dam break spreads 1.3 % further at 10 ms than at 5 ms, validation/huppert_bm1.py). The
+incremental form (the idea of incremental pressure-correction projection methods, Goda 1979, J.
+Comput. Phys. 30; van Kan 1986, SIAM J. Sci. Stat. Comput. 7) puts the previous step's pressure
+acceleration into the solve, (I - dt L) u = v + dt (a_np + a_p_old), and hands on a_np = (u - v) / dt -
+a_p_old; PCISPH adds the new a_p as before, so only a_p - a_p_old goes undamped and the fixed point
+is the creeping-flow balance at any dt. a_p_old is the last step's pressure (persistent field p,
+boundary pressure pb) evaluated at the current positions; PCISPH still solves its pressure from
+zero (or warm-started), so the density constraint is unchanged."""
 
 
 SCRATCH = {"cg_u": (3, "float64", "m s-1", "CG: solution"), "cg_r": (3, "float64", "m s-1", "CG: residual"),

@@ -162,6 +162,10 @@ class Seeton2006Params(Morris1997Params):
     cg_tol: float = _f(1e-6, "-", "implicit viscosity: relative residual (mass-weighted norm) to stop at",
                        lo=0.0, lo_open=True, hi=0.1)
     cg_max_iterations: int = _f(200, "-", "implicit viscosity: most CG iterations per step", lo=1, hi=100000)
+    pressure_coupling: str = _f("split", "-", "implicit viscosity: split (the pressure acceleration is added "
+                                "after the solve, undamped) or incremental (the previous step's pressure enters "
+                                "the solve: no dt-proportional velocity error in creeping flow; "
+                                "physics/viscosity_implicit.py INCREMENTAL)", choices=("split", "incremental"))
 
 
 class Seeton2006Viscosity:
@@ -172,7 +176,8 @@ class Seeton2006Viscosity:
     ``mu_max`` [Pa s] (clamp); ``wall`` ("no_slip": wall term with mu_i + material.boundary_viscosity,
     "free_slip": none);
     ``integration`` "explicit" (dt <= 0.125 rho0 (h/2)^2 / max mu) or "implicit" (backward Euler by
-    CG, physics/viscosity_implicit.py: no viscous dt limit) with ``cg_tol``, ``cg_max_iterations``.
+    CG, physics/viscosity_implicit.py: no viscous dt limit) with ``cg_tol``, ``cg_max_iterations`` and
+    ``pressure_coupling`` ("split" or "incremental", physics/viscosity_implicit.py INCREMENTAL).
     Fields: mu [Pa s].
     """
     Params = Seeton2006Params
@@ -196,6 +201,7 @@ class Seeton2006Viscosity:
         self._mu_max_now = params.mu_max
         self.implicit = params.integration == "implicit"
         self.cg_tol, self.cg_max = params.cg_tol, params.cg_max_iterations
+        self.incremental = params.pressure_coupling == "incremental"
         self._cg_work = {}  # the implicit solve's slot factors (physics/viscosity_implicit.py), kept between steps
         if self.implicit:
             from .viscosity_implicit import SCRATCH
@@ -244,7 +250,8 @@ class Seeton2006Viscosity:
         self._update_mu(ctx)  # from the temperature after this step's heat transfer (Algorithm 2)
         if self.implicit:
             from .viscosity_implicit import solve
-            self._cg = solve(ctx, f["mu"], self.mu_b, self.wall, self.cg_tol, self.cg_max, self._cg_work)
+            self._cg = solve(ctx, f["mu"], self.mu_b, self.wall, self.cg_tol, self.cg_max, self._cg_work,
+                             self.incremental)
             return
         dt = ctx.dt_next
         mu_applied = b.min_max(f["mu"])[1] if ctx.n_fluid else 0.0  # NaN kept (mean_max skips it on the CPU)

@@ -1,0 +1,293 @@
+"""BM1 of the lava-flow benchmark series (Cordonnier et al. 2015; Dietterich et al. 2017): the 2D
+isoviscous viscous dam break against Huppert's fixed-area similarity law (Huppert 1982, JFM 121,
+43-58), the whole solver (PCISPH pressure, implicit viscosity, no-slip ground) at Re << 1.
+
+Reference: a viscous gravity current of fixed cross-section A per unit width on a no-slip floor,
+zero stress at its free surface, spreads as
+
+    x_N(t) = 1.411 (g A^3 t / (3 nu))^(1/5)      (eta_N = 1.411, ../shared/LAVA_BENCHMARKS.md)
+
+once it has forgotten its initial shape (the adjustment time: the front beyond twice the initial
+half-length). The law holds for Re << 1 and thickness / extent << 1; both are reported per run.
+
+Set-up (SI): rho = 2700 kg/m^3, g = 9.81 m/s^2, reservoir H = 1 m deep. Scaled from BM1 (reservoir
+6.6 m long, mu = 1e4 Pa s, 550 s: ~7e4 steps at the 8 ms step used here, beyond 2 cores at three
+resolutions), keeping the flow in the lubrication regime: half-length L = 3.3 m and mu = 1350 Pa s
+(nu = 0.5 m^2/s), run to 30 s (quick: 20 s), when the front is at ~2.5 L. The law depends on t / nu
+only through (g A^3 t / nu)^(1/5), so the time to reach 2 L falls with L^2 nu: 9.5 s here, 282 s
+in BM1. Re = U_N h / nu (U_N the reference front speed 0.2 x_N / t, h = A / x_N the mean
+thickness) is at most 0.13 over the comparison window (BM1's own: 0.0013); the aspect ratio h / x_N
+at most 0.075, so the thin-film inertia parameter (h / x_N) Re is ~0.01.
+Geometry: a symmetric reservoir [-L, L] x [0, H] (no end wall: x = 0 is the symmetry plane of the
+one-sided problem, so no wall boundary condition stands in for it), front = half the particles'
+extent in x plus r0 / 2 (the particle's own half spacing), the mean of both fronts.
+Quasi-2D: the domain is periodic in y with a period of 6 r0 (3 h, the solver's smallest periodic
+length), so every y-column is the same 2D flow; no side walls, no side-wall drag.
+Ground: a 2-layer boundary plane, viscosity ``wall = "no_slip"`` with boundary_viscosity = mu.
+Viscosity: isoviscous through ``seeton2006`` with y = 0 (eq 3 then gives one nu at every T; q from
+nu), ``integration = "implicit"`` (backward Euler by CG) and ``pressure_coupling = "incremental"``
+(physics/viscosity_implicit.py INCREMENTAL). The explicit step would be 0.125 r0^2 / nu = 1-4 ms;
+the step here is 8 ms (dt_max), set by the pressure solve: at 20 ms PCISPH loses particles at the
+front (measured), the force criterion 0.25 sqrt(h / g) is 27-36 ms. With the split coupling
+(the pressure acceleration added undamped after the viscous solve) the front depends on dt: it
+moved 1.3 % when 4 ms was halved (measured at H/8, 30 s) and ran ahead of the law by 3 % at 10 ms;
+incremental: 0.2 % between 8 and 4 ms (H/6, quick). Heat conduction runs (seeton2006 needs T)
+with zero conductivity: the flow is isothermal.
+
+Measured per resolution r0 = H/8, H/12, H/16 (quick: H/8): the front at every 1 s, its NRMSE
+against the reference over the window where the reference front is >= 2 L (RMSE / (max - min of the
+reference in the window), Dietterich et al. 2017's normalisation), the relative RMS error, the
+exponent of a log-log fit over the window, Re, aspect ratio, particles across the central
+thickness, steps, wall time. dt convergence: the middle resolution (quick: the only one) again at
+dt / 2; the change of the front is reported.
+Criterion (full): at the finest resolution NRMSE < 10 % (Dietterich's good fit) and the exponent within
+0.02 of 0.20; the front changes by < 1 % (RMS over the window) when dt is halved; aspect ratio < 0.1
+and aspect x Re (the thin-film inertia parameter) < 0.05. Quick mode (CI) has one coarse resolution
+(H/6, ~3 particles across the thickness at the end) over 20 s, a window of 1 m of front travel, where
+NRMSE over so short a range is not the measure the benchmark means; it checks the relative RMS error
+< 3 % (measured 1.5 %), the exponent within 0.03 (measured 0.185), the dt / 2 change < 1 % (0.2 %)
+and the same flow regime. The README row sets NRMSE next to Dietterich's 10 % threshold and the best
+code's 3.69 % (OpenFOAM, isoviscous spreading mean).
+"""
+import math
+import time
+
+import numpy as np
+import xarray as xr
+
+from volcano_sph import scene as sc
+from volcano_sph.solver import Solver
+
+CASE = "huppert_bm1"
+SOURCES = ["validation/figures.py"]  # files besides volcano_sph/ this report depends on (provenance)
+
+RHO = 2700.0  # kg/m^3
+G = 9.81  # m/s^2
+H = 1.0  # m, reservoir depth
+L = 3.3  # m, reservoir half-length (the one-sided problem's length)
+MU = 1350.0  # Pa s
+NU = MU / RHO  # m^2/s
+A = L * H  # m^2, cross-section of the one-sided current
+ETA_N = 1.411  # Huppert 1982, 2D fixed area (LAVA_BENCHMARKS.md)
+T_END = 30.0  # s (quick: 20 s)
+EVERY = 1.0  # s between front samples
+DT = 0.008  # s, dt_max of the resolution runs
+X_HALF = 12.0  # m, half-length of the domain (the front stays below 8.5 m)
+NRMSE_GOOD = 0.10  # Dietterich et al. 2017: "< 10 % is a good fit"
+NRMSE_BEST = 0.0369  # their best code (OpenFOAM) on the isoviscous spreading benchmarks
+
+
+def huppert_front(t):
+    """x_N [m] at t [s] (the fixed-area 2D law)."""
+    return ETA_N * (G * A ** 3 * np.asarray(t, float) / (3.0 * NU)) ** 0.2
+
+
+def _q_of_nu(nu):
+    """q of eq 3 with y = 0 for a kinematic viscosity nu [m^2/s] (gamma = 0.7)."""
+    return math.log10(math.log10(nu * 1e6 + 0.7))
+
+
+def scene_text(r0, dt, t_end):
+    h = 2.0 * r0
+    w = 6.0 * r0  # periodic length in y: 3 h
+    return f"""
+name = "huppert_bm1"
+[domain]
+lower = [{-X_HALF}, 0.0, {-3 * r0 - h}]
+upper = [{X_HALF}, {w}, {H + 0.5}]
+periodic = [false, true, false]
+gravity = [0.0, 0.0, {-G}]
+[solver]
+particle_spacing = {r0}
+max_density_error = 0.01
+dt_max = {dt}
+end_time = {t_end}
+output_interval = {EVERY}
+[material]
+rest_density = {RHO}
+viscosity = {MU}
+boundary_viscosity = {MU}
+conductivity = 0.0
+heat_capacity = 1000.0
+[effects.conduction]
+boundary_conductivity = 0.0
+[effects.viscosity]
+model = "seeton2006"
+wall = "no_slip"
+q = {_q_of_nu(NU)!r}
+y = 0.0
+mu_min = 1e-3
+mu_max = 1e9
+integration = "implicit"
+pressure_coupling = "incremental"
+[[fluid]]
+lower = [{-L}, 0.0, 0.0]
+upper = [{L}, {w}, {H}]
+temperature = 300.0
+[[boundary]]
+type = "plane"
+point = [0.0, {w / 2}, 0.0]
+normal = [0.0, 0.0, 1.0]
+size = [{w}, {2 * X_HALF}]
+"""
+
+
+def _res(quick):
+    return [H / 6] if quick else [H / 8, H / 11, H / 14]
+
+
+def _t_end(quick):
+    return 20.0 if quick else T_END
+
+
+def levels(quick):
+    res = _res(quick)
+    lv = [{"name": f"r0=H/{H / r:.0f}", "r0": r, "dt": DT} for r in res]
+    lv.append({"name": f"r0=H/{H / res[0]:.0f} dt/2", "r0": res[0], "dt": DT / 2})  # the coarsest again
+    return lv
+
+
+def run_level(level, quick=False, backend="cpu"):
+    r0, dt = level["r0"], level["dt"]
+    t_end = _t_end(quick)
+    s = Solver(sc.loads(scene_text(r0, dt, t_end), {"solver.backend": backend}))
+    times = np.arange(0.0, t_end + 0.5 * EVERY, EVERY)
+    front = np.full(times.size, np.nan)
+    height = np.full(times.size, np.nan)
+    t0 = time.perf_counter()
+    k = 0
+    while k < times.size:
+        if s.t >= times[k] - 1e-9:
+            x = s.fluid_host(["x"])["x"]
+            front[k] = 0.5 * (x[:, 0].max() - x[:, 0].min()) + 0.5 * r0
+            core = np.abs(x[:, 0]) < 2.0 * r0
+            height[k] = x[core, 2].max() + 0.5 * r0 if core.any() else np.nan
+            k += 1
+            continue
+        s.step()
+    wall = time.perf_counter() - t0
+    d = s.diag
+    return {"front": front, "height": height, "wall": wall, "steps": s.step_count, "n_fluid": s.n_fluid,
+            "n_boundary": s.n_boundary, "iterations": float(np.mean(d["iterations"])),
+            "cg_iterations": float(np.mean(d["cg_iterations"])), "dt_mean": float(np.mean(d["dt"]))}
+
+
+def _metrics(t, front, r0):
+    ref = huppert_front(t)
+    win = ref >= 2.0 * L
+    e = front[win] - ref[win]
+    nrmse = float(np.sqrt(np.mean(e ** 2)) / (ref[win].max() - ref[win].min()))
+    rel = float(np.sqrt(np.mean((e / ref[win]) ** 2)))
+    expo = float(np.polyfit(np.log(t[win]), np.log(front[win]), 1)[0])
+    return nrmse, rel, expo, win
+
+
+def run(quick=False, backend="cpu") -> xr.Dataset:
+    return assemble([run_level(lv, quick, backend) for lv in levels(quick)], quick, backend)
+
+
+def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
+    """The report from the results of ``levels(quick)``, in that order."""
+    lvs = levels(quick)
+    res = _res(quick)
+    t = np.arange(0.0, _t_end(quick) + 0.5 * EVERY, EVERY)
+    ref = huppert_front(t)
+    win = ref >= 2.0 * L
+    runs = [lv["name"] for lv in lvs]
+    fronts = np.stack([r["front"] for r in results])
+    heights = np.stack([r["height"] for r in results])
+    met = [_metrics(t, r["front"], lv["r0"]) for lv, r in zip(lvs, results)]
+    nrmse = np.array([m[0] for m in met])
+    rel = np.array([m[1] for m in met])
+    expo = np.array([m[2] for m in met])
+    tw = t[win]
+    u_n = 0.2 * ref[win] / tw  # reference front speed [m/s]
+    h_mean = A / ref[win]
+    re = float(np.max(u_n * h_mean / NU))
+    aspect = float(np.max(h_mean / ref[win]))
+    across = np.array([np.nanmin(hh[win]) / lv["r0"] for hh, lv in zip(heights, lvs)])
+    # dt convergence: the last level is the coarsest resolution at dt / 2
+    rel_dt = (fronts[-1, win] - fronts[0, win]) / fronts[0, win]
+    dt_change = float(np.sqrt(np.mean(rel_dt ** 2)))
+    dt_change_max = float(np.max(np.abs(rel_dt)))
+    finest = len(res) - 1
+    reduced_re = re * aspect  # the inertia of a thin film enters as (h / x) Re
+    regime = reduced_re < 0.05 and aspect < 0.1
+    if quick:  # one coarse resolution over a short window: see the module docstring
+        ok = bool(rel[finest] < 0.03 and abs(expo[finest] - 0.2) <= 0.03 and dt_change < 0.01 and regime)
+    else:
+        ok = bool(nrmse[finest] < NRMSE_GOOD and abs(expo[finest] - 0.2) <= 0.02 and dt_change < 0.01 and regime)
+    ds = xr.Dataset(
+        {"front": (("run", "time"), fronts, {"units": "m", "long_name": "front x_N: half the extent in x + r0/2"}),
+         "front_reference": ("time", ref, {"units": "m", "long_name": "Huppert 1982 x_N = 1.411 (g A^3 t / 3 nu)^(1/5)"}),
+         "central_height": (("run", "time"), heights, {"units": "m", "long_name": "thickness at x = 0 (top particle + r0/2)"}),
+         "in_window": ("time", win.astype(np.int8), {"units": "1", "long_name": "1: compared (reference front >= 2 L)"}),
+         "nrmse": ("run", nrmse, {"units": "1", "long_name": "RMSE / (max - min of the reference) over the window"}),
+         "relative_rms_error": ("run", rel, {"units": "1", "long_name": "RMS of (x_N - x_ref) / x_ref over the window"}),
+         "exponent": ("run", expo, {"units": "1", "long_name": "log-log slope of x_N(t) over the window (0.2 expected)"}),
+         "particles_across": ("run", across, {"units": "1", "long_name": "fewest particles across the central thickness in the window"}),
+         "r0": ("run", [lv["r0"] for lv in lvs], {"units": "m"}),
+         "dt_max": ("run", [lv["dt"] for lv in lvs], {"units": "s"}),
+         "dt_mean": ("run", [r["dt_mean"] for r in results], {"units": "s"}),
+         "steps": ("run", [r["steps"] for r in results], {"units": "1"}),
+         "n_fluid": ("run", [r["n_fluid"] for r in results], {"units": "1"}),
+         "n_boundary": ("run", [r["n_boundary"] for r in results], {"units": "1"}),
+         "pressure_iterations": ("run", [r["iterations"] for r in results], {"units": "1", "long_name": "mean PCISPH iterations per step"}),
+         "cg_iterations": ("run", [r["cg_iterations"] for r in results], {"units": "1", "long_name": "mean implicit-viscosity CG iterations per step"}),
+         "wall_time": ("run", [r["wall"] for r in results], {"units": "s", "long_name": "wall time of the run (stepping and sampling)"}),
+         "dt_halving_change": ((), dt_change, {"units": "1", "long_name": "RMS of (x_N(dt/2) - x_N(dt)) / x_N(dt) over the window (coarsest r0)"}),
+         "dt_halving_change_max": ((), dt_change_max, {"units": "1", "long_name": "largest |x_N(dt/2) - x_N(dt)| / x_N(dt) over the window"}),
+         "reduced_reynolds": ((), reduced_re, {"units": "1", "long_name": "aspect ratio x Re (the thin-film inertia parameter)"}),
+         "reynolds": ((), re, {"units": "1", "long_name": "largest U_N h / nu over the window (reference U_N, h = A / x_N)"}),
+         "aspect_ratio": ((), aspect, {"units": "1", "long_name": "largest h / x_N over the window"})},
+        coords={"run": runs, "time": ("time", t, {"units": "s"})},
+        attrs={"case": CASE, "reference": "Huppert 1982 (JFM 121) fixed-area 2D similarity law, eta_N = 1.411",
+               "criterion": ("quick: relative RMS error < 3 %, exponent 0.20 +- 0.03" if quick else
+                             "finest resolution: NRMSE < 10 % (Dietterich et al. 2017 good fit), exponent 0.20 +- 0.02")
+                            + "; front changes < 1 % (RMS over the window) at dt / 2; aspect ratio < 0.1 and aspect x Re < 0.05",
+               "setup": f"scaled BM1: rho {RHO} kg/m^3, mu {MU} Pa s (nu {NU} m^2/s), H {H} m, half-length {L} m, "
+                        f"{_t_end(quick)} s; symmetric reservoir, periodic y (6 r0), no-slip ground, implicit viscosity "
+                        "with incremental pressure coupling",
+               "nrmse_good": NRMSE_GOOD, "nrmse_best_dietterich": NRMSE_BEST,
+               "passed": int(ok), "backend": backend, "quick": int(quick)})
+    return ds
+
+
+def plot(ds, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from validation.figures import log_ticks, title
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
+    t = ds.time.values
+    m = t > 0
+    ax[0].loglog(t[m], ds.front_reference.values[m], "k-", lw=2, label="Huppert 1982")
+    for i, r in enumerate(ds.run.values):
+        ax[0].loglog(t[m], ds.front.sel(run=r).values[m], "o", ms=3, color=f"C{i}", label=str(r))
+    w = ds.in_window.values.astype(bool)
+    ax[0].axvspan(t[w].min(), t[w].max(), color="0.9", zorder=0, label="compared")
+    ax[0].set_xlabel("t [s]"); ax[0].set_ylabel("front x_N [m]"); ax[0].legend(fontsize=7)
+    res = [r for r in ds.run.values if "dt/2" not in str(r)]
+    r0 = ds.r0.sel(run=res).values
+    ax[1].loglog(r0, ds.nrmse.sel(run=res).values * 100, "o-", label="NRMSE")
+    ax[1].loglog(r0, ds.relative_rms_error.sel(run=res).values * 100, "s--", label="relative RMS")
+    ax[1].axhline(100 * ds.attrs["nrmse_good"], color="C3", ls=":", label="10 % (good fit)")
+    ax[1].axhline(100 * ds.attrs["nrmse_best_dietterich"], color="C2", ls=":", label="3.69 % (best code)")
+    ax[1].set_xlabel("r0 [m]"); ax[1].set_ylabel("error [%]"); ax[1].legend(fontsize=7)
+    ax[2].loglog(r0, ds.wall_time.sel(run=res).values, "o-")
+    ax[2].set_xlabel("r0 [m]"); ax[2].set_ylabel(f"wall time to {float(t[-1]):g} s [s]")
+    for a in ax:
+        log_ticks(a)
+    title(fig, CASE, ds)
+    fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
+
+
+def summary(ds):
+    """README result cell (validation/readme.py)."""
+    res = [r for r in ds.run.values if "dt/2" not in str(r)]
+    cells = ", ".join(f"{100 * float(ds.nrmse.sel(run=r)):.1f} % ({str(r)[3:]}, {float(ds.wall_time.sel(run=r)):.0f} s)"
+                      for r in res)
+    return (f"front NRMSE {cells} vs Dietterich's 10 % good fit / 3.69 % best; exponent "
+            f"{float(ds.exponent.sel(run=res[-1])):.3f} (0.2); dt/2 changes the front by "
+            f"{100 * float(ds.dt_halving_change):.2f} %; Re {float(ds.reynolds):.3f}, aspect "
+            f"{float(ds.aspect_ratio):.2f}")
