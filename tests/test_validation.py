@@ -279,17 +279,23 @@ def test_huppert_eta_n_from_the_similarity_profile():
     assert np.allclose(x, [10.7, 15.1], atol=0.05)
 
 
-def test_huppert_assemble_scores_known_fronts():
-    """``assemble`` fed fronts of the reference times (1 + eps_i) (level i: eps = 0.01 (i + 1)): each
-    level's relative error lands at its run, the exponent of a pure power law is 0.2, NRMSE is
-    RMSE / range of the reference over the window, and the dt / 2 change is the last level's against
-    the first."""
+def _huppert_results(scale):
+    """Synthetic level results of validation/huppert_bm1.py: fronts = reference x scale[i] for level i."""
     from validation import huppert_bm1 as c
-    lv = c.levels(quick=False)
     t = np.arange(0.0, c.T_END + 0.5 * c.EVERY, c.EVERY)
     ref = c.huppert_front(t)
-    res = [dict(front=ref * (1 + 0.01 * (i + 1)), height=np.full(t.size, 0.6), wall=1.0, steps=10, n_fluid=100,
-                n_boundary=10, iterations=3.0, cg_iterations=5.0, dt_mean=0.004) for i in range(len(lv))]
+    return t, ref, [dict(front=ref * f, height=np.full(t.size, 0.5), speed=np.full(t.size, 0.05), wall=1.0, steps=10,
+                         n_fluid=100, n_boundary=10, iterations=3.0, cg_iterations=5.0, dt_mean=0.004) for f in scale]
+
+
+def test_huppert_assemble_scores_known_fronts():
+    """``assemble`` fed fronts of the reference times (1 + eps_i) (level i: eps = 0.01 (i + 1)): each
+    level's relative error lands at its run, the exponent of a pure power law is 0.2 and the fitted
+    eta_N is 1.411 (1 + eps) with t0 = 0, NRMSE is RMSE / range of the reference over the window, and
+    the dt / 2 change is the last level's against the first."""
+    from validation import huppert_bm1 as c
+    lv = c.levels(quick=False)
+    t, ref, res = _huppert_results([1 + 0.01 * (i + 1) for i in range(len(lv))])
     ds = c.assemble(res, quick=False)
     win = ref >= 2 * c.L
     span = ref[win].max() - ref[win].min()
@@ -298,5 +304,27 @@ def test_huppert_assemble_scores_known_fronts():
         assert abs(float(ds.relative_rms_error.sel(run=x["name"])) - e) < 1e-12
         assert abs(float(ds.nrmse.sel(run=x["name"])) - e * np.sqrt(np.mean(ref[win] ** 2)) / span) < 1e-12
         assert abs(float(ds.exponent.sel(run=x["name"])) - 0.2) < 1e-9
+        assert abs(float(ds.eta_fit.sel(run=x["name"])) - 1.411 * (1 + e)) < 1e-6
+        assert abs(float(ds.time_origin.sel(run=x["name"]))) < 1e-6
     assert abs(float(ds.dt_halving_change) - (1.04 / 1.01 - 1)) < 1e-12
-    assert int(ds.attrs["passed"]) == 0  # the finest 3 % off (NRMSE ~13 %) and a 3 % change at dt / 2
+    assert int(ds.attrs["passed"]) == 0
+
+
+@pytest.mark.parametrize("what", ["exact", "finest_off", "dt_off", "thick", "fast"])
+def test_huppert_criterion_fails_on_each_part(what):
+    """The exact law passes; each part of the criterion alone fails it: the finest 3 % off (NRMSE ~13 %),
+    the dt / 2 run 2 % off, a current too thick for lubrication, a flow too fast (inertia)."""
+    from validation import huppert_bm1 as c
+    lv = c.levels(quick=False)
+    scale = [1.0] * len(lv)
+    if what == "finest_off":
+        scale[len(lv) - 2] = 1.03
+    if what == "dt_off":
+        scale[-1] = 1.02
+    t, ref, res = _huppert_results(scale)
+    if what == "thick":
+        res[0]["height"] = np.full(t.size, 1.2)
+    if what == "fast":
+        res[0]["speed"] = np.full(t.size, 10.0)
+    ds = c.assemble(res, quick=False)
+    assert int(ds.attrs["passed"]) == (1 if what == "exact" else 0), what

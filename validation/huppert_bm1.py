@@ -28,26 +28,34 @@ Viscosity: isoviscous through ``seeton2006`` with y = 0 (eq 3 then gives one nu 
 nu), ``integration = "implicit"`` (backward Euler by CG) and ``pressure_coupling = "incremental"``
 (physics/viscosity_implicit.py INCREMENTAL). The explicit step would be 0.125 r0^2 / nu = 1-4 ms;
 the step here is 8 ms (dt_max), set by the pressure solve: at 20 ms PCISPH loses particles at the
-front (measured), the force criterion 0.25 sqrt(h / g) is 27-36 ms. With the split coupling
+front (measured), the force criterion 0.25 sqrt(h / g) is 30-40 ms. With the split coupling
 (the pressure acceleration added undamped after the viscous solve) the front depends on dt: it
 moved 1.3 % when 4 ms was halved (measured at H/8, 30 s) and ran ahead of the law by 3 % at 10 ms;
 incremental: 0.2 % between 8 and 4 ms (H/6, quick). Heat conduction runs (seeton2006 needs T)
 with zero conductivity: the flow is isothermal.
 
-Measured per resolution r0 = H/8, H/12, H/16 (quick: H/8): the front at every 1 s, its NRMSE
+Measured per resolution r0 = H/8, H/11, H/14 (quick: H/6): the front at every 1 s, its NRMSE
 against the reference over the window where the reference front is >= 2 L (RMSE / (max - min of the
-reference in the window), Dietterich et al. 2017's normalisation), the relative RMS error, the
-exponent of a log-log fit over the window, Re, aspect ratio, particles across the central
-thickness, steps, wall time. dt convergence: the middle resolution (quick: the only one) again at
-dt / 2; the change of the front is reported.
-Criterion (full): at the finest resolution NRMSE < 10 % (Dietterich's good fit) and the exponent within
-0.02 of 0.20; the front changes by < 1 % (RMS over the window) when dt is halved; aspect ratio < 0.1
-and aspect x Re (the thin-film inertia parameter) < 0.05. Quick mode (CI) has one coarse resolution
-(H/6, ~3 particles across the thickness at the end) over 20 s, a window of 1 m of front travel, where
-NRMSE over so short a range is not the measure the benchmark means; it checks the relative RMS error
-< 3 % (measured 1.5 %), the exponent within 0.03 (measured 0.185), the dt / 2 change < 1 % (0.2 %)
-and the same flow regime. The README row sets NRMSE next to Dietterich's 10 % threshold and the best
-code's 3.69 % (OpenFOAM, isoviscous spreading mean).
+reference in the window), the normalisation of ../shared/LAVA_BENCHMARKS.md), the relative RMS error,
+the exponent of a log-log fit over the window, eta_N and a virtual time origin t0 fitted as
+x_N^5 = eta^5 g A^3 (t + t0) / (3 nu), and per output time Re (largest particle speed x central
+thickness / nu), aspect ratio (central thickness / front) and particles across the central
+thickness, steps, wall time. dt convergence: the coarsest resolution again at dt / 2 (for cost: the
+finest at dt / 2 would add ~9 min; nu dt / r0^2 is 0.26 there against 0.78 at H/14, so this is the
+weaker check, and tests/test_viscosity.py shows the split coupling's dt error at H/6).
+On NRMSE: over the window the reference spans 1.7 m around ~7.6 m, so NRMSE is ~4.6x the relative
+RMS error; particle-scale choices move it by points (the r0 / 2 added to the outermost particle is
+3.8 points at H/8, a 1 % compression of the current ~3 points). The relative error is the plainer
+number and is reported next to it.
+Criterion (full): at the finest resolution NRMSE < 10 % (Dietterich's good fit), the exponent within
+0.02 of 0.20 and >= 6 particles across the central thickness; the front changes by < 1 % (RMS over
+the window) when dt is halved; in every run, over the window, aspect ratio < 0.15 (lubrication
+theory's corrections are O(aspect^2), < 2 %) and aspect x Re (the thin-film inertia parameter) < 0.05.
+Quick mode (CI) has one coarse resolution (H/6, ~3 particles across the thickness at the end) over
+20 s, a window of 1 m of front travel, where NRMSE over so short a range is not the measure the
+benchmark means; it checks the relative RMS error < 3 % (measured 1.5 %), the exponent within 0.03
+(measured 0.185), the dt / 2 change < 1 % (0.2 %) and the same flow regime. The README row sets NRMSE
+next to Dietterich's 10 % threshold and the best code's 3.69 % (OpenFOAM, isoviscous spreading mean).
 """
 import math
 import time
@@ -154,6 +162,7 @@ def run_level(level, quick=False, backend="cpu"):
     times = np.arange(0.0, t_end + 0.5 * EVERY, EVERY)
     front = np.full(times.size, np.nan)
     height = np.full(times.size, np.nan)
+    speed = np.full(times.size, np.nan)
     t0 = time.perf_counter()
     k = 0
     while k < times.size:
@@ -162,12 +171,13 @@ def run_level(level, quick=False, backend="cpu"):
             front[k] = 0.5 * (x[:, 0].max() - x[:, 0].min()) + 0.5 * r0
             core = np.abs(x[:, 0]) < 2.0 * r0
             height[k] = x[core, 2].max() + 0.5 * r0 if core.any() else np.nan
+            speed[k] = float(np.abs(s.fluid_host(["v"])["v"]).max())
             k += 1
             continue
         s.step()
     wall = time.perf_counter() - t0
     d = s.diag
-    return {"front": front, "height": height, "wall": wall, "steps": s.step_count, "n_fluid": s.n_fluid,
+    return {"front": front, "height": height, "speed": speed, "wall": wall, "steps": s.step_count, "n_fluid": s.n_fluid,
             "n_boundary": s.n_boundary, "iterations": float(np.mean(d["iterations"])),
             "cg_iterations": float(np.mean(d["cg_iterations"])), "dt_mean": float(np.mean(d["dt"]))}
 
@@ -179,7 +189,10 @@ def _metrics(t, front, r0):
     nrmse = float(np.sqrt(np.mean(e ** 2)) / (ref[win].max() - ref[win].min()))
     rel = float(np.sqrt(np.mean((e / ref[win]) ** 2)))
     expo = float(np.polyfit(np.log(t[win]), np.log(front[win]), 1)[0])
-    return nrmse, rel, expo, win
+    # x_N^5 = c^5 (t + t0) with c^5 = eta^5 g A^3 / (3 nu): the law with a virtual time origin t0
+    k5, b5 = np.polyfit(t[win], front[win] ** 5, 1)
+    eta_fit = float((k5 * 3.0 * NU / (G * A ** 3)) ** 0.2) if k5 > 0 else float("nan")
+    return nrmse, rel, expo, win, eta_fit, float(b5 / k5) if k5 > 0 else float("nan")
 
 
 def run(quick=False, backend="cpu") -> xr.Dataset:
@@ -200,23 +213,28 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     nrmse = np.array([m[0] for m in met])
     rel = np.array([m[1] for m in met])
     expo = np.array([m[2] for m in met])
-    tw = t[win]
-    u_n = 0.2 * ref[win] / tw  # reference front speed [m/s]
-    h_mean = A / ref[win]
-    re = float(np.max(u_n * h_mean / NU))
-    aspect = float(np.max(h_mean / ref[win]))
+    eta_fit = np.array([m[4] for m in met])
+    t_origin = np.array([m[5] for m in met])
+    speeds = np.stack([r["speed"] for r in results])
+    # flow regime per run from the simulation: Re = (largest particle speed) (central thickness) / nu,
+    # aspect = central thickness / front (both conservative: the largest speed and the thickest point)
+    re_t = speeds * heights / NU
+    aspect_t = heights / fronts
+    re = np.nanmax(re_t[:, win], axis=1)
+    aspect = np.nanmax(aspect_t[:, win], axis=1)
+    reduced_re = np.nanmax((re_t * aspect_t)[:, win], axis=1)  # the inertia of a thin film enters as (h / x) Re
     across = np.array([np.nanmin(hh[win]) / lv["r0"] for hh, lv in zip(heights, lvs)])
     # dt convergence: the last level is the coarsest resolution at dt / 2
     rel_dt = (fronts[-1, win] - fronts[0, win]) / fronts[0, win]
     dt_change = float(np.sqrt(np.mean(rel_dt ** 2)))
     dt_change_max = float(np.max(np.abs(rel_dt)))
     finest = len(res) - 1
-    reduced_re = re * aspect  # the inertia of a thin film enters as (h / x) Re
-    regime = reduced_re < 0.05 and aspect < 0.1
+    regime = bool(np.all(reduced_re < 0.05) and np.all(aspect < 0.15))
     if quick:  # one coarse resolution over a short window: see the module docstring
         ok = bool(rel[finest] < 0.03 and abs(expo[finest] - 0.2) <= 0.03 and dt_change < 0.01 and regime)
     else:
-        ok = bool(nrmse[finest] < NRMSE_GOOD and abs(expo[finest] - 0.2) <= 0.02 and dt_change < 0.01 and regime)
+        ok = bool(nrmse[finest] < NRMSE_GOOD and abs(expo[finest] - 0.2) <= 0.02 and dt_change < 0.01 and regime
+                  and across[finest] >= 6)
     ds = xr.Dataset(
         {"front": (("run", "time"), fronts, {"units": "m", "long_name": "front x_N: half the extent in x + r0/2"}),
          "front_reference": ("time", ref, {"units": "m", "long_name": "Huppert 1982 x_N = 1.411 (g A^3 t / 3 nu)^(1/5)"}),
@@ -237,14 +255,25 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "wall_time": ("run", [r["wall"] for r in results], {"units": "s", "long_name": "wall time of the run (stepping and sampling)"}),
          "dt_halving_change": ((), dt_change, {"units": "1", "long_name": "RMS of (x_N(dt/2) - x_N(dt)) / x_N(dt) over the window (coarsest r0)"}),
          "dt_halving_change_max": ((), dt_change_max, {"units": "1", "long_name": "largest |x_N(dt/2) - x_N(dt)| / x_N(dt) over the window"}),
-         "reduced_reynolds": ((), reduced_re, {"units": "1", "long_name": "aspect ratio x Re (the thin-film inertia parameter)"}),
-         "reynolds": ((), re, {"units": "1", "long_name": "largest U_N h / nu over the window (reference U_N, h = A / x_N)"}),
-         "aspect_ratio": ((), aspect, {"units": "1", "long_name": "largest h / x_N over the window"})},
+         "eta_fit": ("run", eta_fit, {"units": "1", "long_name": "eta_N of x_N^5 = eta^5 g A^3 (t + t0) / (3 nu) fitted over the window (1.411)"}),
+         "time_origin": ("run", t_origin, {"units": "s", "long_name": "virtual time origin t0 of that fit"}),
+         "max_speed": (("run", "time"), speeds, {"units": "m s-1", "long_name": "largest particle speed"}),
+         "reynolds_t": (("run", "time"), re_t, {"units": "1", "long_name": "Re = largest speed x central thickness / nu"}),
+         "aspect_ratio_t": (("run", "time"), aspect_t, {"units": "1", "long_name": "central thickness / front"}),
+         "reynolds": ("run", re, {"units": "1", "long_name": "largest Re over the window"}),
+         "aspect_ratio": ("run", aspect, {"units": "1", "long_name": "largest aspect ratio over the window"}),
+         "reduced_reynolds": ("run", reduced_re, {"units": "1", "long_name": "largest aspect x Re over the window (thin-film inertia)"}),
+         "nu": ((), NU, {"units": "m2 s-1", "long_name": "kinematic viscosity"}),
+         "area": ((), A, {"units": "m2", "long_name": "cross-section of the one-sided current (H x L)"}),
+         "gravity": ((), G, {"units": "m s-2"}),
+         "reservoir_half_length": ((), L, {"units": "m"}),
+         "reservoir_depth": ((), H, {"units": "m"})},
         coords={"run": runs, "time": ("time", t, {"units": "s"})},
         attrs={"case": CASE, "reference": "Huppert 1982 (JFM 121) fixed-area 2D similarity law, eta_N = 1.411",
                "criterion": ("quick: relative RMS error < 3 %, exponent 0.20 +- 0.03" if quick else
-                             "finest resolution: NRMSE < 10 % (Dietterich et al. 2017 good fit), exponent 0.20 +- 0.02")
-                            + "; front changes < 1 % (RMS over the window) at dt / 2; aspect ratio < 0.1 and aspect x Re < 0.05",
+                             "finest resolution: NRMSE < 10 % (Dietterich et al. 2017 good fit), exponent 0.20 +- 0.02, "
+                             ">= 6 particles across the central thickness")
+                            + "; front changes < 1 % (RMS over the window) at dt / 2; every run: aspect ratio < 0.15 and aspect x Re < 0.05",
                "setup": f"scaled BM1: rho {RHO} kg/m^3, mu {MU} Pa s (nu {NU} m^2/s), H {H} m, half-length {L} m, "
                         f"{_t_end(quick)} s; symmetric reservoir, periodic y (6 r0), no-slip ground, implicit viscosity "
                         "with incremental pressure coupling",
@@ -289,5 +318,7 @@ def summary(ds):
                       for r in res)
     return (f"front NRMSE {cells} vs Dietterich's 10 % good fit / 3.69 % best; exponent "
             f"{float(ds.exponent.sel(run=res[-1])):.3f} (0.2); dt/2 changes the front by "
-            f"{100 * float(ds.dt_halving_change):.2f} %; Re {float(ds.reynolds):.3f}, aspect "
-            f"{float(ds.aspect_ratio):.2f}")
+            f"{100 * float(ds.dt_halving_change):.2f} % (RMS, {str(ds.run.values[-1])}); relative RMS error at the "
+            f"finest {100 * float(ds.relative_rms_error.sel(run=res[-1])):.1f} %, fitted eta_N "
+            f"{float(ds.eta_fit.sel(run=res[-1])):.3f} (1.411); Re <= {float(ds.reynolds.max()):.2f}, aspect <= "
+            f"{float(ds.aspect_ratio.max()):.2f}, particles across >= {float(ds.particles_across.sel(run=res[-1])):.1f}")

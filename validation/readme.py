@@ -48,7 +48,7 @@ WHAT = {
                                "residual speed, compression, clamping, leaks",
     "eruption_table2": "`cases/eruption.toml` (Fig 8, every effect): the paper's Table 2 (counts and times per "
                        "frame, below), leaks into the rock, heat-stage share",
-    "huppert_bm1": "BM1 (Cordonnier 2015 / Dietterich 2017) scaled to Re ~0.02: 2D isoviscous viscous dam break "
+    "huppert_bm1": "BM1 (Cordonnier 2015 / Dietterich 2017), scaled (nu 0.5 m^2/s, 30 s): 2D isoviscous viscous dam break "
                    "(periodic-y slab, no-slip ground, implicit viscosity) vs Huppert 1982's fixed-area law; front "
                    "NRMSE, exponent and wall time at 3 resolutions, dt halved",
 }

@@ -180,17 +180,20 @@ def solve(ctx, mu, mu_b, wall, tol, max_iter, work=None, incremental=False):
 
 INCREMENTAL = """Why ``pressure_coupling = "incremental"`` (the effect's key): with the split order of
 Algorithm 2 the implicit solve sees gravity and the other non-pressure forces, and PCISPH then adds
-its whole pressure acceleration a_p undamped: v_n+1 = (I - dt L)^-1 (v_n + dt a_np) + dt a_p. Its fixed
-point is not the creeping-flow balance -L v = a_np + a_p but v = v_true + dt (a_np + a_p), a velocity
-error of dt times the net force, relative size ~3 nu dt / H^2 in a current of thickness H (measured:
-a viscous dam break spreads 1.3 % further at 10 ms than at 5 ms, validation/huppert_bm1.py). The
-incremental form (the idea of incremental pressure-correction projection methods, Goda 1979, J.
-Comput. Phys. 30; van Kan 1986, SIAM J. Sci. Stat. Comput. 7) puts the previous step's pressure
-acceleration into the solve, (I - dt L) u = v + dt (a_np + a_p_old), and hands on a_np = (u - v) / dt -
-a_p_old; PCISPH adds the new a_p as before, so only a_p - a_p_old goes undamped and the fixed point
-is the creeping-flow balance at any dt. a_p_old is the last step's pressure (persistent field p,
-boundary pressure pb) evaluated at the current positions; PCISPH still solves its pressure from
-zero (or warm-started), so the density constraint is unchanged."""
+its whole pressure acceleration a_p undamped: v_n+1 = (I - dt L)^-1 (v_n + dt a_np) + dt a_p. The
+velocity so carries a kick dt a_p that no viscous solve has seen, and where the pressure drives a
+creeping flow (a spreading current: the pressure gradient of the sloping free surface) that kick
+is of the order of the flow itself times nu dt / H^2 (H the thickness), so the result depends on dt
+(measured: a viscous dam break moved 1.3-1.4 % when dt was halved from 8 or 4 ms,
+tests/test_viscosity.py and validation/huppert_bm1.py). The incremental form (the idea of
+incremental pressure-correction projection methods, Goda 1979, J. Comput. Phys. 30; van Kan 1986,
+SIAM J. Sci. Stat. Comput. 7) puts the previous step's pressure acceleration into the solve,
+(I - dt L) u = v + dt (a_np + a_p_old), and hands on a_np = (u - v) / dt - a_p_old; PCISPH adds the
+new a_p as before, so only a_p - a_p_old goes undamped: small where the pressure changes slowly,
+and limited by how tightly PCISPH converges (its tolerance eta), not zero (measured: 0.2 % between
+8 and 4 ms). a_p_old is the last accepted step's pressure (persistent field p, boundary pressure pb;
+a redone step gets them back, Seeton2006Viscosity declares them) at the current positions; PCISPH
+still solves its pressure from zero (or warm-started), so the density constraint is unchanged."""
 
 
 SCRATCH = {"cg_u": (3, "float64", "m s-1", "CG: solution"), "cg_r": (3, "float64", "m s-1", "CG: residual"),

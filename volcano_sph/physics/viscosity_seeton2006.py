@@ -202,6 +202,10 @@ class Seeton2006Viscosity:
         self.implicit = params.integration == "implicit"
         self.cg_tol, self.cg_max = params.cg_tol, params.cg_max_iterations
         self.incremental = params.pressure_coupling == "incremental"
+        if self.implicit and self.incremental:
+            # the solve reads the last accepted pressure (p, pb): a redone step must see it again, not the
+            # rejected try's (the solver puts back what an effect before the pressure solve declares)
+            self.writes, self.bnd_writes = ("p",), ("pb",)
         self._cg_work = {}  # the implicit solve's slot factors (physics/viscosity_implicit.py), kept between steps
         if self.implicit:
             from .viscosity_implicit import SCRATCH
