@@ -32,6 +32,11 @@ def test_shipped_report_is_fresh(name):
                              + f"): rerun python -m validation {name}")
 
 
+#: community benchmarks scored against external theory or data (issue 16: "where the solver misses, the
+#: report says so"): their shipped report may record a miss, which the README row must then show as FAIL
+MAY_MISS = {"huppert_bm1"}
+
+
 @pytest.mark.reports
 @pytest.mark.parametrize("name", CASES)
 def test_shipped_report_is_full_mode_and_passed(name):
@@ -41,8 +46,12 @@ def test_shipped_report_is_full_mode_and_passed(name):
     with xr.open_dataset(f) as d:
         a = dict(d.attrs)
     assert int(a.get("quick", 1)) == 0, f"reports/{name}.nc is a quick-mode report"
-    assert int(a.get("passed", 0)) == 1, f"reports/{name}.nc did not pass"
     assert float(a.get("wall_time_s", 0)) > 0, f"reports/{name}.nc records no wall time"
+    if name in MAY_MISS and int(a.get("passed", 0)) != 1:
+        row = [ln for ln in (REPORTS.parent / "README.md").read_text().splitlines() if ln.startswith(f"| `{name}` |")]
+        assert row and "| **FAIL**: " in row[0], f"README.md does not show the miss of reports/{name}.nc"
+        return
+    assert int(a.get("passed", 0)) == 1, f"reports/{name}.nc did not pass"
 
 
 def test_no_report_without_a_case():
