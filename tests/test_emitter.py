@@ -105,3 +105,23 @@ def test_emitter_scene_errors():
         sc.loads(TINY_DAM + VENT.format(R=0.01))
     with pytest.raises(sc.SceneError, match=r"emitter\[0\].position: must lie inside the domain"):
         sc.loads(TINY_DAM + VENT.format(R=0.06).replace("position = [0.3, 0.1, 0.25]", "position = [9.0, 0.1, 0.25]"))
+
+
+def test_submerged_vent_delivers_its_rate():
+    """A vent in the floor under its own pool of viscous lava (validation/huppert_bm_a.py at r0 = l/3):
+    the volume in the domain is rate x time within two layers of the disc (the layer due but blocked
+    and the debt below one layer, volcano_sph/emitter.py) at every 2 tau; measured: at most 1.08
+    layers short. Before the debt, every blocked layer's 5 waiting steps were lost: 0.70 of the rate."""
+    import math
+
+    from validation import huppert_bm_a as c
+    r0 = c.ELL / 3
+    s = Solver(sc.loads(c.scene_text(r0, c.DT_FACTOR * math.sqrt(r0 / c.G), 16 * c.TAU)))
+    layer = len(s.vents[0].template_host) * r0 ** 3
+    checked = 0
+    for k in range(2, 9):
+        while s.t < 2 * k * c.TAU - 1e-12:
+            s.step()
+        assert abs(s.n_fluid * r0 ** 3 - c.Q * s.t) <= 2 * layer + 1e-12, (s.t / c.TAU, s.n_fluid * r0 ** 3 / (c.Q * s.t))
+        checked += 1
+    assert checked == 7 and s.vents[0].n_blocked > 0  # the vent was blocked (submerged) and still kept the rate

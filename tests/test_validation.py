@@ -190,8 +190,9 @@ def test_the_multi_run_cases_declare_their_levels():
 
     from validation.runner import case_levels
     multi = {"heat_vs_fipy", "pcisph_density_error", "surface_accuracy", "poiseuille_morris1997", "damping_settle",
-             "huppert_bm1"}
-    fewest = {"huppert_bm1": 2}  # quick: one resolution and its dt / 2 (full: 3 resolutions + dt / 2)
+             "huppert_bm1", "huppert_bm_a"}
+    # quick: huppert_bm1 one resolution and its dt / 2, huppert_bm_a one resolution (full: 3 + dt / 2)
+    fewest = {"huppert_bm1": 2, "huppert_bm_a": 1}
     for name in CASES:
         mod = importlib.import_module(f"validation.{name}")
         for quick in (True, False):
@@ -328,3 +329,77 @@ def test_huppert_criterion_fails_on_each_part(what):
         res[0]["speed"] = np.full(t.size, 10.0)
     ds = c.assemble(res, quick=False)
     assert int(ds.attrs["passed"]) == (1 if what == "exact" else 0), what
+
+
+def test_bm_a_similarity_solution_against_the_table():
+    """The axisymmetric constant-flux solution that validation/huppert_bm_a.py solves by shooting:
+    eta_N = 0.7150 (LAVA_BENCHMARKS.md: ODE 0.7150), the volume integral 2 pi int xi psi = 1, the ODE
+    (xi psi^3 psi')' + xi^2 psi' / 2 = 0 by finite differences on the returned profile, and the table's
+    BM-A radii (Q = 2.2e-8 m^3/s, nu = 3.56e-3 m^2/s: 0.0175, 0.0247, 0.0349, 0.0440 m at 60, 120, 240,
+    380 s)."""
+    from scipy.integrate import trapezoid
+
+    from validation import huppert_bm_a as c
+    en, xi, psi = c.similarity_profile()
+    assert abs(en - 0.7150) < 2e-4
+    e = xi * en
+    assert abs(2 * np.pi * trapezoid(e * psi, e) - 1.0) < 0.01  # the trapezoid misses the front's last 0.25 %
+    d = np.gradient(psi, e)
+    res = np.gradient(e * psi ** 3 * d, e) + 0.5 * e ** 2 * d
+    inner = slice(40, 360)  # away from the log singularity at 0 and the front's cube root
+    assert np.max(np.abs(res[inner])) < 5e-3 * np.max(np.abs(0.5 * e[inner] ** 2 * d[inner]))
+    r = en * (9.81 * 2.2e-8 ** 3 / (3 * 3.56e-3)) ** 0.125 * np.sqrt([60.0, 120.0, 240.0, 380.0])
+    assert np.allclose(r, [0.0175, 0.0247, 0.0349, 0.0440], atol=1.5e-4)
+    assert abs(c.psi_at(0.5) - 0.773) < 2e-3 and 0.95 < c.xi_star() < 0.98
+
+
+def test_bm_a_threshold_front_of_the_exact_current():
+    """Particles on a lattice of spacing r0 filling Huppert's profile h = l psi(r / r_N): the measured
+    front (where the annulus thickness falls to 0.3 l) is xi* r_N within 1.5 %, the thickness at r_N / 2
+    is l psi(0.5) within 3 %, and the volume is the profile's; a current 5 % wider measures 5 % wider."""
+    from validation import huppert_bm_a as c
+    r0 = c.ELL / 6
+    for widen in (1.0, 1.05):
+        rn = 6.0 * c.ELL * widen
+        g = np.arange(-rn, rn + r0, r0)
+        X, Y = np.meshgrid(g, g, indexing="ij")
+        R = np.hypot(X, Y).ravel()
+        h = c.ELL * np.array([c.psi_at(min(v / rn, 0.9975)) if v < rn else 0.0 for v in R])
+        cols = [np.column_stack([np.full(int(round(hh / r0)), x), np.full(int(round(hh / r0)), y),
+                                 (np.arange(int(round(hh / r0))) + 0.5) * r0])
+                for x, y, hh in zip(X.ravel(), Y.ravel(), h) if hh >= 0.5 * r0]
+        x = np.concatenate(cols)
+        rc, hp = c.thickness_profile(x, r0)
+        front = c.threshold_front(rc, hp, c.H_STAR * c.ELL)
+        assert abs(front / (c.xi_star() * rn) - 1.0) < 0.015, (widen, front / (c.xi_star() * rn))
+        m = c.measure(x, np.zeros_like(x), (rn / widen / c.huppert_radius(1.0)) ** 2, r0)
+        if widen == 1.0:
+            assert abs(m["h_mid"] / (c.ELL * c.psi_at(0.5)) - 1.0) < 0.03
+
+
+def test_bm_a_criterion_fails_on_each_part():
+    """Synthetic runs of validation/huppert_bm_a.py (fronts and thickness from the law): the law passes,
+    and each part alone fails it: the finest 4 % off, the dt / 2 run 2 % off, a volume 3 % short, a
+    thickness 20 % off, a thick current (aspect)."""
+    from validation import huppert_bm_a as c
+    lv = c.levels(quick=False)
+    t = c.sample_times(False)
+
+    def runs(scale, h=1.0, vol=1.0):
+        ref = c.xi_star() * c.huppert_radius(t)
+        return [dict(front=ref * f, outer_front=ref * f / c.xi_star(), anisotropy=np.zeros(t.size),
+                     h_mid=np.full(t.size, h * c.ELL * c.psi_at(0.5)), re_mid=np.full(t.size, 0.05),
+                     h_centre=np.full(t.size, 1.5 * c.ELL), vent_speed=np.full(t.size, 0.3), volume=vol * c.Q * t,
+                     beyond=np.zeros(t.size), wall=1.0, steps=10, n_fluid=100, n_boundary=10, iterations=3.0,
+                     cg_iterations=5.0, dt_mean=1e-3, profile_r=np.arange(3.0), profile_h=np.ones(3)) for f in scale]
+    base = [1.0] * len(lv)
+    assert int(c.assemble(runs(base)).attrs["passed"]) == 1
+    finest = list(base); finest[len(lv) - 2] = 1.04
+    dt = list(base); dt[-1] = 1.02
+    for bad in (runs(finest), runs(dt), runs(base, vol=0.97), runs(base, h=1.2)):
+        assert int(c.assemble(bad).attrs["passed"]) == 0
+    thick = runs(base)
+    thick[0]["volume"] = thick[0]["volume"] * 1.0  # the aspect ratio uses the volume and the front:
+    thick[0]["front"] = thick[0]["front"] * 0.5  # half the radius: 8x the aspect ratio (and the front off)
+    ds = c.assemble(thick)
+    assert int(ds.attrs["passed"]) == 0 and float(ds.aspect_ratio.sel(run=lv[0]["name"])) > 0.2

@@ -51,6 +51,9 @@ WHAT = {
     "huppert_bm1": "BM1 (Cordonnier 2015 / Dietterich 2017), scaled (nu 0.5 m^2/s, 30 s): 2D isoviscous viscous dam break "
                    "(periodic-y slab, no-slip ground, implicit viscosity) vs Huppert 1982's fixed-area law; front "
                    "NRMSE, exponent and wall time at 3 resolutions, dt halved",
+    "huppert_bm_a": "BM-A (Dietterich 2017), scaled (BM-A's fluid, Q raised to Q / (l nu) = 1, 80 tau): axisymmetric "
+                    "constant-flux spreading from a vent in a no-slip plane vs Huppert 1982 (front where h = 0.3 l, "
+                    "thickness at r_N / 2, delivered volume); NRMSE, exponent and wall time at 3 resolutions, dt halved",
 }
 
 #: SPlisHSPlasH 2.19 reference timings (external, measured once by hand; not ours): fluid count -> cell

@@ -17,6 +17,17 @@ moved on);
 otherwise the vent waits, so a vent sealed by solid lava (frozen particles ignore the push) never
 stacks particles onto each other, which would explode the pressure solve.
 
+Submerged vent: after 5 steps without room the vent lifts the lava column above it by one layer
+(``shift_column_i``) and injects the layer. The travel of the blocked steps is kept as ``debt``
+(at most ``OWED_MAX`` layers, so a vent sealed by solid lava saves up no burst) and paid back after
+a layer is injected: while the debt is a layer or more the vent lifts the column again and injects
+another layer, each lift making exactly one layer of room (no layer is ever squeezed in closer than
+r0 behind the last). A vent thus keeps its volume rate (validation/huppert_bm_a.py measures the
+delivered volume against rate x time; tests/test_emitter.py). A jet blocked now and then (a splash)
+owes a fraction of a layer and behaves as before.
+Before the debt, the 5 waiting steps of every layer were lost: a vent under a pool of viscous lava,
+whose jet the viscosity stops in one step, delivered ~70 % of its rate (measured in BM-A's set-up).
+
 Emission runs on the device: the disc template is uploaded once; a step writes the new rows in
 place (x = centre + template, v = speed * direction, the other fields set to their start values).
 """
@@ -26,6 +37,9 @@ import math
 
 import numpy as np
 from .stages import Stage
+
+#: most layers' travel a blocked vent owes [1] (volcano_sph/solver.py ``_emit``)
+OWED_MAX = 2
 
 
 def in_slab_i(i, x, c0, c1, c2, d0, d1, d2, R2, half, out):
@@ -98,7 +112,7 @@ def disc_template(radius, r0, direction):
 
 
 class Vent:
-    """One ``[[emitter]]`` of a scene (module docstring); ``travel`` [m] is its state."""
+    """One ``[[emitter]]`` of a scene (module docstring); ``travel`` and ``debt`` [m] are its state."""
 
     def __init__(self, e, r0, backend):
         self.e = e
@@ -113,6 +127,7 @@ class Vent:
         self.n_emitted = 0
         self.n_blocked = 0
         self.blocked_run = 0  # consecutive blocked attempts
+        self.debt = 0.0  # travel [m] lost in blocked steps, paid back by a submerged vent
 
     @property
     def volume_rate(self):

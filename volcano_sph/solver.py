@@ -24,7 +24,7 @@ from .effects import before_pressure, build_effects, hook_of, scene_effects
 from .neighbors import Grid
 from .context import StepContext
 from .physics.pressure_pcisph2009 import PCISPH, pcisph_delta
-from .emitter import Vent
+from .emitter import OWED_MAX, Vent
 from .particles import ParticleArrays
 from .state import FLUID_CORE, FLUID_SCRATCH, ParticleState
 
@@ -184,8 +184,10 @@ class Solver:
         self.s = self.sa.views
         self.vents = [Vent(e, self.r0, b) for e in scene.emitter]
         self.next_pid = int(st.meta.get("next_pid", int(np.max(st.fluid["pid"])) + 1 if n else 0))
-        for v, (tr, on, ne, nbk, brun) in zip(self.vents, st.meta.get("vents", [])):
+        for v, rec in zip(self.vents, st.meta.get("vents", [])):
+            tr, on, ne, nbk, brun = rec[:5]
             v.travel, v.was_on, v.n_emitted, v.n_blocked, v.blocked_run = float(tr), bool(on), int(ne), int(nbk), int(brun)
+            v.debt = float(rec[5]) if len(rec) > 5 else 0.0  # checkpoints written before the debt: none
         self.ctx = StepContext(self)  # what effects and stages see of the solver
         self.pcisph = PCISPH(scene, [e for e in self.effects if hasattr(e, "after_predict")])
         # effects that act on the accepted prediction (collision, friction: Algorithm 2 after PCISPH)
@@ -297,7 +299,8 @@ class Solver:
             bh["pb"] = self.backend.to_host(self.bnd["pb"])
         st = ParticleState(fl, bh, self.t, self.step_count, self.dt,
                            meta={"cap_hit_last": self.cap_hit_last, "next_pid": self.next_pid,
-                                 "vents": [[v.travel, v.was_on, v.n_emitted, v.n_blocked, v.blocked_run] for v in self.vents]})
+                                 "vents": [[v.travel, v.was_on, v.n_emitted, v.n_blocked, v.blocked_run, v.debt]
+                                          for v in self.vents]})
         st.rng = self.rng
         for e in self.effects:  # each effect writes its own entries (boundary temperatures, smoke particles ...)
             if hasattr(e, "checkpoint"):
@@ -361,39 +364,58 @@ class Solver:
             c = np.asarray(e.position, float)
             b.drive(self.f["x"], self.f["v"], c, v.dir, v.radius + 0.5 * self.r0, -0.5 * self.r0, self.r0,
                     e.speed * v.dir)  # the inflow zone moves at jet speed while the vent erupts
-            for off in offs:
+            for j, off in enumerate(offs):
                 c_l = c + off * v.dir  # where this layer goes
-                # blocked: a particle closer than 0.75 r0 to the new layer's plane, inside the disc
-                n_in = b.count_in_slab(self.f["x"], c_l, v.dir, v.radius + 0.75 * self.r0, 0.75 * self.r0,
-                                       self.s["clamped"])
+                n_in = self._vent_blocked(v, c_l)
                 if n_in > 0 and v.blocked_run >= 5:  # submerged (5 steps without room): lift the column
-                    use_ph = "phase" in self.f
-                    b.shift_column(self.f["x"], c_l, v.dir, v.radius + 0.75 * self.r0, v.radius + 1.75 * self.r0,
-                                   -0.75 * self.r0, self.r0,
-                                   self.f["phase"] if use_ph else self.s["clamped"], use_ph)
-                    n_in = b.count_in_slab(self.f["x"], c_l, v.dir, v.radius + 0.75 * self.r0, 0.75 * self.r0,
-                                           self.s["clamped"])
+                    n_in = self._lift(v, c_l)
                 if n_in > 0:
                     v.n_blocked += 1
                     v.blocked_run += 1
                     v.travel = self.r0  # the owed layer leaves as soon as the vent is free
+                    # what that drops, the travel beyond it (off) and the later layers, becomes debt (at
+                    # most OWED_MAX layers: a vent sealed by solid lava saves up no burst)
+                    v.debt = min(v.debt + off + self.r0 * (len(offs) - 1 - j), OWED_MAX * self.r0)
                     break
                 v.blocked_run = 0
-                k = len(v.template_host)
-                n0 = self.n_fluid
-                self.fa.set_n(n0 + k)
-                self.sa.set_n(n0 + k)
-                f = self.f
-                b.emit_rows(f["x"], f["v"], n0, v.template, c_l, e.speed * v.dir)
-                b.iota_rows(f["pid"], n0, k, self.next_pid)
-                self.next_pid += k
-                for name in self.field_spec:
-                    if name in ("x", "v", "pid"):
-                        continue
-                    b.fill_rows(f[name], n0, k, self._start_value(name, e))
-                v.n_emitted += k
-                added += k
+                added += self._place(v, c_l)
+                while v.debt >= self.r0:  # a layer's worth owed: lift again and inject, one layer each
+                    if self._lift(v, c_l) > 0:
+                        break
+                    added += self._place(v, c_l)
+                    v.debt -= self.r0
         return added
+
+    def _vent_blocked(self, v, c_l):
+        """Lava particles closer than 0.75 r0 to the plane of a new layer at c_l [m], inside the disc."""
+        return self.backend.count_in_slab(self.f["x"], c_l, v.dir, v.radius + 0.75 * self.r0, 0.75 * self.r0,
+                                          self.s["clamped"])
+
+    def _lift(self, v, c_l):
+        """Lift the lava column over a submerged vent by one layer (emitter.shift_column_i); returns what
+        still blocks the layer's plane."""
+        use_ph = "phase" in self.f
+        self.backend.shift_column(self.f["x"], c_l, v.dir, v.radius + 0.75 * self.r0, v.radius + 1.75 * self.r0,
+                                  -0.75 * self.r0, self.r0, self.f["phase"] if use_ph else self.s["clamped"], use_ph)
+        return self._vent_blocked(v, c_l)
+
+    def _place(self, v, c_l):
+        """Inject one layer of vent v at c_l [m]; returns the particles added."""
+        b, e = self.backend, v.e
+        k = len(v.template_host)
+        n0 = self.n_fluid
+        self.fa.set_n(n0 + k)
+        self.sa.set_n(n0 + k)
+        f = self.f
+        b.emit_rows(f["x"], f["v"], n0, v.template, c_l, e.speed * v.dir)
+        b.iota_rows(f["pid"], n0, k, self.next_pid)
+        self.next_pid += k
+        for name in self.field_spec:
+            if name in ("x", "v", "pid"):
+                continue
+            b.fill_rows(f[name], n0, k, self._start_value(name, e))
+        v.n_emitted += k
+        return k
 
     def _start_value(self, name, e):
         """Start value of a persistent field for a freshly emitted lava particle (vent ``e``): the mass,
