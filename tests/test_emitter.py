@@ -125,3 +125,14 @@ def test_submerged_vent_delivers_its_rate():
         assert abs(s.n_fluid * r0 ** 3 - c.Q * s.t) <= 2 * layer + 1e-12, (s.t / c.TAU, s.n_fluid * r0 ** 3 / (c.Q * s.t))
         checked += 1
     assert checked == 7 and s.vents[0].n_blocked > 0  # the vent was blocked (submerged) and still kept the rate
+
+
+def test_a_vents_debt_ends_with_its_eruption():
+    """The travel a blocked vent owes (``debt``) is not carried into the next eruption of the schedule:
+    set a debt during the first eruption [0, 0.1) s, step the vent's clock into the pause."""
+    s = Solver(_scene())
+    v = s.vents[0]
+    assert v.layers_due(0.05, 0.002) is not None and v.on(0.05)
+    v.debt = 1.5 * s.r0
+    assert v.layers_due(0.06, 0.002) is not None and v.debt == 1.5 * s.r0  # still erupting: still owed
+    assert v.layers_due(0.15, 0.002) == [] and v.debt == 0.0  # the pause: the debt is gone

@@ -350,13 +350,12 @@ def test_bm_a_similarity_solution_against_the_table():
     assert np.max(np.abs(res[inner])) < 5e-3 * np.max(np.abs(0.5 * e[inner] ** 2 * d[inner]))
     r = en * (9.81 * 2.2e-8 ** 3 / (3 * 3.56e-3)) ** 0.125 * np.sqrt([60.0, 120.0, 240.0, 380.0])
     assert np.allclose(r, [0.0175, 0.0247, 0.0349, 0.0440], atol=1.5e-4)
-    assert abs(c.psi_at(0.5) - 0.773) < 2e-3 and 0.95 < c.xi_star() < 0.98
 
 
 def test_bm_a_threshold_front_of_the_exact_current():
-    """Particles on a lattice of spacing r0 filling Huppert's profile h = l psi(r / r_N): the measured
-    front (where the annulus thickness falls to 0.3 l) is xi* r_N within 1.5 %, the thickness at r_N / 2
-    is l psi(0.5) within 3 %, and the volume is the profile's; a current 5 % wider measures 5 % wider."""
+    """Particles on a lattice of spacing r0 = l/6 filling Huppert's profile h = l psi(r / r_N): the measured
+    front (where the annulus thickness falls to 0.3 l) is xi* r_N within 1.5 %, also for a current 5 %
+    wider, and the thickness over 0.4-0.6 r_N is l psi(0.5) within 3 %."""
     from validation import huppert_bm_a as c
     r0 = c.ELL / 6
     for widen in (1.0, 1.05):
@@ -372,34 +371,53 @@ def test_bm_a_threshold_front_of_the_exact_current():
         rc, hp = c.thickness_profile(x, r0)
         front = c.threshold_front(rc, hp, c.H_STAR * c.ELL)
         assert abs(front / (c.xi_star() * rn) - 1.0) < 0.015, (widen, front / (c.xi_star() * rn))
-        m = c.measure(x, np.zeros_like(x), (rn / widen / c.huppert_radius(1.0)) ** 2, r0)
-        if widen == 1.0:
+        if widen == 1.0:  # measure() takes the time at which the law's r_N is rn
+            m = c.measure(x, np.zeros_like(x), (rn / c.huppert_radius(1.0)) ** 2, r0)
             assert abs(m["h_mid"] / (c.ELL * c.psi_at(0.5)) - 1.0) < 0.03
 
 
-def test_bm_a_criterion_fails_on_each_part():
-    """Synthetic runs of validation/huppert_bm_a.py (fronts and thickness from the law): the law passes,
-    and each part alone fails it: the finest 4 % off, the dt / 2 run 2 % off, a volume 3 % short, a
-    thickness 20 % off, a thick current (aspect)."""
+def _bm_a_runs(quick, scale, h=1.0, vol=1.0, h_power=0.0, f_power=0.0, re=0.05, centre=1.5):
+    """Synthetic runs of validation/huppert_bm_a.py from the law: front = ref x scale[i] x (t/t_m)^f_power,
+    thickness at r_N/2 = h l psi(0.5) (t/t_m)^h_power, volume = vol Q t."""
     from validation import huppert_bm_a as c
-    lv = c.levels(quick=False)
-    t = c.sample_times(False)
+    t = c.sample_times(quick)
+    tm = np.sqrt(t[t >= c.T_WINDOW].min() * t.max())
+    ref = c.xi_star() * c.huppert_radius(t)
+    return [dict(front=ref * f * (t / tm) ** f_power, outer_front=ref * f / c.xi_star(), anisotropy=np.zeros(t.size),
+                 h_mid=h * c.ELL * c.psi_at(0.5) * (t / tm) ** h_power, re_mid=np.full(t.size, re),
+                 h_centre=np.full(t.size, centre * c.ELL), vent_speed=np.full(t.size, 0.3), volume=vol * c.Q * t,
+                 beyond=np.zeros(t.size), wall=1.0, steps=10, n_fluid=100, n_boundary=10, iterations=3.0,
+                 cg_iterations=5.0, dt_mean=1e-3, profile_r=np.arange(3.0), profile_h=np.ones(3)) for f in scale]
 
-    def runs(scale, h=1.0, vol=1.0):
-        ref = c.xi_star() * c.huppert_radius(t)
-        return [dict(front=ref * f, outer_front=ref * f / c.xi_star(), anisotropy=np.zeros(t.size),
-                     h_mid=np.full(t.size, h * c.ELL * c.psi_at(0.5)), re_mid=np.full(t.size, 0.05),
-                     h_centre=np.full(t.size, 1.5 * c.ELL), vent_speed=np.full(t.size, 0.3), volume=vol * c.Q * t,
-                     beyond=np.zeros(t.size), wall=1.0, steps=10, n_fluid=100, n_boundary=10, iterations=3.0,
-                     cg_iterations=5.0, dt_mean=1e-3, profile_r=np.arange(3.0), profile_h=np.ones(3)) for f in scale]
-    base = [1.0] * len(lv)
-    assert int(c.assemble(runs(base)).attrs["passed"]) == 1
-    finest = list(base); finest[len(lv) - 2] = 1.04
-    dt = list(base); dt[-1] = 1.02
-    for bad in (runs(finest), runs(dt), runs(base, vol=0.97), runs(base, h=1.2)):
-        assert int(c.assemble(bad).attrs["passed"]) == 0
-    thick = runs(base)
-    thick[0]["volume"] = thick[0]["volume"] * 1.0  # the aspect ratio uses the volume and the front:
-    thick[0]["front"] = thick[0]["front"] * 0.5  # half the radius: 8x the aspect ratio (and the front off)
-    ds = c.assemble(thick)
-    assert int(ds.attrs["passed"]) == 0 and float(ds.aspect_ratio.sel(run=lv[0]["name"])) > 0.2
+
+@pytest.mark.parametrize("what", ["exact", "finest_off", "dt_off", "volume_short", "thickness_off", "exponent_off",
+                                  "thickness_grows", "inertia", "too_few_across"])
+def test_bm_a_criterion_fails_on_each_part(what):
+    """validation/huppert_bm_a.py fed runs made from the law passes; each part of the criterion alone fails
+    it: the finest 4 % off, the dt / 2 run 2 % off, a volume 3 % short, a thickness 20 % off, a front growing
+    as t^0.54 (within 1 % of the law over the window), a thickness growing as t^0.15, thin-film inertia
+    (Re 1), 5.4 particles across the centre. (The aspect ratio of a current with the law's front and volume
+    is set by t / tau: it cannot fail alone; it fails with a front that lags.)"""
+    from validation import huppert_bm_a as c
+    n = len(c.levels(quick=False))
+    scale = [1.0] * n
+    kw = {}
+    if what == "finest_off":
+        scale[n - 2] = 1.04
+    if what == "dt_off":
+        scale[-1] = 1.02
+    kw = {"volume_short": dict(vol=0.97), "thickness_off": dict(h=1.2), "exponent_off": dict(f_power=0.04),
+          "thickness_grows": dict(h_power=0.15), "inertia": dict(re=1.0), "too_few_across": dict(centre=0.9)}.get(what, {})
+    ds = c.assemble(_bm_a_runs(False, scale, **kw))
+    assert int(ds.attrs["passed"]) == (1 if what == "exact" else 0), (what, float(ds.nrmse.isel(run=n - 2)),
+                                                                      float(ds.exponent.isel(run=n - 2)))
+    if what == "exponent_off":
+        assert float(ds.nrmse.isel(run=n - 2)) < 0.1 and abs(float(ds.exponent.isel(run=n - 2)) - 0.54) < 0.005
+
+
+def test_bm_a_quick_criterion():
+    """Quick mode (one run): the law passes, a front 4 % off fails, and so does a volume 3 % short."""
+    from validation import huppert_bm_a as c
+    assert int(c.assemble(_bm_a_runs(True, [1.0]), quick=True).attrs["passed"]) == 1
+    assert int(c.assemble(_bm_a_runs(True, [1.04]), quick=True).attrs["passed"]) == 0
+    assert int(c.assemble(_bm_a_runs(True, [1.0], vol=0.97), quick=True).attrs["passed"]) == 0

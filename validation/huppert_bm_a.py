@@ -16,18 +16,26 @@ re-derived here; tests/test_validation.py checks it) and psi (psi(0.5 eta_N) = 0
 
 Set-up (SI): BM-A's fluid, rho = 964 kg/m^3, nu = 3.56e-3 m^2/s (Garel et al. 2012, as in
 LAVA_BENCHMARKS.md), g = 9.81 m/s^2. Scaled: BM-A's Q = 2.2e-8 m^3/s gives l = 2.2 mm and a time
-scale tau = l^3 / Q = 0.49 s, so its 380 s are 775 tau and 1.7e5 particles at l / 6; out of reach
-on 2 cores at three resolutions. The flux is raised to Q = g l^4 / (3 nu) with Q / (l nu) = 1, Q =
-5.6e-5 m^3/s (l = 15.7 mm, tau = 69 ms), and the run ends at 80 tau (quick: 50 tau). Only Q changed:
-the law in similarity variables does not depend on it while Re << 1 and the current is thin.
+scale tau = l^3 / Q = 0.49 s, so its 380 s are 775 tau and 1.7e5 particles at l / 6, with ~1e6 steps
+(the step is set by the pressure solve, ~sqrt(r0 / g), while tau sqrt(g / l) = 3 / Re_g): out of
+reach on 2 cores at three resolutions. What was changed, and what it costs:
+- the flux: Q = g l^4 / (3 nu) with Re_Q = Q / (l nu) = 1 (BM-A: 0.003), Q = 5.6e-5 m^3/s (2540x),
+  l = 15.7 mm, tau = 69 ms. In the current Re = mean radial speed x thickness / nu (at 0.4-0.6 r_N)
+  stays below ~0.08 (reported per run and time); at the vent, Re = jet speed x radius / nu = 0.6:
+  the source region is not creeping, the current is;
+- the duration: 80 tau (quick: 60 tau) instead of 775 tau, so the current is thicker relative to
+  its radius: the mean-thickness aspect ratio V / (pi r^3) is 0.14 at the window start (50 tau) and
+  0.11 at the end, against ~0.03 at the end of BM-A (lubrication corrections O(aspect^2): ~2 %).
+The similarity law does not depend on Q in its own variables while Re << 1 and the current is thin.
 Vent: a disc of radius l / 2 in the floor (``[[emitter]]`` at z = r0 / 2, pointing up), its speed set
 so that the lattice disc delivers exactly Q (volcano_sph/emitter.py: rate = disc particles x r0^2 x
 speed); the current covers the vent, so the vent runs submerged (it lifts the column above it; see
 emitter.py). The delivered volume (fluid particles x r0^3) is measured against Q t at every sample.
 Domain: 16 l square, a 2-layer no-slip boundary plane; viscosity as validation/huppert_bm1.py
 (seeton2006 with y = 0: one nu at every T; implicit, incremental pressure coupling). Time step:
-dt_max = 0.08 sqrt(r0 / g) at every resolution (the pressure solve's limit, as in BM1; the force
-criterion 0.25 sqrt(h / g) is ~4.4x larger); heat conduction runs with zero conductivity.
+dt_max = 0.08 sqrt(r0 / g) at every resolution (the pressure solve's limit, as in BM1, where 8 ms is
+0.07-0.09 sqrt(r0 / g); the force criterion 0.25 sqrt(h / g) is ~4.4x larger); heat conduction runs
+with zero conductivity.
 
 The front. The start is a dome over the vent (aspect ~1, not a thin current), and its collapse
 throws single particles ahead on the no-slip floor, where a one-particle film hardly moves (the
@@ -35,28 +43,39 @@ mobility is h^3): a sparse film (annulus coverage 2-10 % of one layer) lies up t
 current at 30 tau (measured at l/6) and is overtaken by ~80 tau, while the current itself, short of
 the volume in the film, lags the law (0.74 r_ref at 10 tau, 0.95 at 24 tau, 0.99 at 40 tau at l/4).
 The outermost particle therefore measures that film, not the current, and the window starts at
-40 tau (r_N = 4.5 l), after this start-up. The front compared is the radius r_h where the current's thickness h(r) (volume of
-the particles in an annulus of width r0 / the annulus area) falls to H_STAR l = 0.3 l, interpolated
-between annuli; its reference is r_h,ref = xi* r_N(t) with psi(xi*) = 0.3 (xi* = 0.96 eta_N, from the
-similarity profile: the same threshold on the exact solution, so no particle-scale constant enters).
-The outermost-particle front (mean over 24 sectors of the largest radius, + r0 / 2) and the volume
-fraction beyond r_N(t) are reported beside it.
+50 tau (r_N = 5.1 l), after this start-up and where the aspect ratio is below 0.15 (the bound of
+BM1). The front compared is the radius r_h where the current's thickness h(r) (volume of the
+particles in an annulus of width r0 / the annulus area) falls to H_STAR l = 0.3 l, interpolated
+between annuli; its reference is r_h,ref = xi* r_N(t) with psi(xi*) = 0.3 (xi* = 0.965, from the
+similarity profile: the same threshold on the exact solution). 0.3 l is 1.2-1.8 r0 at these
+resolutions, so the threshold sits in the front's last one or two particle layers (a particle-scale
+choice; tests/test_validation.py measures it on a lattice filled to the exact profile: within 1.5 %).
+The outermost-particle front (mean over 24 sectors of the largest radius, + r0 / 2) against r_N and
+the volume fraction beyond r_N(t) are reported beside it.
 
-Measured per resolution r0 = l/4, l/5, l/6 (quick: l/4 to 50 tau), every 2 tau: r_h, its NRMSE over
-the window t >= 40 tau (RMSE / (max - min of the reference in the window), the normalisation of
+Measured per resolution r0 = l/4, l/5, l/6 (quick: l/4 to 60 tau), every 2 tau: r_h, its NRMSE over
+the window t >= 50 tau (RMSE / (max - min of the reference in the window), the normalisation of
 LAVA_BENCHMARKS.md), relative RMS error, exponent of a log-log fit (0.5), the thickness at r = 0.5
 r_N(t) against l psi(0.5) (steadiness: its relative RMS deviation and its log-log slope, 0 expected),
-the delivered volume against Q t, the flow regime (Re = mean radial speed x thickness / nu in the
-annulus 0.4-0.6 r_N, the vent's Re = jet speed x radius / nu, the aspect ratio = mean thickness
-V / (pi r_h^2) / r_h), particles across the central and the mid-radius thickness, steps, wall time.
-dt convergence: l/4 again at dt / 2.
-Criterion (full): at the finest resolution NRMSE < 10 % (Dietterich's good fit) and the exponent
-within 0.03 of 0.5; the front changes by < 1 % (RMS over the window) at dt / 2; the thickness at 0.5
-r_N within 10 % of l psi(0.5) (RMS over the window) and its log-log slope within 0.1 of 0; the
-delivered volume within 1 % of Q t (or two layers of the vent disc: the volume grows by layers and a
-blocked vent owes up to two) at every sample of the window; every run: aspect ratio < 0.2 and aspect x Re < 0.05 (thin-film inertia). Quick (CI:
-one run, l/4, 40-50 tau, no dt / 2): relative RMS error < 5 %, exponent 0.5 +- 0.1 (a short window),
-volume, the same regime. The README row sets NRMSE next to Dietterich's 10 %
+the delivered volume against Q t, the flow regime (Re and aspect ratio as above), particles across
+the central and the mid-radius thickness, steps, wall time. dt convergence: l/4 again at dt / 2.
+On NRMSE: over the window the reference spans only 21 % of its final value (sqrt(80) - sqrt(50)), so
+NRMSE is ~4.7x the relative RMS error (10 % NRMSE = ~2 % relative error); Dietterich et al. scored
+over whole experiments, whose range starts near 0. ``nrmse_full_range`` (RMSE over the window / the
+reference at the end) is that reading; the criterion uses the stricter window range.
+Particles across: LAVA_BENCHMARKS.md asks for >= 6 across the thickness. The central thickness
+(~1.5-1.8 l) has 6-11 particles, the mid-radius one (0.77 l) only 3.1 / 3.9 / 4.6 at l/4 / l/5 / l/6;
+l/8 would give 6 there at ~2.4x the cost of l/6 (beyond this case's share of the 40 min budget).
+The criterion asks >= 6 across the central thickness at the finest (as BM1); both numbers are in the
+report and the README row.
+Criterion (full): at the finest resolution NRMSE < 10 % (Dietterich's good fit), the exponent within
+0.03 of 0.5 and >= 6 particles across the central thickness; the front changes by < 1 % (RMS over
+the window) at dt / 2; the thickness at 0.5 r_N within 10 % of l psi(0.5) (RMS over the window) and
+its log-log slope within 0.1 of 0; the delivered volume within 1 % of Q t (or 1 + OWED_MAX = 3
+layers of the vent disc: the volume grows by layers and a blocked vent owes up to that many) at
+every sample of the window; every run: aspect ratio < 0.15 and aspect x Re < 0.05 (thin-film
+inertia). Quick (CI: one run, l/4, 50-60 tau, no dt / 2): relative RMS error < 3 %, exponent 0.5 +- 0.1
+(a short window), volume, the same regime. The README row sets NRMSE next to Dietterich's 10 %
 threshold and the best code's 3.69 % (OpenFOAM, isoviscous spreading mean).
 """
 import math
@@ -67,7 +86,7 @@ import numpy as np
 import xarray as xr
 
 from volcano_sph import scene as sc
-from volcano_sph.emitter import disc_template
+from volcano_sph.emitter import OWED_MAX, disc_template
 from volcano_sph.solver import Solver
 
 CASE = "huppert_bm_a"
@@ -82,13 +101,14 @@ Q = G * ELL ** 4 / (3.0 * NU)  # m^3/s
 TAU = ELL ** 3 / Q  # s
 Q_BM_A = 2.2e-8  # m^3/s, the experiment's flux (for the record)
 VENT_RADIUS = 0.5 * ELL  # m
-T_END = 80.0 * TAU  # s (quick: 50 tau)
-T_WINDOW = 40.0 * TAU  # s, start of the comparison window
+T_END = 80.0 * TAU  # s (quick: 60 tau)
+T_WINDOW = 50.0 * TAU  # s, start of the comparison window
 EVERY = 2.0 * TAU  # s between samples
 DT_FACTOR = 0.08  # dt_max = DT_FACTOR sqrt(r0 / g)
 HALF = 8.0 * ELL  # m, half-width of the domain (the front stays below 6.5 l)
 H_STAR = 0.3  # thickness threshold of the compared front, in units of l
 SECTORS = 24
+ASPECT_MAX = 0.15  # lubrication regime, the bound of validation/huppert_bm1.py (corrections O(aspect^2) < 2 %)
 NRMSE_GOOD = 0.10  # Dietterich et al. 2017: "< 10 % is a good fit"
 NRMSE_BEST = 0.0369  # their best code (OpenFOAM) on the isoviscous spreading benchmarks
 
@@ -197,7 +217,7 @@ def _res(quick):
 
 
 def _t_end(quick):
-    return 50.0 * TAU if quick else T_END
+    return 60.0 * TAU if quick else T_END
 
 
 def sample_times(quick):
@@ -307,17 +327,18 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     st = {k: np.stack([r[k] for r in results]) for k in ("front", "outer_front", "anisotropy", "h_mid", "re_mid",
                                                           "h_centre", "vent_speed", "volume", "beyond")}
     fits = [_fit(t, f, win) for f in st["front"]]
-    fits_outer = [_fit(t, f / xi_star(), win) for f in st["outer_front"]]  # the outermost particle against r_N
+    fits_outer = [_fit(t, f * xi_star(), win) for f in st["outer_front"]]  # the outermost particle against r_N
     nrmse, rel, expo = (np.array([f[i] for f in fits]) for i in range(3))
+    nrmse_full = np.array([np.sqrt(np.mean((f[win] - ref[win]) ** 2)) / ref[-1] for f in st["front"]])
     h_ref = psi_at(0.5) * ELL
     h_dev = np.sqrt(np.nanmean(((st["h_mid"][:, win] - h_ref) / h_ref) ** 2, axis=1))
     h_slope = np.array([np.polyfit(np.log(t[win]), np.log(hm[win]), 1)[0] for hm in st["h_mid"]])
     vol_err = st["volume"] / (Q * t) - 1.0
-    # the volume grows by whole layers (disc particles x r0^3) and a blocked vent owes up to two
-    # (volcano_sph/emitter.py): the tolerance is 1 % or two layers
+    # the volume grows by whole layers (disc particles x r0^3) and a blocked vent owes up to 1 + OWED_MAX
+    # of them (volcano_sph/emitter.py): the tolerance is 1 % or that many layers
     layer = np.array([len(disc_template(VENT_RADIUS, lv["r0"], (0.0, 0.0, 1.0))) * lv["r0"] ** 3 for lv in lvs])
     vol_err_max = np.max(np.abs(vol_err[:, win]), axis=1)
-    vol_tol = np.maximum(0.01, 2.0 * layer / (Q * t[win][0]))
+    vol_tol = np.maximum(0.01, (1 + OWED_MAX) * layer / (Q * t[win][0]))
     aspect_t = st["volume"] / (np.pi * st["front"] ** 3)  # mean thickness / radius
     aspect = np.nanmax(aspect_t[:, win], axis=1)
     re = np.nanmax(st["re_mid"][:, win], axis=1)
@@ -326,18 +347,23 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     across_c = np.array([np.nanmin(hc[win]) / lv["r0"] for hc, lv in zip(st["h_centre"], lvs)])
     across_m = np.array([np.nanmin(hm[win]) / lv["r0"] for hm, lv in zip(st["h_mid"], lvs)])
     if quick:
-        dt_change = float("nan")
+        dt_change = dt_change_fit = float("nan")
     else:
         rel_dt = (st["front"][-1, win] - st["front"][0, win]) / st["front"][0, win]
         dt_change = float(np.sqrt(np.mean(rel_dt ** 2)))
+        # the same for the power laws fitted over the window (the sample-to-sample noise of the front,
+        # +-1.5 % at l/4 from the particle layers at the nose, filtered out): the systematic change
+        fit = [np.exp(np.polyval(np.polyfit(np.log(t[win]), np.log(f[win]), 1), np.log(t[win])))
+               for f in (st["front"][0], st["front"][-1])]
+        dt_change_fit = float(np.sqrt(np.mean(((fit[1] - fit[0]) / fit[0]) ** 2)))
     finest = len(res) - 1
-    regime = bool(np.all(aspect < 0.2) and np.all(reduced_re < 0.05))
+    regime = bool(np.all(aspect < ASPECT_MAX) and np.all(reduced_re < 0.05))
     vol_ok = bool(np.all(vol_err_max <= vol_tol))
     if quick:
-        ok = bool(rel[finest] < 0.05 and abs(expo[finest] - 0.5) <= 0.1 and vol_ok and regime)
+        ok = bool(rel[finest] < 0.03 and abs(expo[finest] - 0.5) <= 0.1 and vol_ok and regime)
     else:
         ok = bool(nrmse[finest] < NRMSE_GOOD and abs(expo[finest] - 0.5) <= 0.03 and dt_change < 0.01 and vol_ok
-                  and regime and h_dev[finest] < 0.1 and abs(h_slope[finest]) < 0.1)
+                  and regime and h_dev[finest] < 0.1 and abs(h_slope[finest]) < 0.1 and across_c[finest] >= 6)
     nprof = max(len(r["profile_r"]) for r in results)
     prof_r = np.full((len(results), nprof), np.nan)
     prof_h = np.full((len(results), nprof), np.nan)
@@ -349,6 +375,8 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
         {"front": (("run", "time"), st["front"], {"units": "m", "long_name": f"radius where the thickness falls to {H_STAR} l"}),
          "front_reference": ("time", ref, {"units": "m", "long_name": f"xi* r_N(t): where Huppert's profile is {H_STAR} l"}),
          "rn_reference": ("time", ref_rn, {"units": "m", "long_name": "Huppert 1982 r_N = 0.715 (g Q^3 / 3 nu)^(1/8) t^(1/2)"}),
+         "vent_speed": (("run", "time"), st["vent_speed"], {"units": "m s-1", "long_name": "largest vertical speed within the vent radius + 2 r0"}),
+         "nrmse_full_range": ("run", nrmse_full, {"units": "1", "long_name": "RMSE over the window / reference radius at the end (the range from t = 0)"}),
          "outer_front": (("run", "time"), st["outer_front"], {"units": "m", "long_name": "outermost particle + r0/2 (mean of 24 sectors)"}),
          "anisotropy": (("run", "time"), st["anisotropy"], {"units": "1", "long_name": "std / mean of the sectors' outermost radius"}),
          "volume_beyond_rn": (("run", "time"), st["beyond"], {"units": "1", "long_name": "fraction of the particles beyond r_N(t)"}),
@@ -360,8 +388,8 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "volume": (("run", "time"), st["volume"], {"units": "m3", "long_name": "fluid particles x r0^3"}),
          "volume_error": (("run", "time"), vol_err, {"units": "1", "long_name": "volume / (Q t) - 1"}),
          "volume_error_max": ("run", vol_err_max, {"units": "1", "long_name": "largest |volume / (Q t) - 1| over the window"}),
-         "volume_tolerance": ("run", vol_tol, {"units": "1", "long_name": "1 % or two layers of the vent disc, whichever is larger"}),
-         "in_window": ("time", win.astype(np.int8), {"units": "1", "long_name": "1: compared (t >= 40 tau)"}),
+         "volume_tolerance": ("run", vol_tol, {"units": "1", "long_name": "1 % or 1 + OWED_MAX layers of the vent disc, whichever is larger"}),
+         "in_window": ("time", win.astype(np.int8), {"units": "1", "long_name": "1: compared (t >= 50 tau)"}),
          "nrmse": ("run", nrmse, {"units": "1", "long_name": "RMSE / (max - min of the reference) over the window"}),
          "relative_rms_error": ("run", rel, {"units": "1", "long_name": "RMS of (r - r_ref) / r_ref over the window"}),
          "exponent": ("run", expo, {"units": "1", "long_name": "log-log slope of the front over the window (0.5 expected)"}),
@@ -385,6 +413,7 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "cg_iterations": ("run", [r["cg_iterations"] for r in results], {"units": "1", "long_name": "mean implicit-viscosity CG iterations per step"}),
          "wall_time": ("run", [r["wall"] for r in results], {"units": "s", "long_name": "wall time of the run (stepping and sampling)"}),
          "dt_halving_change": ((), dt_change, {"units": "1", "long_name": "RMS of (r(dt/2) - r(dt)) / r(dt) over the window (coarsest r0)"}),
+         "dt_halving_change_fit": ((), dt_change_fit, {"units": "1", "long_name": "RMS change of the window's fitted power law at dt / 2"}),
          "profile_r": (("run", "bin"), prof_r, {"units": "m", "long_name": "annulus centre at the end"}),
          "profile_h": (("run", "bin"), prof_h, {"units": "m", "long_name": "thickness at the end (volume / annulus area)"}),
          "similarity_xi": ("xi", xi, {"units": "1", "long_name": "r / r_N"}),
@@ -399,12 +428,13 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "vent_radius": ((), VENT_RADIUS, {"units": "m"})},
         coords={"run": runs, "time": ("time", t, {"units": "s"})},
         attrs={"case": CASE, "reference": "Huppert 1982 (JFM 121) axisymmetric constant-flux similarity solution, eta_N = 0.715",
-               "criterion": ("quick: relative RMS error < 5 %, exponent 0.5 +- 0.1 (a 10 tau window)" if quick else
+               "criterion": ("quick: relative RMS error < 3 %, exponent 0.5 +- 0.1 (a 10 tau window)" if quick else
                              "finest resolution: NRMSE < 10 % (Dietterich et al. 2017 good fit), exponent 0.5 +- 0.03, "
-                             "thickness at 0.5 r_N within 10 % of l psi(0.5) and log-log slope within 0.1 of 0")
+                             "thickness at 0.5 r_N within 10 % of l psi(0.5) and log-log slope within 0.1 of 0, "
+                             ">= 6 particles across the central thickness")
                             + ("" if quick else "; front changes < 1 % (RMS over the window) at dt / 2")
-                            + "; volume within 1 % (or two layers) of Q t over the window; "
-                            "every run: aspect ratio < 0.2 and aspect x Re < 0.05",
+                            + "; volume within 1 % (or 3 layers) of Q t over the window; "
+                            "every run: aspect ratio < 0.15 and aspect x Re < 0.05",
                "setup": f"scaled BM-A: rho {RHO} kg/m^3, nu {NU} m^2/s, Q {Q:.4g} m^3/s (BM-A {Q_BM_A}), l {ELL:.4g} m, "
                         f"tau {TAU:.4g} s, to {_t_end(quick) / TAU:.0f} tau; vent radius l/2 in a no-slip plane, implicit "
                         "viscosity with incremental pressure coupling",
@@ -461,9 +491,11 @@ def summary(ds):
             f"{100 * float(ds.thickness_mid_deviation.sel(run=f)):.1f} % of Huppert's (slope "
             f"{float(ds.thickness_mid_slope.sel(run=f)):+.3f}); "
             + ("" if np.isnan(float(ds.dt_halving_change)) else
-               f"dt/2 changes the front by {100 * float(ds.dt_halving_change):.2f} %; ")
+               f"dt/2 changes the front by {100 * float(ds.dt_halving_change):.2f} % (its fitted power law by "
+               f"{100 * float(ds.dt_halving_change_fit):.2f} %); ")
             + f"delivered volume within "
             f"{100 * float(ds.volume_error_max.max()):.2f} % of Q t; outermost particle NRMSE "
             f"{100 * float(ds.outer_front_nrmse.sel(run=f)):.0f} % (a stranded film); Re <= {float(ds.reynolds.max()):.3f}, "
-            f"aspect <= {float(ds.aspect_ratio.max()):.2f}, particles across (centre) >= "
-            f"{float(ds.particles_across_centre.sel(run=f)):.1f}")
+            f"aspect <= {float(ds.aspect_ratio.max()):.2f}, particles across the central / mid-radius thickness >= "
+            f"{float(ds.particles_across_centre.sel(run=f)):.1f} / {float(ds.particles_across_mid.sel(run=f)):.1f} "
+            f"(6 asked); NRMSE over the range from t = 0: {100 * float(ds.nrmse_full_range.sel(run=f)):.1f} %")

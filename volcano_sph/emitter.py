@@ -18,15 +18,18 @@ otherwise the vent waits, so a vent sealed by solid lava (frozen particles ignor
 stacks particles onto each other, which would explode the pressure solve.
 
 Submerged vent: after 5 steps without room the vent lifts the lava column above it by one layer
-(``shift_column_i``) and injects the layer. The travel of the blocked steps is kept as ``debt``
-(at most ``OWED_MAX`` layers, so a vent sealed by solid lava saves up no burst) and paid back after
-a layer is injected: while the debt is a layer or more the vent lifts the column again and injects
-another layer, each lift making exactly one layer of room (no layer is ever squeezed in closer than
-r0 behind the last). A vent thus keeps its volume rate (validation/huppert_bm_a.py measures the
-delivered volume against rate x time; tests/test_emitter.py). A jet blocked now and then (a splash)
-owes a fraction of a layer and behaves as before.
+(``shift_column_i``) and injects the layer. The travel that blocked steps drop (a blocked layer waits
+as one owed layer; the travel beyond it) is kept as ``debt``, at most ``OWED_MAX`` layers, so a vent
+sealed by solid lava saves up little; after a layer is injected, a debt of a layer or more is paid
+back by one more lift and layer (at most one per step, each lift making exactly one layer of room:
+no layer is squeezed in closer than r0 behind the last, and a breaking seal gives no burst). A vent
+thus keeps its volume rate within 1 + OWED_MAX layers (validation/huppert_bm_a.py measures the
+delivered volume against rate x time; tests/test_emitter.py). Any blocked jet accrues debt: a jet
+blocked for a step now and then owes a fraction of a layer and, once it owes a whole one, pays it
+with a lift even if it is not under a pool (the lift then moves its own column ahead by r0).
 Before the debt, the 5 waiting steps of every layer were lost: a vent under a pool of viscous lava,
 whose jet the viscosity stops in one step, delivered ~70 % of its rate (measured in BM-A's set-up).
+The debt ends with its eruption.
 
 Emission runs on the device: the disc template is uploaded once; a step writes the new rows in
 place (x = centre + template, v = speed * direction, the other fields set to their start values).
@@ -148,6 +151,7 @@ class Vent:
         layers to inject now."""
         if not self.on(t):
             self.travel = 0.0
+            self.debt = 0.0  # an eruption's debt ends with it (the next one starts owing nothing)
             self.was_on = False
             return []
         if not self.was_on:  # an eruption starts: its first layer leaves now

@@ -364,7 +364,8 @@ class Solver:
             c = np.asarray(e.position, float)
             b.drive(self.f["x"], self.f["v"], c, v.dir, v.radius + 0.5 * self.r0, -0.5 * self.r0, self.r0,
                     e.speed * v.dir)  # the inflow zone moves at jet speed while the vent erupts
-            for j, off in enumerate(offs):
+            last = None  # the plane of the last layer placed this step
+            for off in offs:
                 c_l = c + off * v.dir  # where this layer goes
                 n_in = self._vent_blocked(v, c_l)
                 if n_in > 0 and v.blocked_run >= 5:  # submerged (5 steps without room): lift the column
@@ -373,17 +374,16 @@ class Solver:
                     v.n_blocked += 1
                     v.blocked_run += 1
                     v.travel = self.r0  # the owed layer leaves as soon as the vent is free
-                    # what that drops, the travel beyond it (off) and the later layers, becomes debt (at
-                    # most OWED_MAX layers: a vent sealed by solid lava saves up no burst)
-                    v.debt = min(v.debt + off + self.r0 * (len(offs) - 1 - j), OWED_MAX * self.r0)
+                    # what that drops, the travel beyond this layer (off, which includes the later layers'),
+                    # becomes debt (at most OWED_MAX layers: a vent sealed by solid lava saves up no burst)
+                    v.debt = min(v.debt + off, OWED_MAX * self.r0)
                     break
                 v.blocked_run = 0
                 added += self._place(v, c_l)
-                while v.debt >= self.r0:  # a layer's worth owed: lift again and inject, one layer each
-                    if self._lift(v, c_l) > 0:
-                        break
-                    added += self._place(v, c_l)
-                    v.debt -= self.r0
+                last = c_l
+            if last is not None and v.debt >= self.r0 and self._lift(v, last) == 0:  # a layer owed: lift
+                added += self._place(v, last)  # again and inject (one per step: a breaking seal gives no burst)
+                v.debt -= self.r0
         return added
 
     def _vent_blocked(self, v, c_l):
