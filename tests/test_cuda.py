@@ -92,3 +92,56 @@ def test_cuda_simulator_matches_cpu_step_by_step():
     r = subprocess.run([sys.executable, "-c", PARITY.format(root=str(ROOT))], env=env, capture_output=True,
                        text=True, timeout=3000)  # the simulator runs every thread in Python: ~7-15 min on 2 cores, more when shared
     assert r.returncode == 0 and "PARITY OK" in r.stdout, r.stdout[-2000:] + r.stderr[-4000:]
+
+
+SCAN_AND_TABLE = r"""
+import numpy as np, sys
+sys.path.insert(0, {root!r})
+from volcano_sph.backends import cuda as cb
+from volcano_sph.backends import get_backend
+from volcano_sph import neighbors as nb
+# tiles of 4 threads x 2 items, so a few hundred elements already take three levels of tiles
+cb.SCAN_THREADS, cb.SCAN_ITEMS, cb.SCAN_TILE = 4, 2, 8
+b = get_backend("cuda")
+assert "simulator" in b.device
+rng = np.random.default_rng(4)
+for n in (1, 7, 8, 9, 64, 65, 197, 513):
+    a = rng.integers(0, 50, n).astype(np.int64)
+    d = b.asarray(a)
+    b._scan(d)
+    assert np.array_equal(b.to_host(d), np.cumsum(a)), n
+# the sort into the cell table on the device against the host (CPU) sort: the same points per
+# cell (any order inside it on the GPU), every occupied cell found, the dead last
+for n_cells in (10 ** 9, 1500):  # hashed, direct-mapped
+    keys = rng.choice(n_cells, 40, replace=False).astype(np.int64)
+    cell = rng.choice(keys, 300).astype(np.int64)
+    dead = int(n_cells)
+    cell[rng.random(300) < 0.2] = dead
+    tab_h, perm_h = nb.new_table(300, n_cells), np.empty(300, np.int64)
+    assert (tab_h[0] < 0) == (n_cells == 1500)
+    live_h = nb.sort_into_table(cell, dead, tab_h, perm_h, np.empty(300, np.int64), np.empty(300, np.int64))
+    tab_d, perm_d = b.asarray(nb.new_table(300, n_cells)), b.zeros(300, np.int64)
+    b._table_sort(b.asarray(cell), 300, dead, perm_d, tab_d)
+    tab_d, perm_d = b.to_host(tab_d), b.to_host(perm_d)
+    assert sorted(perm_d) == list(range(300))
+    live_d = tab_d[-2]
+    assert live_d == live_h == int((cell != dead).sum())
+    assert set(perm_d[live_d:]) == set(np.flatnonzero(cell == dead))
+    for k in keys:
+        bh, eh = nb.cell_range(int(k), tab_h)
+        bd, ed = nb.cell_range(int(k), tab_d)
+        assert eh - bh == ed - bd == int((cell == k).sum()), k
+        assert set(perm_h[bh:eh]) == set(perm_d[bd:ed]) == set(np.flatnonzero(cell == k)), k
+print("TABLE OK")
+"""
+
+
+@pytest.mark.cudasim
+def test_cuda_device_wide_scan_and_cell_table_on_the_simulator():
+    """The device-wide scan (tiles, their totals scanned recursively) against numpy's cumsum at
+    lengths around the tile boundaries, and the device's sort into the hashed cell table against
+    the host's: per cell the same points, the live count, the dead at the end."""
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1")
+    r = subprocess.run([sys.executable, "-c", SCAN_AND_TABLE.format(root=str(ROOT))], env=env,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0 and "TABLE OK" in r.stdout, r.stdout[-2000:] + r.stderr[-4000:]

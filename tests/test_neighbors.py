@@ -7,13 +7,23 @@ from volcano_sph.backends.cpu import CPUBackend
 from volcano_sph.neighbors import Grid
 
 
-def search(xq, xs, lo, hi, h, same, periodic=(False, False, False)):
+def search(xq, xs, lo, hi, h, same, periodic=(False, False, False), hashed=None):
+    """Neighbour lists through the cell table; ``hashed`` True / False forces that table kind
+    (None: the one the grid picks; these small grids pick the direct-mapped one)."""
+    from volcano_sph.neighbors import new_table, sort_into_table
     b = CPUBackend()
     grid = Grid(lo, hi, h, periodic)
     cells = grid.cells(xs)
-    order = np.argsort(cells, kind="stable")
+    cs, order = grid.cell_table(cells)
+    assert (cs[0] < 0) == (grid.n_cells <= 4 * (len(cs) // 3 - 2))  # direct-mapped iff the grid is small
+    if hashed is not None:
+        n = len(cells)
+        cs = new_table(n, grid.n_cells, direct=not hashed)
+        assert (cs[0] >= 0) == hashed
+        order = np.empty(n, np.int64)
+        sort_into_table(cells, -1, cs, order, np.empty(n, np.int64), np.empty(n, np.int64))
+    assert np.array_equal(order, np.argsort(cells, kind="stable"))  # cells in key order, stable
     xs = np.ascontiguousarray(xs[order])
-    cs = grid.cell_start(cells[order])
     if same:
         xq = xs
     start = np.zeros(len(xq) + 1, np.int64)
@@ -42,12 +52,13 @@ CASES = {
 }
 
 
+@pytest.mark.parametrize("hashed", [False, True], ids=["direct", "hashed"])
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_fluid_fluid_matches_oracle(case):
+def test_fluid_fluid_matches_oracle(case, hashed):
     rng = np.random.default_rng(0)
     xs = CASES[case](rng)
     h = 0.1
-    xq, xs_sorted, got = search(None, xs, [0, 0, 0], [1, 1, 1], h, True)
+    xq, xs_sorted, got = search(None, xs, [0, 0, 0], [1, 1, 1], h, True, hashed=hashed)
     assert got == oracle(xs_sorted, xs_sorted, h, True)
 
 
@@ -74,7 +85,7 @@ def test_periodic_search_matches_periodic_oracle(periodic):
     xs = lo + rng.uniform(0, 1, (900, 3)) * (hi - lo)
     xs[:40, 0] = lo[0] + rng.uniform(0, 1e-3, 40)  # right at the faces
     xs[40:80, 1] = hi[1] - rng.uniform(0, 1e-3, 40)
-    xq, xs_sorted, got = search(None, xs, lo, hi, h, True, periodic)
+    xq, xs_sorted, got = search(None, xs, lo, hi, h, True, periodic, hashed=True)
     L = hi - lo
     box = np.where(periodic, L, 1e6)  # cKDTree: a huge period = open axis
     t = cKDTree(xs_sorted - lo, boxsize=box)
@@ -101,3 +112,42 @@ def test_periodic_grid_cells_divide_the_period_and_bad_lengths_raise():
     assert g.per == (1.0, 0.5, 0.0)
     with pytest.raises(ValueError, match="common cell size"):
         periodic_cell_size([0, 0, 0], [1.0, 0.77, 1.0], 0.1, (True, True, False))
+
+
+def test_cell_table_follows_the_points_not_the_grid():
+    """A 1.3e9-cell grid (11 m box, h = 1 cm) with 400 points in two clusters at opposite corners:
+    a dense grid would need 1.3e9 offsets (10 GB); the hashed table has 3 (P + 2) entries with
+    P = 1024 rows, and the search still matches the brute-force oracle (the clusters' keys are
+    ~1e9 apart, near the top of the key range, and collide in the table's rows)."""
+    from volcano_sph.neighbors import MAX_KEY, table_rows
+    rng = np.random.default_rng(7)
+    lo, hi, h = [0.0, 0.0, 0.0], [11.0, 11.0, 11.0], 0.01
+    grid = Grid(lo, hi, h)
+    assert 1.3e9 < grid.n_cells < MAX_KEY
+    xs = np.vstack([0.002 + rng.uniform(0, 0.03, (200, 3)), 10.968 + rng.uniform(0, 0.03, (200, 3))])
+    tab, order = grid.cell_table(grid.cells(xs))
+    assert tab.shape[0] == 3 * (table_rows(400) + 2) == 3 * 1026
+    rows = tab[3:-3].reshape(-1, 3)
+    occupied = rows[rows[:, 0] >= 0]
+    assert len(occupied) == len(np.unique(grid.cells(xs)))  # one row per occupied cell
+    assert occupied[:, 0].max() > 1.3e9  # keys at the far corner
+    _, xs_sorted, got = search(None, xs, lo, hi, h, True)
+    assert got == oracle(xs_sorted, xs_sorted, h, True)
+    assert sum(len(s) for s in got) > 2000  # the clusters are dense: many pairs to find
+
+
+def test_cell_table_rows_probe_past_collisions():
+    """Keys that all hash to the same first row are found by probing, each with its own range."""
+    from volcano_sph.neighbors import cell_range, hash_key, new_table, sort_into_table
+    tab = new_table(20, 10 ** 9)  # hashed
+    mask = tab[0]
+    keys = [k for k in range(200000) if hash_key(k) & mask == 5][:12]
+    assert len(keys) == 12
+    cell = np.repeat(np.array(keys[::-1], np.int64), 3)  # 3 points per cell, inserted in reverse key order
+    perm = np.empty(len(cell), np.int64)
+    live = sort_into_table(cell, -1, tab, perm, np.empty(len(cell), np.int64), np.empty(len(cell), np.int64))
+    assert live == len(cell)
+    assert np.array_equal(cell[perm], np.sort(cell))  # cells in increasing key
+    for c, k in enumerate(sorted(keys)):
+        assert cell_range(k, tab) == (3 * c, 3 * c + 3)
+    assert cell_range(keys[0] + 1, tab) == (0, 0)  # absent key: empty

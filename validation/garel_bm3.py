@@ -364,7 +364,8 @@ def plot(ds, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from validation.figures import log_ticks, title
-    fig, ax = plt.subplots(1, 4, figsize=(16, 3.8))
+    fig, axs = plt.subplots(2, 3, figsize=(14, 7.6))
+    ax = axs.ravel()
     t = ds.time.values / float(ds.time_scale)
     ax[0].loglog(t, ds.front_reference.values, "k-", lw=2, label="isothermal law (h = 0.3 l)")
     for i, r in enumerate(ds.run.values):
@@ -388,6 +389,15 @@ def plot(ds, path):
         ax[3].plot(ds.xi_profile.values, ds.surface_theta_end.sel(run=rr).values, "o-", ms=3, color=f"C{i}", label=str(rr))
     ax[3].set_xlabel("r / r_N at the end"); ax[3].set_ylabel("surface (T - T_env) / (T_vent - T_env)")
     ax[3].legend(fontsize=7)
+    r0 = ds.r0.values
+    ax[4].loglog(r0, ds.nrmse.values * 100, "o-", label="radius NRMSE (isothermal law)")
+    ax[4].axhline(10.0, color="C3", ls=":", label="10 % (good fit, Dietterich)")
+    ax[4].axhline(3.69, color="C2", ls=":", label="3.69 % (best code)")
+    ax[4].set_xlabel("r0 [m]"); ax[4].set_ylabel("front error [%]"); ax[4].legend(fontsize=7)
+    ax[5].loglog(r0, ds.wall_time.values, "o-")
+    ax[5].set_xlabel("r0 [m]"); ax[5].set_ylabel(f"wall time to {float(t[-1]):g} tau [s]")
+    for a in (ax[4], ax[5]):
+        log_ticks(a)
     title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 

@@ -316,6 +316,31 @@ def performance_block(reports="reports", results=None) -> str:
                   "takes " + " / ".join(f"{v:.3f}" for v in d.splashsurf_s.values)
                   + f" s, so ours with temperature is {float(rel.min()):.2f}-{float(rel.max()):.2f}x its time")
         out += ["", s + "."]
+    sc_after = results / "bench_scale.nc"
+    if sc_after.exists():
+        d = _open(sc_after)
+        a = d.attrs
+        n = d.n.values
+        rows = " / ".join(f"{1e3 * float(v):.0f}" for v in d.step_s.values)
+        s = (f"At the paper's scale (`python -m benchmarks.bench_scale`, `benchmarks/results/bench_scale.nc`, made at "
+             f"{a.get('git_rev', '?')}: cases/eruption.toml --scale paper, {int(d.n_boundary[0]):,} mountain particles, "
+             f"a {float(a['grid_cells']):.3g}-cell grid, every effect on, the lava placed as a cube above the crater "
+             f"floor; median of {int(a['steps'])} steps after {int(a['warmup'])} warm-up steps) a step takes {rows} ms "
+             f"with " + " / ".join(_k(int(k)) if k else "0" for k in n) + " lava particles: the least-squares line has "
+             f"its intercept at {1e3 * float(a['intercept_s']):.0f} ms ({100 * float(a['intercept_fraction']):.0f} % of "
+             f"the step at {_k(int(n.max()))}) and a slope of {1e6 * float(a['slope_s_per_particle']):.2f} µs per lava "
+             f"particle-step; peak memory {float(d.rss_peak_bytes.values[0]) / 1e9:.2f} GB for the mountain alone "
+             f"({float(a['bytes_per_mountain_particle']):.0f} B per mountain particle) and "
+             f"{float(a['bytes_per_lava_particle']):.0f} B per lava particle.")
+        before = results / "bench_scale_before.nc"
+        if before.exists():
+            b = _open(before)
+            common = [k for k in n if k in set(b.n.values)]
+            if common:
+                s += (f" The same runs on {b.attrs.get('git_rev', 'the earlier revision')} (the dense grid; same sitting): "
+                      + " / ".join(f"{1e3 * float(b.step_s.sel(n=k)):.0f}" for k in common) + " ms per step, peak "
+                      f"{float(b.rss_peak_bytes.sel(n=common[0])) / 1e9:.2f} GB at {_k(int(common[0])) if common[0] else '0'} lava.")
+        out += ["", s]
     if er.exists():
         mod = importlib.import_module("validation.eruption_table2")
         ds = _open(er)

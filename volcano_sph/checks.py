@@ -17,10 +17,10 @@ import numpy as np
 #: bytes per particle of the solver's arrays (measured layout: persistent fields, their reorder
 #: buffers, scratch fields, 40 fluid-fluid + 10 fluid-boundary neighbour slots of int64, plus the
 #: effects' fields, rounded up): fluid, boundary (positions, normals, volumes, lists, wall
-#: constraint), and per grid cell (int64 cell offsets)
-BYTES_FLUID = 1200
-BYTES_BOUNDARY = 800
-BYTES_CELL = 16
+#: constraint), each plus its share of a hashed cell table (volcano_sph/neighbors.py: 2-4 rows of
+#: 3 int64 per point). Empty grid cells cost nothing.
+BYTES_FLUID = 1300
+BYTES_BOUNDARY = 900
 #: refuse a scene whose estimate exceeds this fraction of the machine's physical memory
 MEMORY_FRACTION = 0.8
 
@@ -62,7 +62,7 @@ def estimate(scene):
         n_erupt = e.count if e.count > 0 else max(0.0, math.ceil((s.end_time - e.start) / e.period))
         vents += disc * (e.speed * e.duration / r0 + 1.0) * n_erupt
     cells = math.prod(max(1.0, (d.upper[k] - d.lower[k]) / scene.h) for k in range(3))
-    total = (fluid + vents) * BYTES_FLUID + bnd * BYTES_BOUNDARY + cells * BYTES_CELL
+    total = (fluid + vents) * BYTES_FLUID + bnd * BYTES_BOUNDARY
     return {"fluid": fluid, "boundary": bnd, "vents": vents, "grid_cells": cells, "bytes": total}
 
 
@@ -82,8 +82,7 @@ def check_size(scene):
         sp = f"raise solver.particle_spacing (now {scene.solver.particle_spacing} m)"
         parts = {f"the fluid blocks: {sp} or shrink them": e["fluid"] * BYTES_FLUID,
                  f"the boundaries: {sp} or shrink them": e["boundary"] * BYTES_BOUNDARY,
-                 f"the vents: lower emitter rate, duration or count, or {sp}": e["vents"] * BYTES_FLUID,
-                 f"the grid (domain / h per axis): shrink the domain or {sp}": e["grid_cells"] * BYTES_CELL}
+                 f"the vents: lower emitter rate, duration or count, or {sp}": e["vents"] * BYTES_FLUID}
         key = max(parts, key=parts.get)
         raise SceneError(f"scene size: about {e['bytes'] / 1e9:.3g} GB ({e['fluid'] + e['vents']:.3g} lava, "
                          f"{e['boundary']:.3g} boundary particles, {e['grid_cells']:.3g} grid cells) exceeds "

@@ -21,14 +21,16 @@ from . import kernels as _kernels
 from . import sampling
 from .backends import get_backend
 from .effects import before_pressure, build_effects, hook_of, scene_effects
-from .neighbors import Grid
+from .neighbors import Grid, new_table, table_fits
 from .context import StepContext
 from .physics.pressure_pcisph2009 import PCISPH, pcisph_delta
 from .emitter import OWED_MAX, Vent
 from .particles import ParticleArrays
 from .state import FLUID_CORE, FLUID_SCRATCH, ParticleState
 
-MAX_GRID_CELLS = 200_000_000
+#: cell keys must stay below neighbors.MAX_KEY (the hash's no-overflow bound; the smoke's dead cell is
+#: key n_cells); empty cells cost no memory or time (hashed cell table)
+MAX_GRID_CELLS = 2_000_000_000
 
 
 class SimulationError(RuntimeError):
@@ -195,7 +197,7 @@ class Solver:
         # fluid's start-of-step state and feed nothing back (smoke) run once, after the solve is accepted
         self.pre_effects = [e for e in self.effects if before_pressure(e)]
         self.post_effects = [e for e in self.effects if not before_pressure(e)]
-        self.cell_start = b.zeros(self.grid.n_cells + 1, np.int64)
+        self.cell_start = b.asarray(new_table(n, self.grid.n_cells))  # the fluid's cell table (resized as it grows)
         self.nb_idx = b.zeros(max(1, 40 * n), np.int64)
         self.bnb_idx = b.zeros(max(1, 10 * n), np.int64)
         self._setup_boundary(st.boundary)
@@ -223,11 +225,11 @@ class Solver:
         xb = np.ascontiguousarray(bnd["x"], dtype=np.float64)
         nbd = len(xb)
         cells = self.grid.cells(xb) if nbd else np.zeros(0, np.int64)
-        order = np.argsort(cells, kind="stable")
+        btab, order = self.grid.cell_table(cells)  # static: built once (volcano_sph/neighbors.py)
         xb = np.ascontiguousarray(xb[order])
         nrm = np.ascontiguousarray(np.asarray(bnd["n"], dtype=np.float64)[order])
         gamma = np.asarray(bnd.get("gamma", np.ones(nbd)), dtype=np.float64)[order]
-        self.bcell_start = b.asarray(self.grid.cell_start(cells[order]))
+        self.bcell_start = b.asarray(btab)
         self.n_boundary = nbd
         self.use_wall = bool(self.scene.solver.wall_pressure) and nbd > 0
         self.need_bf = False
@@ -325,6 +327,8 @@ class Solver:
     # --------------------------------------------------------------------------------- step
     def _neighbour_search(self):
         b, f, s = self.backend, self.f, self.s
+        if not table_fits(self.cell_start.shape[0], self.fa.n, self.grid.n_cells):
+            self.cell_start = b.asarray(new_table(self.fa.n + self.fa.n // 2, self.grid.n_cells))
         b.sort_by_cell(f["x"], self.grid, s["cell"], s["perm"], self.cell_start)
         for k in self.field_spec:  # reorder every persistent field for locality
             b.gather(f[k], s["perm"], self.fa.bviews[k])

@@ -1,6 +1,6 @@
 """CPU backend: the stages of the stage table (volcano_sph/stages.py) as numba prange loops
 (generated: volcano_sph/generated/cpu_stages.py), plus the primitives written for the host here:
-neighbour search, counting sort, CSR transpose, active-set compaction and reductions.
+neighbour search, the sort into the hashed cell table (volcano_sph/neighbors.py), CSR transpose, active-set compaction and reductions.
 
 Loops are gathers (each particle writes only its own entries) and the reductions are serial, so
 results do not depend on the number of threads: runs are bit-reproducible on the CPU.
@@ -31,23 +31,6 @@ cell_of = leaf(_nb.cell_of)
 def cell_ids(x, ox, oy, oz, inv_cs, nx, ny, nz, cell):
     for i in prange(x.shape[0]):
         cell[i] = cell_of(x[i, 0], x[i, 1], x[i, 2], ox, oy, oz, inv_cs, nx, ny, nz)
-
-
-@njit(cache=True)
-def counting_sort(cell, n_cells, perm, cell_start, fill):
-    """Stable counting sort by cell: perm[k] = index of the k-th particle; cell_start and the
-    scratch ``fill`` have n_cells+1 entries (no allocation on the hot path)."""
-    cell_start[:] = 0
-    for i in range(cell.shape[0]):
-        cell_start[cell[i] + 1] += 1
-    for c in range(n_cells):
-        cell_start[c + 1] += cell_start[c]
-    for c in range(n_cells):
-        fill[c] = cell_start[c]
-    for i in range(cell.shape[0]):
-        c = cell[i]
-        perm[fill[c]] = i
-        fill[c] += 1
 
 
 @njit(parallel=True, cache=True)
@@ -251,9 +234,19 @@ class CPUBackend(StageBackend):
         return a
 
     # -- neighbour search
-    def sort_by_cell(self, x, grid, cell, perm, cell_start):
+    def _scratch_n(self, attr, n):
+        """An int64 scratch of at least n entries (grown by 1.5x, so emission does not allocate
+        every step)."""
+        a = getattr(self, attr, None)
+        if a is None or a.shape[0] < n:
+            a = np.empty(max(n + n // 2, 16), np.int64)
+            setattr(self, attr, a)
+        return a
+
+    def sort_by_cell(self, x, grid, cell, perm, tab):
         cell_ids(x, *grid.args(), cell)
-        counting_sort(cell, grid.n_cells, perm, cell_start, self._scratch("_fill", cell_start.shape[0]))
+        n = cell.shape[0]
+        _nb.sort_into_table(cell, -1, tab, perm, self._scratch_n("_row", n), self._scratch_n("_keys", n))
 
     def gather(self, src, perm, dst):
         (gather2 if src.ndim == 2 else gather1)(src, perm, dst)
@@ -274,10 +267,12 @@ class CPUBackend(StageBackend):
     def transpose(self, start, idx, tstart, tidx, tslot):
         transpose_csr(start, idx, tstart, tidx, tslot, self._scratch("_tfill", tstart.shape[0]))
 
-    def smoke_sort(self, x, age, lifetime, grid, cell, perm, cell_start):
+    def smoke_sort(self, x, age, lifetime, grid, cell, perm, tab):
         cell_ids(x, *grid.args(), cell)
         self.run("smoke_kill", age, float(lifetime), grid.n_cells, cell)
-        counting_sort(cell, grid.n_cells + 1, perm, cell_start, self._scratch("_sfill", cell_start.shape[0]))
+        n = cell.shape[0]
+        return int(_nb.sort_into_table(cell, grid.n_cells, tab, perm, self._scratch_n("_row", n),
+                                       self._scratch_n("_keys", n)))
 
     def heat_active(self, flag, bf, act, cnt):
         heat_active(flag, bf[0], act, cnt)

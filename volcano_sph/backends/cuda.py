@@ -1,11 +1,11 @@
 """CUDA backend: the stages of the stage table (volcano_sph/stages.py) as guarded cuda.jit kernels,
 one thread per index (generated: volcano_sph/generated/cuda_stages.py), plus the primitives written
-for the device here: neighbour search (cell ids, counting sort by atomics, scans, neighbour lists),
+for the device here: neighbour search (cell ids, the hashed cell table by compare-and-swap, scans, neighbour lists),
 CSR transpose, active-set compaction and block reductions. Inside a step only the scalars of the
 stopping test and the time-step rule (a few bytes) come back to the host.
 
 Differences from the CPU backend, by design: the order of particles inside a cell after the
-atomic counting sort is not fixed, so sums are reassociated and CPU/CUDA agree to round-off
+atomic sort into the cell table is not fixed, so sums are reassociated and CPU/CUDA agree to round-off
 (tests use allclose with stated tolerances), not bit for bit.
 """
 import math
@@ -20,6 +20,8 @@ from .base import StageBackend
 
 THREADS = 128
 SCAN_THREADS = 256
+SCAN_ITEMS = 8  # elements per thread of a scan tile
+SCAN_TILE = SCAN_THREADS * SCAN_ITEMS
 
 
 def dev(f):
@@ -31,6 +33,7 @@ DEV_KERNELS = {name: (dev(w), dev(f)) for name, (w, f) in _k.KERNELS.items()}
 neighbours_of = dev(_nb.neighbours_of)
 neighbours_of_periodic = dev(_nb.neighbours_of_periodic)
 cell_of = dev(_nb.cell_of)
+hash_key = dev(_nb.hash_key)
 
 
 @cuda.jit
@@ -48,22 +51,64 @@ def fill_int_k(a, c):
 
 
 @cuda.jit
-def count_cells_k(cell, counts):
-    i = cuda.grid(1)
-    if i < cell.shape[0]:
-        cuda.atomic.add(counts, cell[i] + 1, 1)
+def reset_table_k(tab):
+    """Rows 1..P+1 of a cell table emptied (key -1, begin = end = 0); the header row stays."""
+    r = cuda.grid(1) + 1
+    if 3 * r < tab.shape[0]:
+        tab[3 * r] = -1
+        tab[3 * r + 1] = 0
+        tab[3 * r + 2] = 0
 
 
 @cuda.jit
-def scan_k(a):
-    """Inclusive prefix sum of an int64 array in one block: each thread scans a contiguous chunk,
-    then the chunk totals are scanned in shared memory (Hillis-Steele)."""
+def insert_cells_k(cell, dead, tab, row_of, cnt):
+    """Each point claims its cell's row by compare-and-swap on the key (linear probing), then
+    counts itself in cnt[row]; the key ``dead`` goes to the reserved last row."""
+    i = cuda.grid(1)
+    if i < cell.shape[0]:
+        key = cell[i]
+        rd = tab.shape[0] // 3 - 1
+        if key == dead:
+            r = rd
+            tab[3 * r] = key  # every dead point writes the same value
+        elif tab[0] < 0:  # direct-mapped
+            r = key + 1
+            tab[3 * r] = key  # every point of the cell writes the same value
+        else:
+            mask = tab[0]
+            s = hash_key(key) & mask
+            while True:
+                r = s + 1
+                old = cuda.atomic.cas(tab, 3 * r, -1, key)
+                if old == -1 or old == key:
+                    break
+                s = (s + 1) & mask
+        row_of[i] = r
+        cuda.atomic.add(cnt, r, 1)
+
+
+@cuda.jit
+def table_ranges_k(cnt, tab, fill):
+    """After an inclusive scan of the row counts: row r holds points cnt[r-1] .. cnt[r]."""
+    r = cuda.grid(1) + 1
+    if r < cnt.shape[0]:
+        b = cnt[r - 1]
+        tab[3 * r + 1] = b
+        tab[3 * r + 2] = cnt[r]
+        fill[r] = b
+
+
+@cuda.jit
+def scan_tiles_k(a, sums):
+    """Inclusive prefix sum of each tile of SCAN_TILE elements of an int64 array (block b scans
+    a[b SCAN_TILE : (b + 1) SCAN_TILE]): each thread scans SCAN_ITEMS consecutive elements, the
+    thread totals are scanned in shared memory (Hillis-Steele), and the tile's total goes to
+    sums[b]. With ``add_tile_offsets_k`` (and the same done to ``sums``): a device-wide scan."""
     tid = cuda.threadIdx.x
     nt = cuda.blockDim.x
     n = a.shape[0]
-    chunk = (n + nt - 1) // nt
-    lo = tid * chunk
-    hi = min(lo + chunk, n)
+    lo = cuda.blockIdx.x * SCAN_TILE + tid * SCAN_ITEMS
+    hi = min(lo + SCAN_ITEMS, n)
     s = 0
     for k in range(lo, hi):
         s += a[k]
@@ -81,6 +126,18 @@ def scan_k(a):
     base = sh[tid - 1] if tid > 0 else 0
     for k in range(lo, hi):
         a[k] += base
+    if tid == nt - 1:
+        sums[cuda.blockIdx.x] = sh[nt - 1]
+
+
+@cuda.jit
+def add_tile_offsets_k(a, sums):
+    """Element i of tile b > 0 gets the inclusive scan of the tiles before it, sums[b - 1]."""
+    i = cuda.grid(1)
+    if i < a.shape[0]:
+        b = i // SCAN_TILE
+        if b > 0:
+            a[i] += sums[b - 1]
 
 
 @cuda.jit
@@ -406,21 +463,51 @@ class CUDABackend(StageBackend):
             setattr(self, attr, a)
         return a
 
-    def _scan(self, a):
-        self._launch(scan_k, SCAN_THREADS, a, threads=SCAN_THREADS)
+    def _scan(self, a, level=0):
+        """Inclusive prefix sum of the int64 array a in place, device-wide: one block per tile of
+        SCAN_TILE elements, then the tile totals scanned the same way (recursively: 2048^2 = 4 M
+        elements take two levels), then added to the later tiles. O(n) work, no serial chunk."""
+        n = a.shape[0]
+        if n == 0:
+            return
+        nb = (n + SCAN_TILE - 1) // SCAN_TILE
+        sums = self._scratch_n(f"_scan_sums{level}", nb)
+        self._launch(scan_tiles_k, nb * SCAN_THREADS, a, sums, threads=SCAN_THREADS)  # nb blocks
+        if nb > 1:
+            sums = sums[:nb]
+            self._scan(sums, level + 1)
+            self._launch(add_tile_offsets_k, n, a, sums)
 
     # -- neighbour search
-    def _count_sort(self, cell, n, perm, cell_start, attr):
-        self._launch(fill_int_k, cell_start.shape[0], cell_start, 0)
-        self._launch(count_cells_k, n, cell, cell_start)
-        self._scan(cell_start)
-        fill = self._scratch(attr, cell_start.shape[0])
-        self._launch(copy_int_k, cell_start.shape[0], cell_start, fill)
-        self._launch(scatter_k, n, cell, fill, perm)
+    def _table_sort(self, cell, n, dead, perm, tab):
+        """Sort n points by cell into the cell table ``tab`` (volcano_sph/neighbors.py): rows
+        claimed by compare-and-swap, counted by atomics, scanned in row order (so cells follow in
+        the order of their rows, not of their keys; the dead cell's reserved row comes last), then
+        scattered by atomics (the order inside a cell is not fixed on the GPU). Work: O(table
+        rows + points), the table sized by the points."""
+        rows = tab.shape[0] // 3  # header + P + reserved
+        self._launch(reset_table_k, rows - 1, tab)
+        cnt = self._scratch_n("_cnt", rows)
+        cnt = cnt[:rows] if cnt.shape[0] > rows else cnt
+        self._launch(fill_int_k, rows, cnt, 0)
+        row_of = self._scratch_n("_row", n)[:n]  # the kernels bound themselves by its length
+        self._launch(insert_cells_k, n, cell, dead, tab, row_of, cnt)
+        self._scan(cnt)
+        fill = self._scratch_n("_tfill_rows", rows)
+        self._launch(table_ranges_k, rows - 1, cnt, tab, fill)
+        self._launch(scatter_k, n, row_of, fill, perm)
 
-    def sort_by_cell(self, x, grid, cell, perm, cell_start):
+    def _scratch_n(self, attr, n):
+        """A device int64 scratch of at least n entries (grown by 1.5x)."""
+        a = getattr(self, attr, None)
+        if a is None or a.shape[0] < n:
+            a = self.empty(max(n + n // 2, 16), np.int64)
+            setattr(self, attr, a)
+        return a
+
+    def sort_by_cell(self, x, grid, cell, perm, tab):
         self._launch(cell_ids_k, x.shape[0], x, *grid.args(), cell)
-        self._count_sort(cell, x.shape[0], perm, cell_start, "_fill")
+        self._table_sort(cell, x.shape[0], -1, perm, tab)
 
     def gather(self, src, perm, dst):
         if src.ndim == 2:
@@ -454,11 +541,12 @@ class CUDABackend(StageBackend):
         self._launch(copy_int_k, tstart.shape[0], tstart, fill)
         self._launch(scatter_targets_k, n, start, idx, fill, tidx, tslot)
 
-    def smoke_sort(self, x, age, lifetime, grid, cell, perm, cell_start):
+    def smoke_sort(self, x, age, lifetime, grid, cell, perm, tab):
         n = x.shape[0]
         self._launch(cell_ids_k, n, x, *grid.args(), cell)
         self.run("smoke_kill", age, float(lifetime), int(grid.n_cells), cell)
-        self._count_sort(cell, n, perm, cell_start, "_sfill")
+        self._table_sort(cell, n, int(grid.n_cells), perm, tab)
+        return self.read_int(tab, tab.shape[0] - 2)  # the begin of the dead's row: the live count
 
     def heat_active(self, flag, bf, act, cnt):
         self._launch(fill_int_k, 1, cnt, 0)

@@ -68,9 +68,9 @@ def dry_backend(kernel="cubic_spline"):
             super().smoke_count(*args)
             return min(4, args[0].shape[0])
 
-        def smoke_sort(self, x, age, lifetime, grid, cell, perm, cell_start):  # nobody dies in a dry run
-            super().smoke_sort(x, age, lifetime, grid, cell, perm, cell_start)
-            cell_start[grid.n_cells] = x.shape[0]
+        def smoke_sort(self, x, age, lifetime, grid, cell, perm, tab):  # nobody dies in a dry run
+            super().smoke_sort(x, age, lifetime, grid, cell, perm, tab)
+            return x.shape[0]
 
         def count_in_slab(self, *args):  # "occupied" every other call: the submerged-vent path launches too
             super().count_in_slab(*args)

@@ -38,7 +38,7 @@ import math
 
 import numba
 
-from ..neighbors import min_image, wrap_cell
+from ..neighbors import cell_range, min_image, wrap_cell
 from ..stages import Stage
 from dataclasses import dataclass
 
@@ -62,8 +62,8 @@ def collide_i(i, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx,
               use_phase, nb_start, nb_idx, r0, eps, lam, g0, g1, g2, dt, contact):
     """Collision (eq 6) and friction (eq 8-9) for fluid particle i; writes x_pred, v_pred in place.
 
-    ``xnd``: boundary rows (x, y, z, nx, ny, nz, depth) sorted into the static grid
-    (``bcell_start``, grid origin ox.. [m], 1/cell size [1/m], cell counts nx..); ``phase`` /
+    ``xnd``: boundary rows (x, y, z, nx, ny, nz, depth) sorted into the static cell table
+    (``bcell_start``, volcano_sph/neighbors.py; grid origin ox.. [m], 1/cell size [1/m], cell counts nx..); ``phase`` /
     ``use_phase``: solid lava neighbours are rigid too; ``contact[i]`` = 1 if i touched a rigid
     particle this step.
 
@@ -108,7 +108,8 @@ def collide_i(i, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx,
                     xc = wrap_cell(cx + dx, nx, p0)
                     if xc < 0:
                         continue
-                    for b in range(bcell_start[row + xc], bcell_start[row + xc + 1]):
+                    bb, be = cell_range(row + xc, bcell_start)
+                    for b in range(bb, be):
                         d0 = min_image(q0 - xnd[b, 0], p0)
                         d1 = min_image(q1 - xnd[b, 1], p1)
                         d2 = min_image(q2 - xnd[b, 2], p2)
@@ -190,7 +191,8 @@ def collide_i(i, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx,
                 xc = wrap_cell(cx + dx, nx, p0)
                 if xc < 0:
                     continue
-                for b in range(bcell_start[row + xc], bcell_start[row + xc + 1]):
+                bb, be = cell_range(row + xc, bcell_start)
+                for b in range(bb, be):
                     sb = exit_along(min_image(e0 - xnd[b, 0], p0), min_image(e1 - xnd[b, 1], p1),
                                     min_image(e2 - xnd[b, 2], p2), n0, n1, n2, r2)
                     if sb > depth:

@@ -29,14 +29,15 @@ burst, the largest acceleration grew from 10^2 to 10^4 m/s^2 in 50 steps; this o
 
 Lifetime: each smoke particle ages by dt; past ``lifetime`` [s] (or when it leaves the domain) it
 is deleted. Deletion is part of the per-step sort by cell: dead particles get a cell index past
-the last cell, so the counting sort moves them to the end and the live count is the start of that
-extra cell: the arrays stay compact (no holes), on both backends, with no extra pass.
+the last cell, which the cell table keeps in its reserved last row (volcano_sph/neighbors.py), so
+the sort moves them to the end and the live count is the begin of that row: the arrays stay compact (no holes), on both backends, with no extra pass.
 Units: x [m], v [m/s], age [s], rho [kg/m^3], p [Pa].
 """
 import math
 
 import numba
 import numpy as np
+from ..neighbors import new_table, table_fits
 from ..stages import Stage
 from dataclasses import dataclass
 
@@ -235,7 +236,8 @@ def smoke_commit_i(i, xs, vs, x_pred, v_pred, age, dt, lo0, lo1, lo2, hi0, hi1, 
 
 
 def smoke_kill_i(i, age, lifetime, dead_cell, cell):
-    """Dead smoke (age > lifetime) sorts into the extra cell past the grid (compaction)."""
+    """Dead smoke (age > lifetime) gets the key past the grid, which the cell table keeps in its
+    reserved last row: the dead sort to the end and are cut off (compaction)."""
     if age[i] > lifetime:
         cell[i] = dead_cell
 
@@ -310,7 +312,7 @@ class Smoke:
         n = len(init["x"]) if init else 0
         self.arr = ParticleArrays(b, SMOKE_FIELDS, n, capacity=max(n, 1024), buffers=True, init=init or None)
         self.sc = ParticleArrays(b, SMOKE_SCRATCH, n, capacity=max(n, 1024), extra_rows={"nb_start": 1})
-        self.cell_start = b.zeros(ctx.grid.n_cells + 2, np.int64)  # + the cell of the dead
+        self.cell_start = b.asarray(new_table(max(n, 1024), ctx.grid.n_cells))  # the dead: its reserved row
         self.nb_idx = b.zeros(max(1, 40 * n), np.int64)
         gm = float(np.linalg.norm(ctx.g))
         gh = -ctx.g / gm if gm > 0 else np.array([0.0, 0.0, 1.0])
@@ -372,11 +374,12 @@ class Smoke:
         n_del = 0
         if A.n:
             # -- sort by cell; the dead go to the extra cell at the end and are cut off (compaction)
-            b.smoke_sort(A["x"], A["age"], p.lifetime, ctx.grid, S["cell"], S["perm"], self.cell_start)
+            if not table_fits(self.cell_start.shape[0], A.n, ctx.grid.n_cells):
+                self.cell_start = b.asarray(new_table(A.n + A.n // 2, ctx.grid.n_cells))
+            live = b.smoke_sort(A["x"], A["age"], p.lifetime, ctx.grid, S["cell"], S["perm"], self.cell_start)
             for k in SMOKE_FIELDS:
                 b.gather(A[k], S["perm"], A.bviews[k])
                 A.swap(k)
-            live = b.read_int(self.cell_start, ctx.grid.n_cells)
             n_del = A.n - live
             A.set_n(live)
             S.set_n(live)
