@@ -35,7 +35,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 R0 = 0.005  # m, the paper scale's particle spacing (cases/eruption.toml [scale.paper])
-CRATER = (3.0, 3.0, 1.06)  # m: the crater's centre, just above its floor (1.046 m)
+CRATER = (3.0, 3.0, 1.13)  # m: above the crater centre (floor 1.046 m; the bowl rises outward)
 
 CHILD = r"""
 import json, resource, sys, time
