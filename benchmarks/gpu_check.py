@@ -113,7 +113,7 @@ SCENES = {s.name: s for s in PARITY_SCENES}
 DRY_SCENES = ("dam",)  # the tiniest (96 fluid, 872 boundary): ~20 s a step on the simulator
 
 # ----------------------------------------------------------------------------------- tolerances
-# Why CPU and CUDA differ at all: the CUDA counting sort places particles inside a cell in atomic
+# Why CPU and CUDA differ at all: the CUDA sort into the cell table places particles inside a cell in atomic
 # (arbitrary) order, so every neighbour sum is reassociated (a few ulp, ~1e-16 relative); NVVM
 # contracts a*b+c into FMA, and libdevice exp/pow/log differ from the CPU's libm by ~1 ulp. PCISPH
 # amplifies density round-off into pressure (p ~ delta (rho - rho0), with rho - rho0 ~ 1e-2 rho0:

@@ -10,12 +10,13 @@ from volcano_sph.neighbors import Grid
 def search(xq, xs, lo, hi, h, same, periodic=(False, False, False), hashed=None):
     """Neighbour lists through the cell table; ``hashed`` True / False forces that table kind
     (None: the one the grid picks; these small grids pick the direct-mapped one)."""
-    from volcano_sph.neighbors import new_table, sort_into_table
+    from volcano_sph.neighbors import DIRECT_CELLS_PER_ROW, new_table, sort_into_table, table_rows
     b = CPUBackend()
     grid = Grid(lo, hi, h, periodic)
     cells = grid.cells(xs)
     cs, order = grid.cell_table(cells)
-    assert (cs[0] < 0) == (grid.n_cells <= 4 * (len(cs) // 3 - 2))  # direct-mapped iff the grid is small
+    # direct-mapped iff the grid has at most 4 cells per hashed row the points would get
+    assert (cs[0] < 0) == (grid.n_cells <= DIRECT_CELLS_PER_ROW * table_rows(len(cells)))
     if hashed is not None:
         n = len(cells)
         cs = new_table(n, grid.n_cells, direct=not hashed)
@@ -30,7 +31,9 @@ def search(xq, xs, lo, hi, h, same, periodic=(False, False, False), hashed=None)
     total = b.neighbour_counts(xq, same, xs, cs, grid, h, start)
     idx = np.zeros(max(total, 1), np.int64)
     b.neighbour_fill(xq, same, xs, cs, grid, h, start, idx)
-    return xq, xs, [set(idx[start[i]:start[i + 1]]) for i in range(len(xq))]
+    lists = [list(idx[start[i]:start[i + 1]]) for i in range(len(xq))]
+    assert all(len(s) == len(set(s)) for s in lists)  # each neighbour once (no cell scanned twice)
+    return xq, xs, [set(s) for s in lists]
 
 
 def oracle(xq, xs, h, same):
@@ -74,8 +77,9 @@ def test_query_against_other_set_and_empty():
     assert all(len(s) == 0 for s in got)
 
 
+@pytest.mark.parametrize("hashed", [False, True], ids=["direct", "hashed"])
 @pytest.mark.parametrize("periodic", [(True, False, False), (False, True, True), (True, True, True)])
-def test_periodic_search_matches_periodic_oracle(periodic):
+def test_periodic_search_matches_periodic_oracle(periodic, hashed):
     """Periodic axes: the neighbours across the opposite faces, by the minimum image (cKDTree with
     boxsize is the oracle); the domain 1.05 x 0.9 x 0.6 m with h = 0.13 m does not divide by h, so
     the grid must stretch its cells to a whole number per period."""
@@ -85,7 +89,7 @@ def test_periodic_search_matches_periodic_oracle(periodic):
     xs = lo + rng.uniform(0, 1, (900, 3)) * (hi - lo)
     xs[:40, 0] = lo[0] + rng.uniform(0, 1e-3, 40)  # right at the faces
     xs[40:80, 1] = hi[1] - rng.uniform(0, 1e-3, 40)
-    xq, xs_sorted, got = search(None, xs, lo, hi, h, True, periodic, hashed=True)
+    xq, xs_sorted, got = search(None, xs, lo, hi, h, True, periodic, hashed=hashed)
     L = hi - lo
     box = np.where(periodic, L, 1e6)  # cKDTree: a huge period = open axis
     t = cKDTree(xs_sorted - lo, boxsize=box)

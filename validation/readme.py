@@ -319,27 +319,35 @@ def performance_block(reports="reports", results=None) -> str:
     sc_after = results / "bench_scale.nc"
     if sc_after.exists():
         d = _open(sc_after)
+        d = d.sortby("n")
         a = d.attrs
         n = d.n.values
+        lab = " / ".join(_k(int(k)) if k else "0" for k in n)
         rows = " / ".join(f"{1e3 * float(v):.0f}" for v in d.step_s.values)
+        st0 = d.stage_s.isel(n=0)
+        top = sorted(((float(v), str(k)) for k, v in zip(d.stage.values, st0.values) if float(v) > 0.005), reverse=True)
         s = (f"At the paper's scale (`python -m benchmarks.bench_scale`, `benchmarks/results/bench_scale.nc`, made at "
              f"{a.get('git_rev', '?')}: cases/eruption.toml --scale paper, {int(d.n_boundary[0]):,} mountain particles, "
              f"a {float(a['grid_cells']):.3g}-cell grid, every effect on, the lava placed as a cube above the crater "
              f"floor; median of {int(a['steps'])} steps after {int(a['warmup'])} warm-up steps) a step takes {rows} ms "
-             f"with " + " / ".join(_k(int(k)) if k else "0" for k in n) + " lava particles: the least-squares line has "
-             f"its intercept at {1e3 * float(a['intercept_s']):.0f} ms ({100 * float(a['intercept_fraction']):.0f} % of "
-             f"the step at {_k(int(n.max()))}) and a slope of {1e6 * float(a['slope_s_per_particle']):.2f} µs per lava "
-             f"particle-step; peak memory {float(d.rss_peak_bytes.values[0]) / 1e9:.2f} GB for the mountain alone "
-             f"({float(a['bytes_per_mountain_particle']):.0f} B per mountain particle) and "
-             f"{float(a['bytes_per_lava_particle']):.0f} B per lava particle.")
+             f"with {lab} lava particles: the least-squares line has its intercept at "
+             f"{1e3 * float(a['intercept_s']):.0f} ms ({100 * float(a['intercept_fraction']):.0f} % of the step at "
+             f"{_k(int(n.max()))}) and a slope of {1e6 * float(a['slope_s_per_particle']):.2f} µs per lava "
+             f"particle-step, so the cost does not yet follow the lava alone: with no lava the step is "
+             + ", ".join(f"{k} {1e3 * v:.0f} ms" for v, k in top)
+             + f". Peak memory {float(d.rss_peak_bytes.values[0]) / 1e9:.2f} GB with no lava "
+             f"({float(a['bytes_per_mountain_particle']):.0f} B per mountain particle), "
+             f"{float(a['bytes_per_lava_particle']):.0f} B more per lava particle.")
         before = results / "bench_scale_before.nc"
         if before.exists():
-            b = _open(before)
+            b = _open(before).sortby("n")
             common = [k for k in n if k in set(b.n.values)]
             if common:
-                s += (f" The same runs on {b.attrs.get('git_rev', 'the earlier revision')} (the dense grid; same sitting): "
+                s += (f" The same runs on {b.attrs.get('git_rev', 'the earlier revision')} (the dense grid; same "
+                      f"sitting) with " + " / ".join(_k(int(k)) if k else "0" for k in common) + " lava: "
                       + " / ".join(f"{1e3 * float(b.step_s.sel(n=k)):.0f}" for k in common) + " ms per step, peak "
-                      f"{float(b.rss_peak_bytes.sel(n=common[0])) / 1e9:.2f} GB at {_k(int(common[0])) if common[0] else '0'} lava.")
+                      + " / ".join(f"{float(b.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB (now "
+                      + " / ".join(f"{float(d.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB).")
         out += ["", s]
     if er.exists():
         mod = importlib.import_module("validation.eruption_table2")

@@ -17,10 +17,10 @@ import numpy as np
 #: bytes per particle of the solver's arrays (measured layout: persistent fields, their reorder
 #: buffers, scratch fields, 40 fluid-fluid + 10 fluid-boundary neighbour slots of int64, plus the
 #: effects' fields, rounded up): fluid, boundary (positions, normals, volumes, lists, wall
-#: constraint), each plus its share of a hashed cell table (volcano_sph/neighbors.py: 2-4 rows of
-#: 3 int64 per point). Empty grid cells cost nothing.
-BYTES_FLUID = 1300
-BYTES_BOUNDARY = 900
+#: constraint); their cell tables (volcano_sph/neighbors.py) come on top, from ``table_bytes``:
+#: 2-6 rows of 3 int64 per point hashed, one row per grid cell when direct-mapped (a small grid).
+BYTES_FLUID = 1200
+BYTES_BOUNDARY = 800
 #: refuse a scene whose estimate exceeds this fraction of the machine's physical memory
 MEMORY_FRACTION = 0.8
 
@@ -62,7 +62,11 @@ def estimate(scene):
         n_erupt = e.count if e.count > 0 else max(0.0, math.ceil((s.end_time - e.start) / e.period))
         vents += disc * (e.speed * e.duration / r0 + 1.0) * n_erupt
     cells = math.prod(max(1.0, (d.upper[k] - d.lower[k]) / scene.h) for k in range(3))
-    total = (fluid + vents) * BYTES_FLUID + bnd * BYTES_BOUNDARY
+    from .neighbors import table_bytes
+    cap = min(cells, 2.0 ** 62)  # table_bytes takes an int; a grid this large is refused below anyway
+    tables = (table_bytes(min(fluid + vents, 2 ** 50), cap, 1.5) + table_bytes(min(bnd, 2 ** 50), cap)
+              if math.isfinite(fluid + vents + bnd + cells) else float("inf"))
+    total = (fluid + vents) * BYTES_FLUID + bnd * BYTES_BOUNDARY + tables
     return {"fluid": fluid, "boundary": bnd, "vents": vents, "grid_cells": cells, "bytes": total}
 
 

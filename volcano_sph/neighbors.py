@@ -92,11 +92,11 @@ MAX_KEY = 2 ** 31 - 1
 HASH_MUL = 2654435761  # Knuth's multiplicative constant, about 2^32 / golden ratio
 
 
-@register_jitable  # plain Python where called from Python (the CUDA simulator), compiled inline
-def hash_key(key):  # where called from jitted code of either backend
+@register_jitable  # plain Python where called from Python (the CUDA simulator), compiled where
+def hash_key(key):  # called from jitted code of either backend
     """Row hash of a cell key in [0, MAX_KEY): the product stays below 2^63 (no wrap-around in any
     integer type), and its high bits are folded onto the low ones that the mask keeps."""
-    h = key * 2654435761
+    h = key * HASH_MUL
     return h ^ (h >> 31)
 
 
@@ -161,6 +161,16 @@ def new_table(n, n_cells, direct=None):
     tab[0] = -1 if direct else P - 1
     tab[3::3] = -1
     return tab
+
+
+def table_bytes(n, n_cells, growth=1.0):
+    """Bytes of the cell table for n points (x ``growth``, a table regrown 1.5x for emission) of a
+    grid of n_cells cells (the kind ``new_table`` picks)."""
+    m = int(math.ceil(n * growth))
+    P = table_rows(m)
+    if n_cells <= DIRECT_CELLS_PER_ROW * P:
+        P = n_cells
+    return 24 * (P + 2)
 
 
 def table_fits(tab_len, n, n_cells):

@@ -21,6 +21,7 @@ from . import kernels as _kernels
 from . import sampling
 from .backends import get_backend
 from .effects import before_pressure, build_effects, hook_of, scene_effects
+from . import neighbors as _nbmod
 from .neighbors import Grid, new_table, table_fits
 from .context import StepContext
 from .physics.pressure_pcisph2009 import PCISPH, pcisph_delta
@@ -31,6 +32,7 @@ from .state import FLUID_CORE, FLUID_SCRATCH, ParticleState
 #: cell keys must stay below neighbors.MAX_KEY (the hash's no-overflow bound; the smoke's dead cell is
 #: key n_cells); empty cells cost no memory or time (hashed cell table)
 MAX_GRID_CELLS = 2_000_000_000
+assert MAX_GRID_CELLS + 1 < _nbmod.MAX_KEY
 
 
 class SimulationError(RuntimeError):

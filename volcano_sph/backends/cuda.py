@@ -487,7 +487,7 @@ class CUDABackend(StageBackend):
         rows + points), the table sized by the points."""
         rows = tab.shape[0] // 3  # header + P + reserved
         self._launch(reset_table_k, rows - 1, tab)
-        cnt = self._scratch_n("_cnt", rows)
+        cnt = self._scratch_n("_tab_cnt", rows)  # (not _cnt: the 1-entry counter of count_nonzero)
         cnt = cnt[:rows] if cnt.shape[0] > rows else cnt
         self._launch(fill_int_k, rows, cnt, 0)
         row_of = self._scratch_n("_row", n)[:n]  # the kernels bound themselves by its length
