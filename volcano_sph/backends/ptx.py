@@ -102,6 +102,11 @@ def exercise(backend, scene_variants, steps=2):
             backend.count_in_slab(s.f["x"], v.e.position, v.dir, v.radius + s.r0, 2.0 * s.r0, s.s["clamped"])
     xs = np.random.default_rng(0).random((16, 3)) * 0.05
     su.field(xs, np.full(16, 1e-6), np.full(16, 1000.0), 0.02, 0.01, backend.kernel, True, backend=backend)
+    # a scan longer than one tile (the tiny scenes' arrays fit in one): the device-wide scan's pass
+    # that adds the tile totals launches too
+    if hasattr(backend, "_scan"):  # a CUDA backend (exercise also drives recording CPU ones)
+        from . import cuda as _cb
+        backend._scan(np.zeros(2 * _cb.SCAN_TILE + 1, np.int64))
 
 
 def compile_all(scene_variants, cc=(9, 0), kernel="cubic_spline", steps=2):
