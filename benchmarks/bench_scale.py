@@ -58,19 +58,23 @@ t0 = time.perf_counter()
 for _ in range(warmup):
     s.step()
 warm = time.perf_counter() - t0
-walls, stages = [], []
+walls, stages, its, wet = [], [], [], []
+w = getattr(s, "wall", None) or {}
 for _ in range(steps):
     for k in s.timers:
         s.timers[k] = 0.0
     t0 = time.perf_counter()
-    s.step()
+    rec = s.step()
     walls.append(time.perf_counter() - t0)
     stages.append(dict(s.timers))
+    its.append(int(rec["iterations"]))
+    wet.append(int(w["cnt"][0]) if "cnt" in w else -1)  # the wall constraint's active set (where it has one)
 i = int(np.argsort(walls, kind="stable")[(len(walls) - 1) // 2])
 sm = [e for e in s.effects if hasattr(e, "arr") and getattr(e, "arr", None) is not None]
 print("RESULT " + json.dumps(dict(n_lava=int(s.n_fluid), n_boundary=int(s.n_boundary),
       n_smoke=int(sm[0].arr.n) if sm else 0, setup_s=setup, warmup_s=warm, step_s=walls[i],
-      step_min_s=min(walls), step_max_s=max(walls), steps=steps, stages_s=stages[i],
+      step_min_s=min(walls), step_max_s=max(walls), steps=steps, stages_s=stages[i], iterations=its[i],
+      iterations_mean=float(np.mean(its)), n_wall_active=wet[i],
       rss_setup_bytes=rss_setup, rss_peak_bytes=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
       grid_cells=int(s.grid.n_cells))))
 """ % {"r0": R0, "crater": CRATER}
@@ -114,7 +118,8 @@ def main(argv=None):
         rows.append(r)
         st = " ".join(f"{k}={v * 1e3:.1f}" for k, v in r["stages_s"].items() if v > 5e-4)
         print(f"{r['n_lava']:>8d} lava {r['n_boundary']:>8d} mountain {r['n_smoke']:>6d} smoke: step "
-              f"{r['step_s'] * 1e3:8.1f} ms (min {r['step_min_s'] * 1e3:.1f}, max {r['step_max_s'] * 1e3:.1f}); "
+              f"{r['step_s'] * 1e3:8.1f} ms (min {r['step_min_s'] * 1e3:.1f}, max {r['step_max_s'] * 1e3:.1f}), "
+              f"{r['iterations']} corrections, {r['n_wall_active']} wall-active; "
               f"set-up {r['setup_s']:.1f} s, warm-up {r['warmup_s']:.1f} s; peak {r['rss_peak_bytes'] / 1e9:.2f} GB"
               f"  [ms] {st}", flush=True)
     n = np.array([r["n_lava"] for r in rows], float)
@@ -142,7 +147,14 @@ def main(argv=None):
          "warmup_s": ("n", [r["warmup_s"] for r in rows], {"units": "s", "long_name": "first steps (JIT, first touch)"}),
          "rss_peak_bytes": ("n", rss, {"units": "bytes", "long_name": "peak resident memory of the run's process"}),
          "n_boundary": ("n", [r["n_boundary"] for r in rows], {"units": "1"}),
-         "n_smoke": ("n", [r["n_smoke"] for r in rows], {"units": "1"})},
+         "n_smoke": ("n", [r["n_smoke"] for r in rows], {"units": "1"}),
+         "iterations": ("n", [r.get("iterations", -1) for r in rows],
+                        {"units": "1", "long_name": "PCISPH corrections of the median step"}),
+         "iterations_mean": ("n", [r.get("iterations_mean", np.nan) for r in rows],
+                             {"units": "1", "long_name": "PCISPH corrections, mean over the timed steps"}),
+         "n_wall_active": ("n", [r.get("n_wall_active", -1) for r in rows],
+                           {"units": "1", "long_name": "boundary particles in the wall constraint's active set "
+                                                       "(-1: the revision iterates every boundary particle)"})},
         coords={"n": ("n", n.astype(np.int64), {"units": "1", "long_name": "lava particles"}),
                 "stage": stages},
         attrs={"scene": "cases/eruption.toml --scale paper, lava placed as a cube above the crater floor",

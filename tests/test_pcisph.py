@@ -224,3 +224,34 @@ def test_pure_pcisph_scene_builds_only_its_stages():
     s = Solver(tiny_dam(**{"effects": {}}))
     assert s.stage_names == ["neighbour_search", "density", "pressure", "integrate"]
     assert set(s.f) == {"x", "v", "p", "m", "pid"}
+
+
+def _wetted(xb, xf, h):
+    """Boundary particles with a fluid particle closer than h [m] (brute force over all pairs)."""
+    d2 = ((xb[:, None, :] - xf[None, :, :]) ** 2).sum(axis=-1)
+    return (d2 < h * h).any(axis=1)
+
+
+def test_wall_constraint_works_on_the_wetted_boundary_only():
+    """The wall constraint (physics/pressure_pcisph2009.py) runs over the boundary particles with
+    fluid closer than h, found here by brute force over all pairs; every other boundary particle
+    carries p_b = 0: also one that starts with a pressure (set here by hand, as if left from an
+    earlier contact) and whose packing alone would violate its constraint (sigma_b < 0, by hand),
+    and the wall does push where it is wetted."""
+    s = Solver(tiny_dam())
+    xb = s.bnd_host["x"]
+    far = ~_wetted(xb, s.backend.to_host(s.f["x"]), 2.5 * s.h)
+    assert far.sum() > 100
+    s.wall["sigma"][far] = -50.0  # kg/m^3: iterated, p_b would grow by delta_b * 50 per correction
+    s.bnd["pb"][far] = 1.0e3  # Pa
+    for _ in range(8):
+        xf = s.backend.to_host(s.f["x"]).copy()
+        s.step()
+        wet = _wetted(xb, xf, s.h)
+        n = int(s.wall["cnt"][0])
+        assert n == wet.sum()
+        assert np.array_equal(np.sort(s.wall["act"][:n]), np.flatnonzero(wet))
+        pb = s.backend.to_host(s.bnd["pb"])
+        assert np.all(pb[~wet] == 0.0)
+        assert pb[wet].max() > 0.0
+    assert not wet[far].any()

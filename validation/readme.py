@@ -333,18 +333,29 @@ def performance_block(reports="reports", results=None) -> str:
              f"with {lab} lava particles: the least-squares line has its intercept at "
              f"{1e3 * float(a['intercept_s']):.0f} ms ({100 * float(a['intercept_fraction']):.0f} % of the step at "
              f"{_k(int(n.max()))}) and a slope of {1e6 * float(a['slope_s_per_particle']):.2f} µs per lava "
-             f"particle-step, so the cost does not yet follow the lava alone: with no lava the step is "
+             f"particle-step, "
+             + ("so the cost follows the lava" if float(a["intercept_fraction"]) < 0.1
+                else "so the cost does not yet follow the lava alone")
+             + ": with no lava the step is "
              + ", ".join(f"{k} {1e3 * v:.0f} ms" for v, k in top)
+             + (". PCISPH corrections per step: " + " / ".join(str(int(v)) for v in d.iterations.values)
+                + (", boundary particles in the wall constraint's active set: "
+                   + " / ".join(f"{int(v):,}" for v in d.n_wall_active.values)
+                   if "n_wall_active" in d and int(d.n_wall_active.min()) >= 0 else "")
+                if "iterations" in d and int(d.iterations.min()) >= 0 else "")
              + f". Peak memory {float(d.rss_peak_bytes.values[0]) / 1e9:.2f} GB with no lava "
              f"({float(a['bytes_per_mountain_particle']):.0f} B per mountain particle), "
              f"{float(a['bytes_per_lava_particle']):.0f} B more per lava particle.")
-        before = results / "bench_scale_before.nc"
-        if before.exists():
-            b = _open(before).sortby("n")
+        for label, what in (("prev", "the hashed cell table, the wall constraint over the whole mountain"),
+                            ("before", "the dense grid")):
+            other = results / f"bench_scale_{label}.nc"
+            if not other.exists():
+                continue
+            b = _open(other).sortby("n")
             common = [k for k in n if k in set(b.n.values)]
             if common:
-                s += (f" The same runs on {b.attrs.get('git_rev', 'the earlier revision')} (the dense grid; same "
-                      f"sitting) with " + " / ".join(_k(int(k)) if k else "0" for k in common) + " lava: "
+                s += (f" The same runs on {b.attrs.get('git_rev', 'an earlier revision')} ({what}; same sitting) "
+                      f"with " + " / ".join(_k(int(k)) if k else "0" for k in common) + " lava: "
                       + " / ".join(f"{1e3 * float(b.step_s.sel(n=k)):.0f}" for k in common) + " ms per step, peak "
                       + " / ".join(f"{float(b.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB (now "
                       + " / ".join(f"{float(d.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB).")

@@ -35,10 +35,11 @@ def _leaves(tab):
 
 
 def _call(st, idx, kernel_expr):
-    """The call of the stage function inside the loop body (index expression idx)."""
+    """The call of the stage function inside the loop body (index expression idx); ``out`` is
+    stored at the particle's own index (``out[index[t]]`` for a stage over an index set)."""
     args = [kernel_expr if a in ("W", "F") else a for a in st.fn_params]
     call = f"_{st.fn.__name__}({', '.join([idx] + args)})"
-    return f"{st.out}[i_] = {call}" if st.out else call
+    return f"{st.out}[{idx}] = {call}" if st.out else call
 
 
 def _meta(tab):

@@ -270,7 +270,8 @@ class Solver:
             self.wall = {"sigma": b.asarray(sigma), "dunit": b.zeros(nbd, np.float64),
                          "rho": b.zeros(nbd, np.float64), "start": b.zeros(nbd + 1, np.int64),
                          "idx": b.zeros(max(1, 10 * self.n_fluid), np.int64),
-                         "slot": b.zeros(max(1, 10 * self.n_fluid), np.int64)}
+                         "slot": b.zeros(max(1, 10 * self.n_fluid), np.int64),
+                         "act": b.zeros(nbd, np.int64), "cnt": b.zeros(1, np.int64)}  # the wall's active set
 
     # --------------------------------------------------------------------------- bookkeeping
     def diag_names(self):

@@ -16,7 +16,8 @@ says everything the backends need:
 - ``out``: the launcher stores f's return value, ``out[i] = f(i, ...)`` (the array is appended to
   the launcher's arguments);
 - ``count``: the loop runs over the first ``count[0]`` entries only (an active set whose size
-  stays on the device); ``index``: f is called with ``index[t]`` instead of ``t``;
+  stays on the device); ``index``: f is called with ``index[t]`` instead of ``t``, and ``out``
+  is stored at ``out[index[t]]``;
 - scalar arguments annotated ``float`` or ``int`` in f's signature are converted before the
   launch, so a launch never compiles a second specialisation for a Python int where a float is
   meant.
@@ -94,8 +95,6 @@ class Stage:
                 raise ValueError(f"stage {self.launcher}: {a!r} is not an argument of {self.fn.__name__}")
         if self.out and self.out in self.fn_params:
             raise ValueError(f"stage {self.launcher}: out={self.out!r} is also an argument of {self.fn.__name__}")
-        if self.out and self.index:
-            raise ValueError(f"stage {self.launcher}: out with index is not supported (store inside the function)")
 
 
 def stage_modules() -> list[str]:

@@ -12,11 +12,31 @@ backends. A new stage needs no method here: call ``backend.run("name", ...)``.
 """
 from __future__ import annotations
 
+import numpy as np
+
 _CASTS = {"float": float, "int": int}
 
 
 class StageBackend:
     META: dict = {}  # launcher name -> (domain position, kernel, casts): set by each backend
+
+    # -- int64 scratch arrays, allocated by the backend's ``empty`` (host or device) and kept
+    def _scratch(self, attr, n):
+        """An int64 scratch of exactly n entries."""
+        a = getattr(self, attr, None)
+        if a is None or a.shape[0] != n:
+            a = self.empty(n, np.int64)
+            setattr(self, attr, a)
+        return a
+
+    def _scratch_n(self, attr, n):
+        """An int64 scratch of at least n entries (grown by 1.5x, so emission does not allocate
+        every step)."""
+        a = getattr(self, attr, None)
+        if a is None or a.shape[0] < n:
+            a = self.empty(max(n + n // 2, 16), np.int64)
+            setattr(self, attr, a)
+        return a
 
     def run(self, name, *args):
         pos, kern, casts = self.META[name]
@@ -59,16 +79,16 @@ class StageBackend:
     def integrate(self, x, v, x_pred, v_pred, lo, hi, clamped):
         self.run("integrate", x, v, x_pred, v_pred, lo[0], lo[1], lo[2], hi[0], hi[1], hi[2], self.per, clamped)
 
-    # -- wall constraint (boundary particles carry a pressure p_b)
-    def wall_density(self, bnd, x, m, bf, h, rho_w):
-        self.run("wall_density", bnd["x"], x, m, bf[0], bf[1], h, self.per, rho_w)
+    # -- wall constraint (boundary particles carry a pressure p_b), over its active set act[:cnt[0]]
+    def wall_density(self, bnd, x, m, bf, h, rho_w, act, cnt):
+        self.run("wall_density", act, cnt, bnd["x"], x, m, bf[0], bf[1], h, self.per, rho_w)
 
-    def wall_delta(self, bnd, x, m, rho0, bf, h, dunit_proto, dunitb):
-        self.run("wall_delta", bnd["x"], x, m, bnd["psi"], rho0, bf[0], bf[1], h, self.per, float(dunit_proto),
-                 dunitb)
+    def wall_delta(self, bnd, x, m, rho0, bf, h, dunit_proto, dunitb, act, cnt):
+        self.run("wall_delta", act, cnt, bnd["x"], x, m, bnd["psi"], rho0, bf[0], bf[1], h, self.per,
+                 float(dunit_proto), dunitb)
 
-    def wall_pressure_update(self, rho_w, sigma, dunitb, inv_dt2, pb):
-        self.run("wall_pressure_update", rho_w, sigma, dunitb, float(inv_dt2), pb)
+    def wall_pressure_update(self, rho_w, sigma, dunitb, inv_dt2, pb, act, cnt):
+        self.run("wall_pressure_update", act, cnt, rho_w, sigma, dunitb, float(inv_dt2), pb)
 
     # -- viscosity (physics/viscosity_seeton2006.py, viscosity_morris1997.py, viscosity_implicit.py)
     def seeton_mu(self, T, q, y, gamma, rho0, mu_min, mu_max, mu):

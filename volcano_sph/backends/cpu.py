@@ -120,6 +120,21 @@ def heat_active(flag, bf_start, act, cnt):
 
 
 @njit(cache=True)
+def wall_active(bf_start, pb, act, cnt):
+    """Active set of the wall constraint (physics/pressure_pcisph2009.py): the boundary particles
+    with fluid neighbours this step, in index order; every other one gets p_b = 0 [Pa] (written only
+    where it is not 0 already). cnt[0] = their number."""
+    n = 0
+    for b in range(pb.shape[0]):
+        if bf_start[b + 1] > bf_start[b]:
+            act[n] = b
+            n += 1
+        elif pb[b] != 0.0:
+            pb[b] = 0.0
+    cnt[0] = n
+
+
+@njit(cache=True)
 def ordered_sum(a):
     """Serial sum: the same result for any thread count (reproducible CG)."""
     s = 0.0
@@ -226,23 +241,7 @@ class CPUBackend(StageBackend):
     def sync(self):
         pass
 
-    def _scratch(self, attr, n):
-        a = getattr(self, attr, None)
-        if a is None or a.shape[0] != n:
-            a = np.empty(n, np.int64)
-            setattr(self, attr, a)
-        return a
-
     # -- neighbour search
-    def _scratch_n(self, attr, n):
-        """An int64 scratch of at least n entries (grown by 1.5x, so emission does not allocate
-        every step)."""
-        a = getattr(self, attr, None)
-        if a is None or a.shape[0] < n:
-            a = np.empty(max(n + n // 2, 16), np.int64)
-            setattr(self, attr, a)
-        return a
-
     def sort_by_cell(self, x, grid, cell, perm, tab):
         cell_ids(x, *grid.args(), cell)
         n = cell.shape[0]
@@ -276,6 +275,9 @@ class CPUBackend(StageBackend):
 
     def heat_active(self, flag, bf, act, cnt):
         heat_active(flag, bf[0], act, cnt)
+
+    def wall_active(self, bf, pb, act, cnt):
+        wall_active(bf[0], pb, act, cnt)
 
     # -- scans and reductions
     def _scan_total(self, counts):

@@ -250,6 +250,18 @@ def heat_active_k(flag, bf_start, act, cnt):
 
 
 @cuda.jit
+def wall_active_k(bf_start, pb, act, cnt):
+    """Active set of the wall constraint (physics/pressure_pcisph2009.py), appended by atomics (any
+    order: each particle's update reads its own entries only); every other p_b set to 0 [Pa]."""
+    b = cuda.grid(1)
+    if b < pb.shape[0]:
+        if bf_start[b + 1] > bf_start[b]:
+            act[cuda.atomic.add(cnt, 0, 1)] = b
+        elif pb[b] != 0.0:
+            pb[b] = 0.0
+
+
+@cuda.jit
 def sum_max_k(a, out):
     """out[0] += sum(a), out[1] = max(out[1], max(a)): block tree reduction, one atomic per block."""
     ssum = cuda.shared.array(THREADS, float64)
@@ -456,13 +468,6 @@ class CUDABackend(StageBackend):
     def _readback(self, a):
         return a.copy_to_host()
 
-    def _scratch(self, attr, n):
-        a = getattr(self, attr, None)
-        if a is None or a.shape[0] != n:
-            a = self.empty(n, np.int64)
-            setattr(self, attr, a)
-        return a
-
     def _scan(self, a, level=0):
         """Inclusive prefix sum of the int64 array a in place, device-wide: one block per tile of
         SCAN_TILE elements, then the tile totals scanned the same way (recursively: 2048^2 = 4 M
@@ -496,14 +501,6 @@ class CUDABackend(StageBackend):
         fill = self._scratch_n("_tfill_rows", rows)
         self._launch(table_ranges_k, rows - 1, cnt, tab, fill)
         self._launch(scatter_k, n, row_of, fill, perm)
-
-    def _scratch_n(self, attr, n):
-        """A device int64 scratch of at least n entries (grown by 1.5x)."""
-        a = getattr(self, attr, None)
-        if a is None or a.shape[0] < n:
-            a = self.empty(max(n + n // 2, 16), np.int64)
-            setattr(self, attr, a)
-        return a
 
     def sort_by_cell(self, x, grid, cell, perm, tab):
         self._launch(cell_ids_k, x.shape[0], x, *grid.args(), cell)
@@ -551,6 +548,10 @@ class CUDABackend(StageBackend):
     def heat_active(self, flag, bf, act, cnt):
         self._launch(fill_int_k, 1, cnt, 0)
         self._launch(heat_active_k, flag.shape[0], flag, bf[0], act, cnt)
+
+    def wall_active(self, bf, pb, act, cnt):
+        self._launch(fill_int_k, 1, cnt, 0)
+        self._launch(wall_active_k, pb.shape[0], bf[0], pb, act, cnt)
 
     # -- scans and reductions
     def _scan_total(self, counts):

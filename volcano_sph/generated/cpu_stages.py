@@ -46,6 +46,7 @@ _integrate_i = njit(cache=True)(m_pressure_pcisph2009.integrate_i)
 _wall_density_i = njit(cache=True)(m_pressure_pcisph2009.wall_density_i)
 _wall_delta_i = njit(cache=True)(m_pressure_pcisph2009.wall_delta_i)
 _wall_pressure_update_i = njit(cache=True)(m_pressure_pcisph2009.wall_pressure_update_i)
+_wall_reset_i = njit(cache=True)(m_pressure_pcisph2009.wall_reset_i)
 _smoke_kill_i = njit(cache=True)(m_smoke_zhang2017.smoke_kill_i)
 _smoke_count_i = njit(cache=True)(m_smoke_zhang2017.smoke_count_i)
 _smoke_spawn_i = njit(cache=True)(m_smoke_zhang2017.smoke_spawn_i)
@@ -207,21 +208,27 @@ def integrate(x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, per, clamped):
 
 
 @njit(parallel=True, cache=True)
-def wall_density(xb, x, m, bf_start, bf_idx, h, per, rho_w, W):
-    for i_ in prange(xb.shape[0]):
-        rho_w[i_] = _wall_density_i(i_, xb, x, m, bf_start, bf_idx, h, per, W)
+def wall_density(act, cnt, xb, x, m, bf_start, bf_idx, h, per, rho_w, W):
+    for i_ in prange(cnt[0]):
+        rho_w[act[i_]] = _wall_density_i(act[i_], xb, x, m, bf_start, bf_idx, h, per, W)
 
 
 @njit(parallel=True, cache=True)
-def wall_delta(xb, x, m, psi_b, rho0, bf_start, bf_idx, h, per, dunit_proto, dunitb, F):
-    for i_ in prange(xb.shape[0]):
-        dunitb[i_] = _wall_delta_i(i_, xb, x, m, psi_b, rho0, bf_start, bf_idx, h, per, F, dunit_proto)
+def wall_delta(act, cnt, xb, x, m, psi_b, rho0, bf_start, bf_idx, h, per, dunit_proto, dunitb, F):
+    for i_ in prange(cnt[0]):
+        dunitb[act[i_]] = _wall_delta_i(act[i_], xb, x, m, psi_b, rho0, bf_start, bf_idx, h, per, F, dunit_proto)
 
 
 @njit(parallel=True, cache=True)
-def wall_pressure_update(rho_w, sigma, dunitb, inv_dt2, pb):
-    for i_ in prange(pb.shape[0]):
-        _wall_pressure_update_i(i_, rho_w, sigma, dunitb, inv_dt2, pb)
+def wall_pressure_update(act, cnt, rho_w, sigma, dunitb, inv_dt2, pb):
+    for i_ in prange(cnt[0]):
+        _wall_pressure_update_i(act[i_], rho_w, sigma, dunitb, inv_dt2, pb)
+
+
+@njit(parallel=True, cache=True)
+def wall_reset(act, cnt, pb):
+    for i_ in prange(cnt[0]):
+        _wall_reset_i(act[i_], pb)
 
 
 @njit(parallel=True, cache=True)
@@ -407,7 +414,8 @@ META = {
     'integrate': (0, None, ()),
     'wall_density': (0, 'W', ()),
     'wall_delta': (0, 'F', ()),
-    'wall_pressure_update': (4, None, ()),
+    'wall_pressure_update': (0, None, ()),
+    'wall_reset': (0, None, ()),
     'smoke_kill': (0, None, ()),
     'smoke_count': (0, None, ()),
     'smoke_spawn': (0, None, ()),
@@ -436,4 +444,4 @@ META = {
     'surface_field': (17, 'W', ()),
 }
 
-LAUNCHERS = {'collide': collide, 'heat_rate': heat_rate, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'bb_weights': bb_weights, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'cool': cool, 'damping': damping, 'density': density, 'kernel_sums': kernel_sums, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'local_delta': local_delta, 'compression': compression, 'pressure_accel': pressure_accel, 'integrate': integrate, 'wall_density': wall_density, 'wall_delta': wall_delta, 'wall_pressure_update': wall_pressure_update, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_density': smoke_density, 'smoke_vorticity': smoke_vorticity, 'smoke_accel': smoke_accel, 'smoke_commit': smoke_commit, 'visc_lap': visc_lap, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'viscosity_var': viscosity_var, 'seeton_mu': seeton_mu, 'xsph': xsph, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column, 'surface_field': surface_field}
+LAUNCHERS = {'collide': collide, 'heat_rate': heat_rate, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'bb_weights': bb_weights, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'cool': cool, 'damping': damping, 'density': density, 'kernel_sums': kernel_sums, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'local_delta': local_delta, 'compression': compression, 'pressure_accel': pressure_accel, 'integrate': integrate, 'wall_density': wall_density, 'wall_delta': wall_delta, 'wall_pressure_update': wall_pressure_update, 'wall_reset': wall_reset, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_density': smoke_density, 'smoke_vorticity': smoke_vorticity, 'smoke_accel': smoke_accel, 'smoke_commit': smoke_commit, 'visc_lap': visc_lap, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'viscosity_var': viscosity_var, 'seeton_mu': seeton_mu, 'xsph': xsph, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column, 'surface_field': surface_field}

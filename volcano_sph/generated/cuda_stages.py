@@ -46,6 +46,7 @@ _integrate_i = cuda.jit(device=True)(m_pressure_pcisph2009.integrate_i)
 _wall_density_i = cuda.jit(device=True)(m_pressure_pcisph2009.wall_density_i)
 _wall_delta_i = cuda.jit(device=True)(m_pressure_pcisph2009.wall_delta_i)
 _wall_pressure_update_i = cuda.jit(device=True)(m_pressure_pcisph2009.wall_pressure_update_i)
+_wall_reset_i = cuda.jit(device=True)(m_pressure_pcisph2009.wall_reset_i)
 _smoke_kill_i = cuda.jit(device=True)(m_smoke_zhang2017.smoke_kill_i)
 _smoke_count_i = cuda.jit(device=True)(m_smoke_zhang2017.smoke_count_i)
 _smoke_spawn_i = cuda.jit(device=True)(m_smoke_zhang2017.smoke_spawn_i)
@@ -180,10 +181,17 @@ def integrate(x, v, x_pred, v_pred, lo0, lo1, lo2, hi0, hi1, hi2, per, clamped):
 
 
 @cuda.jit
-def wall_pressure_update(rho_w, sigma, dunitb, inv_dt2, pb):
+def wall_pressure_update(act, cnt, rho_w, sigma, dunitb, inv_dt2, pb):
     i_ = cuda.grid(1)
-    if i_ < pb.shape[0]:
-        _wall_pressure_update_i(i_, rho_w, sigma, dunitb, inv_dt2, pb)
+    if i_ < cnt[0]:
+        _wall_pressure_update_i(act[i_], rho_w, sigma, dunitb, inv_dt2, pb)
+
+
+@cuda.jit
+def wall_reset(act, cnt, pb):
+    i_ = cuda.grid(1)
+    if i_ < cnt[0]:
+        _wall_reset_i(act[i_], pb)
 
 
 @cuda.jit
@@ -365,16 +373,16 @@ def make(W, F):
             _pressure_accel_i(i_, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, per, F, a_p)
 
     @cuda.jit
-    def wall_density(xb, x, m, bf_start, bf_idx, h, per, rho_w):
+    def wall_density(act, cnt, xb, x, m, bf_start, bf_idx, h, per, rho_w):
         i_ = cuda.grid(1)
-        if i_ < xb.shape[0]:
-            rho_w[i_] = _wall_density_i(i_, xb, x, m, bf_start, bf_idx, h, per, W)
+        if i_ < cnt[0]:
+            rho_w[act[i_]] = _wall_density_i(act[i_], xb, x, m, bf_start, bf_idx, h, per, W)
 
     @cuda.jit
-    def wall_delta(xb, x, m, psi_b, rho0, bf_start, bf_idx, h, per, dunit_proto, dunitb):
+    def wall_delta(act, cnt, xb, x, m, psi_b, rho0, bf_start, bf_idx, h, per, dunit_proto, dunitb):
         i_ = cuda.grid(1)
-        if i_ < xb.shape[0]:
-            dunitb[i_] = _wall_delta_i(i_, xb, x, m, psi_b, rho0, bf_start, bf_idx, h, per, F, dunit_proto)
+        if i_ < cnt[0]:
+            dunitb[act[i_]] = _wall_delta_i(act[i_], xb, x, m, psi_b, rho0, bf_start, bf_idx, h, per, F, dunit_proto)
 
     @cuda.jit
     def smoke_density(xs, m, nb_start, nb_idx, h, rho):
@@ -448,7 +456,8 @@ META = {
     'integrate': (0, None, ()),
     'wall_density': (0, 'W', ()),
     'wall_delta': (0, 'F', ()),
-    'wall_pressure_update': (4, None, ()),
+    'wall_pressure_update': (0, None, ()),
+    'wall_reset': (0, None, ()),
     'smoke_kill': (0, None, ()),
     'smoke_count': (0, None, ()),
     'smoke_spawn': (0, None, ()),
@@ -477,4 +486,4 @@ META = {
     'surface_field': (17, 'W', ()),
 }
 
-PLAIN = {'collide': collide, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'damping': damping, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'compression': compression, 'integrate': integrate, 'wall_pressure_update': wall_pressure_update, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_commit': smoke_commit, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'seeton_mu': seeton_mu, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column}
+PLAIN = {'collide': collide, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'damping': damping, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'compression': compression, 'integrate': integrate, 'wall_pressure_update': wall_pressure_update, 'wall_reset': wall_reset, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_commit': smoke_commit, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'seeton_mu': seeton_mu, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column}

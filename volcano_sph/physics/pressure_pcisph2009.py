@@ -28,6 +28,17 @@ is a wall pressure p_b >= 0, iterated with the fluid pressures (``wall_pressure_
 the pair force becomes -psi_b (p_i + p_b)/rho0^2 grad W_ib: symmetric like a fluid pair, and still
 a pure constraint force (it is -lambda_b grad_i C_b), so it does no work and pumps no energy.
 
+Only the boundary particles with fluid within h this step take part (the wall's active set, built
+once per step by the backend's ``wall_active``); every other one carries p_b = 0. A constraint
+with no fluid in reach has nothing to hold: its fluid part is 0, and p_b cannot act on any fluid
+this step (b is in no fluid particle's boundary list). Iterating p_b there anyway cost, at paper
+scale, passes over all 3.07 M mountain particles in every PCISPH iteration with no lava near. With
+sigma_b >= 0 (every boundary our samplers build: min sigma_b > 0 in all cases/) the iteration
+drives such a p_b to 0 in one correction anyway, so results are unchanged (bit-identical on the
+CPU, ``benchmarks.compare_revs --results``); a packing with sigma_b < 0 (V_b < r0^3) would have
+let it grow without bound, to be felt by the first fluid particle to arrive. So the multiplier of
+an inactive constraint is 0, and the per-step wall work follows the wetted boundary.
+
 Units: p [Pa], rho [kg/m^3], a [m/s^2], delta [m^2/s^2 per kg/m^3 = Pa m^3/kg].
 """
 import math
@@ -178,6 +189,11 @@ def wall_pressure_update_i(b, rho_w, sigma, dunitb, inv_dt2, pb):
     pb[b] = v if v > 0.0 else 0.0
 
 
+def wall_reset_i(b, pb):
+    """p_b = 0 [Pa] (a pressure solve that starts from 0; run over the wall's active set)."""
+    pb[b] = 0.0
+
+
 def pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, per, F, a_p):
     """Pressure acceleration [m/s^2] at positions ``x``.
 
@@ -284,8 +300,11 @@ class PCISPH:
             b.local_delta(f["x"], f["m"], ctx.rho0, ctx.nb, ctx.bnd, ctx.h, ctx.delta_unit, s["dunit"])
         else:
             b.fill_scalar(s["dunit"], ctx.delta_unit)
-        if ctx.use_wall:
-            b.wall_delta(ctx.bnd, f["x"], f["m"], ctx.rho0, ctx.bf, ctx.h, ctx.delta_unit, ctx.wall["dunit"])
+        if ctx.use_wall:  # the wall's active set for this step's lists; every other p_b set to 0
+            w = ctx.wall
+            b.wall_active(ctx.bf, ctx.bnd["pb"], w["act"], w["cnt"])
+            b.wall_delta(ctx.bnd, f["x"], f["m"], ctx.rho0, ctx.bf, ctx.h, ctx.delta_unit, w["dunit"], w["act"],
+                         w["cnt"])
 
     def solve(self, ctx, dt, restart):
         """The PCISPH loop at step dt [s] on the fixed a_np. Returns (error tested against eta, mean,
@@ -298,8 +317,8 @@ class PCISPH:
         else:
             b.fill_vec(s["a_p"], (0.0, 0.0, 0.0))
             b.fill_scalar(f["p"], 0.0)
-            if use_wall:
-                b.fill_scalar(bnd["pb"], 0.0)
+            if use_wall:  # inactive p_b are 0 already (wall_active)
+                b.run("wall_reset", wall["act"], wall["cnt"], bnd["pb"])
         it = 0
         while True:
             b.predict(f["x"], f["v"], s["a_np"], s["a_p"], dt, s["x_pred"], s["v_pred"])
@@ -307,7 +326,7 @@ class PCISPH:
                 e.after_predict(ctx)
             b.density(s["x_pred"], f["m"], nb, bnd, h, s["rho_pred"])
             if use_wall:
-                b.wall_density(bnd, s["x_pred"], f["m"], ctx.bf, h, wall["rho"])
+                b.wall_density(bnd, s["x_pred"], f["m"], ctx.bf, h, wall["rho"], wall["act"], wall["cnt"])
             b.compression(s["rho_pred"], rho0, s["err"])
             e_mean, e_max = b.mean_max(s["err"])
             e = e_mean if sv.error_norm == "mean" else e_max
@@ -315,7 +334,8 @@ class PCISPH:
                 return e, e_mean, e_max, it
             b.pressure_update(s["rho_pred"], rho0, s["dunit"], inv_dt2, f["p"], s["err"])
             if use_wall:
-                b.wall_pressure_update(wall["rho"], wall["sigma"], wall["dunit"], inv_dt2, bnd["pb"])
+                b.wall_pressure_update(wall["rho"], wall["sigma"], wall["dunit"], inv_dt2, bnd["pb"], wall["act"],
+                                       wall["cnt"])
             b.pressure_accel(f["x"], f["m"], f["p"], rho0, nb, bnd, h, s["a_p"])
             it += 1
 
@@ -324,5 +344,8 @@ class PCISPH:
 STAGES = (Stage(predict_i, over="x"), Stage(pressure_update_i, over="p"),
           Stage(delta_i, name="local_delta", over="x", out="dunit"), Stage(compression_i, over="rho"),
           Stage(pressure_accel_i, over="x"), Stage(integrate_i, over="x"),
-          Stage(wall_density_i, over="xb", out="rho_w"), Stage(wall_delta_i, over="xb", out="dunitb"),
-          Stage(wall_pressure_update_i, over="pb"))
+          # the wall constraint runs over its active set only: act[:cnt[0]] (module docstring)
+          Stage(wall_density_i, over="act", count="cnt", index="act", out="rho_w"),
+          Stage(wall_delta_i, over="act", count="cnt", index="act", out="dunitb"),
+          Stage(wall_pressure_update_i, over="act", count="cnt", index="act"),
+          Stage(wall_reset_i, over="act", count="cnt", index="act"))
