@@ -6,8 +6,9 @@
 The scene is cases/eruption.toml at ``--scale paper`` (r0 = 5 mm: 3.0 M mountain particles, a
 6 x 6 x 3.2 m domain, ~1.2e8 grid cells of h), every effect on, with its lava already placed: a
 cube of N lava particles at 1450 K just above the crater floor (the vents start after the measured
-window, so N stays fixed apart from nothing). N = 0 is the mountain alone. Each count runs in a
-fresh process (so its peak memory is its own): set-up (sampling the mountain, its static cell
+window, so N stays fixed). Above ~300k (a cube wider than WMAX = 0.34 m would cut the crater's
+bowl) the block keeps that footprint and grows upward (1 M: 1.1 m tall). N = 0 is the mountain
+alone. Each count runs in a fresh process (so its peak memory is its own): set-up (sampling the mountain, its static cell
 table and volumes) and the first ``--warmup`` steps (JIT cache load, first touch) are timed
 apart, then ``--steps`` steps are timed one by one; the median step, its min and max, and the
 median step's stage times are reported, with the peak resident memory of the process.
@@ -36,6 +37,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 R0 = 0.005  # m, the paper scale's particle spacing (cases/eruption.toml [scale.paper])
 CRATER = (3.0, 3.0, 1.13)  # m: above the crater centre (floor 1.046 m; the bowl rises outward)
+WMAX = 0.34  # m: the widest block that clears the bowl at that height (300k as a cube); more lava is a taller column
 
 CHILD = r"""
 import json, resource, sys, time
@@ -47,8 +49,9 @@ text = open(root + "/cases/eruption.toml").read()
 r0, (cx, cy, z0) = %(r0)r, %(crater)r
 if n > 0:
     L = (n * r0 ** 3) ** (1.0 / 3.0)
+    W, H = (L, L) if L <= %(wmax)r else (%(wmax)r, n * r0 ** 3 / %(wmax)r ** 2)  # wider would cut the bowl
     text += ("\n[[fluid]]\nlower = [%%r, %%r, %%r]\nupper = [%%r, %%r, %%r]\ntemperature = 1450.0\n"
-             %% (cx - L / 2, cy - L / 2, z0, cx + L / 2, cy + L / 2, z0 + L))
+             %% (cx - W / 2, cy - W / 2, z0, cx + W / 2, cy + W / 2, z0 + H))
 scene = sc.loads(text, {"emitter.start": 1000.0}, base_dir=root + "/cases", scale="paper")
 t0 = time.perf_counter()
 s = Solver(scene, "cpu")
@@ -77,7 +80,7 @@ print("RESULT " + json.dumps(dict(n_lava=int(s.n_fluid), n_boundary=int(s.n_boun
       iterations_mean=float(np.mean(its)), n_wall_active=wet[i],
       rss_setup_bytes=rss_setup, rss_peak_bytes=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
       grid_cells=int(s.grid.n_cells))))
-""" % {"r0": R0, "crater": CRATER}
+""" % {"r0": R0, "crater": CRATER, "wmax": WMAX}
 
 
 def run_count(n, steps, warmup, tree):

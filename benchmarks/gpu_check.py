@@ -629,6 +629,7 @@ def bench_count(n, steps, repeats, warm, deadline, scene="dam_break"):
             s.timers[k] = 0.0
         its = []
         b.sync()
+        rb0 = getattr(b, "readbacks", 0)
         tr = time.perf_counter()
         for _ in range(steps):
             its.append(s.step()["iterations"])
@@ -637,12 +638,14 @@ def bench_count(n, steps, repeats, warm, deadline, scene="dam_break"):
         t_last = wall / steps
         nf = s.n_fluid
         reps.append({"wall_s": wall, "us_per_particle_step": wall / steps / nf * 1e6, "iterations": float(np.mean(its)),
+                     "readbacks_per_step": (getattr(b, "readbacks", 0) - rb0) / steps,
                      "stages_us": {k: v / steps / nf * 1e6 for k, v in s.timers.items()}})
     us = np.array([r["us_per_particle_step"] for r in reps])
     row.update(steps=steps, repeats=reps, n_repeats=len(reps), us_median=float(np.median(us)), us_min=float(us.min()),
                us_max=float(us.max()), spread=float((us.max() - us.min()) / np.median(us)),
                steps_per_s_median=float(1e6 / (np.median(us) * s.n_fluid)),
                iterations_mean=float(np.mean([r["iterations"] for r in reps])),
+               readbacks_per_step=float(np.median([r["readbacks_per_step"] for r in reps])),
                stages_us_median={k: float(np.median([r["stages_us"][k] for r in reps])) for k in reps[0]["stages_us"]},
                t_sim_s=s.t)
     try:
@@ -670,6 +673,8 @@ def write_bench_nc(rows, path, attrs):
          "spread": ("n", f("spread"), {"units": "1", "long_name": "(max - min) / median over repeats"}),
          "steps_per_s": ("n", f("steps_per_s_median"), {"units": "s-1"}),
          "iterations": ("n", f("iterations_mean"), {"units": "1", "long_name": "PCISPH iterations per step"}),
+         "readbacks_per_step": ("n", f("readbacks_per_step"), {"units": "1", "long_name": "device-to-host copies per "
+                                                                                     "step (the backend's count)"}),
          "n_boundary": ("n", i32("n_boundary"), {"units": "1"}),
          "n_requested": ("n", i32("requested"), {"units": "1"}),
          "steps_per_repeat": ("n", i32("steps"), {"units": "1"}),

@@ -91,3 +91,9 @@ def test_ptxas_output_is_parsed_into_registers_and_spills():
     assert (a["entry"], a["registers"], a["spill_stores"], a["spill_loads"], a["smem"]) == ("_Z8densityPdS_", 40,
                                                                                             0, 0, 0)
     assert (b["registers"], b["stack"], b["spill_stores"], b["spill_loads"], b["smem"]) == (255, 24, 16, 20, 1024)
+
+
+def test_bench_paper_frames_refuses_a_frame_count_below_one(capsys):
+    from benchmarks import bench_paper_frames
+    assert bench_paper_frames.main(["--frames", "0"]) == 2
+    assert "--frames must be >= 1" in capsys.readouterr().err

@@ -145,3 +145,39 @@ def test_cuda_device_wide_scan_and_cell_table_on_the_simulator():
     r = subprocess.run([sys.executable, "-c", SCAN_AND_TABLE.format(root=str(ROOT))], env=env,
                        capture_output=True, text=True, timeout=900)
     assert r.returncode == 0 and "TABLE OK" in r.stdout, r.stdout[-2000:] + r.stderr[-4000:]
+
+
+READBACKS = r"""
+import sys
+sys.path.insert(0, {root!r})
+from tests.scenes import tiny_dam
+from volcano_sph.solver import Solver
+per = {{}}
+for m in (1, 4):
+    s = Solver(tiny_dam(**{{"solver.min_iterations": m, "solver.max_iterations": 30}}), "cuda")
+    assert "simulator" in s.backend.device
+    s.step()
+    rows = []
+    for _ in range(2):
+        r0 = s.backend.readbacks
+        rec = s.step()
+        assert rec["retries"] == 0
+        rows.append((s.backend.readbacks - r0, int(rec["iterations"])))
+    per[m] = rows
+print("READBACKS", per)
+# the corrections before min_iterations read nothing back; each one after it reads its error once
+base = {{n - (it - m) for m, rows in per.items() for n, it in rows}}
+assert len(base) == 1, per
+print("READBACKS OK")
+"""
+
+
+@pytest.mark.cudasim
+def test_cuda_pcisph_reads_back_only_the_corrections_it_tests():
+    """Issue 15 item 5: host round trips per step. With min_iterations = 1 and 4 the device-to-host
+    copies per step, less the corrections past min_iterations, are the same number: the first
+    min_iterations corrections of a step cost no readback (they were one each)."""
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1")
+    r = subprocess.run([sys.executable, "-c", READBACKS.format(root=str(ROOT))], env=env, capture_output=True,
+                       text=True, timeout=1500)
+    assert r.returncode == 0 and "READBACKS OK" in r.stdout, r.stdout[-2000:] + r.stderr[-4000:]

@@ -328,10 +328,10 @@ def performance_block(reports="reports", results=None) -> str:
         top = sorted(((float(v), str(k)) for k, v in zip(d.stage.values, st0.values) if float(v) > 0.005), reverse=True)
         s = (f"At the paper's scale (`python -m benchmarks.bench_scale`, `benchmarks/results/bench_scale.nc`, made at "
              f"{a.get('git_rev', '?')}: cases/eruption.toml --scale paper, {int(d.n_boundary[0]):,} mountain particles, "
-             f"a {float(a['grid_cells']):.3g}-cell grid, every effect on, the lava placed as a cube above the crater "
-             f"floor; median of {int(a['steps'])} steps after {int(a['warmup'])} warm-up steps) a step takes {rows} ms "
+             f"a {float(a['grid_cells']):.3g}-cell grid, every effect on, the lava placed as a block above the crater "
+             f"floor (a cube up to 300k, a 0.34 m wide column beyond); median of {int(a['steps'])} steps after {int(a['warmup'])} warm-up steps) a step takes {rows} ms "
              f"with {lab} lava particles: the least-squares line has its intercept at "
-             f"{1e3 * float(a['intercept_s']):.0f} ms ({100 * float(a['intercept_fraction']):.0f} % of the step at "
+             f"{1e3 * float(a['intercept_s']):.0f} ms ({100 * float(a['intercept_fraction']):.2g} % of the step at "
              f"{_k(int(n.max()))}) and a slope of {1e6 * float(a['slope_s_per_particle']):.2f} µs per lava "
              f"particle-step, "
              + ("so the cost follows the lava" if float(a["intercept_fraction"]) < 0.1
@@ -341,11 +341,15 @@ def performance_block(reports="reports", results=None) -> str:
              + (". PCISPH corrections per step: " + " / ".join(str(int(v)) for v in d.iterations.values)
                 + (", boundary particles in the wall constraint's active set: "
                    + " / ".join(f"{int(v):,}" for v in d.n_wall_active.values)
+                   + (" (the placed lava does not reach the rock within the timed steps)"
+                      if int(d.n_wall_active.max()) == 0 else "")
                    if "n_wall_active" in d and int(d.n_wall_active.min()) >= 0 else "")
                 if "iterations" in d and int(d.iterations.min()) >= 0 else "")
              + f". Peak memory {float(d.rss_peak_bytes.values[0]) / 1e9:.2f} GB with no lava "
              f"({float(a['bytes_per_mountain_particle']):.0f} B per mountain particle), "
-             f"{float(a['bytes_per_lava_particle']):.0f} B more per lava particle.")
+             f"{float(a['bytes_per_lava_particle']):.0f} B more per lava particle. At {_k(int(n.max()))} lava a step "
+             f"costs {1e6 * float(d.step_s.values[-1]) / max(int(n.max()), 1):.2f} µs per lava particle (goal of issue "
+             "15: 1.6 µs).")
         for label, what in (("prev", "the hashed cell table, the wall constraint over the whole mountain"),
                             ("before", "the dense grid")):
             other = results / f"bench_scale_{label}.nc"
@@ -354,11 +358,32 @@ def performance_block(reports="reports", results=None) -> str:
             b = _open(other).sortby("n")
             common = [k for k in n if k in set(b.n.values)]
             if common:
-                s += (f" The same runs on {b.attrs.get('git_rev', 'an earlier revision')} ({what}; same sitting) "
+                s += (f" The same runs on {b.attrs.get('git_rev', 'an earlier revision')} ({what}; this machine, one "
+                      f"run after the other) "
                       f"with " + " / ".join(_k(int(k)) if k else "0" for k in common) + " lava: "
                       + " / ".join(f"{1e3 * float(b.step_s.sel(n=k)):.0f}" for k in common) + " ms per step, peak "
                       + " / ".join(f"{float(b.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB (now "
                       + " / ".join(f"{float(d.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB).")
+        out += ["", s]
+    pf = results / "paper_frames.nc"
+    if pf.exists():
+        d = _open(pf)
+        a = d.attrs
+        nf = d.sizes["frame"]
+        later = slice(2, nf)  # frame 0 is the initial state, frame 1 includes the JIT cache load
+        s = (f"The paper-scale Eruption itself (`python -m benchmarks.bench_paper_frames`, "
+             f"`benchmarks/results/paper_frames.nc`, made at {a.get('git_rev', '?')}: `{a['command']}`, then its "
+             f"Table 2): {nf - 1} frames of {float(a['frame_interval_s']):.2f} s with "
+             + " / ".join(f"{int(v):,}" for v in d.n_lava.values[1:]) + " lava, "
+             + " / ".join(f"{int(v):,}" for v in d.n_smoke.values[1:]) + " smoke and "
+             f"{int(d.n_mountain.values[0]):,} mountain particles take "
+             + " / ".join(f"{float(v):.1f}" for v in d.simulation_time.values[1:]) + " s of stepping per frame ("
+             + " / ".join(str(int(v)) for v in d.steps.values[1:]) + " steps; surface "
+             + " / ".join(f"{float(v):.1f}" for v in d.surface_time.values[1:]) + " s), "
+             + " / ".join(f"{float(v):.2f}" for v in d.us_per_lava_particle_step.values[later])
+             + f" µs per lava particle-step after the first frame; the whole run {float(a['wall_time_s']):.0f} s "
+             f"(set-up included), peak memory {float(a['rss_peak_bytes']) / 1e9:.2f} GB. The paper's GTX 960 "
+             "takes 4.1 s per frame at 1.3 M lava (its frame length is not stated).")
         out += ["", s]
     if er.exists():
         mod = importlib.import_module("validation.eruption_table2")

@@ -426,6 +426,7 @@ class CUDABackend(StageBackend):
         self._red = self.zeros(2, np.float64)
         self._red3 = self.zeros(3, np.float64)
         self._cnt = self.zeros(1, np.int64)
+        self.readbacks = 0  # device-to-host copies so far (to_host and the scalar readbacks): issue 15 item 5
 
     def _device_name(self):
         try:  # (numba-cuda has no cuda.simulator_enabled(); its config moved between versions)
@@ -460,12 +461,14 @@ class CUDABackend(StageBackend):
         return cuda.to_device(np.ascontiguousarray(a))
 
     def to_host(self, a):
+        self.readbacks += 1
         return a.copy_to_host()
 
     def sync(self):
         cuda.synchronize()
 
     def _readback(self, a):
+        self.readbacks += 1
         return a.copy_to_host()
 
     def _scan(self, a, level=0):

@@ -327,11 +327,13 @@ class PCISPH:
             b.density(s["x_pred"], f["m"], nb, bnd, h, s["rho_pred"])
             if use_wall:
                 b.wall_density(bnd, s["x_pred"], f["m"], ctx.bf, h, wall["rho"], wall["act"], wall["cnt"])
-            b.compression(s["rho_pred"], rho0, s["err"])
-            e_mean, e_max = b.mean_max(s["err"])
-            e = e_mean if sv.error_norm == "mean" else e_max
-            if (it >= sv.min_iterations and e <= sv.max_density_error) or it >= sv.max_iterations:
-                return e, e_mean, e_max, it
+            if it >= sv.min_iterations:  # (min <= max) before that the error is not needed: no
+                # reduction and, on a GPU, no readback in the first min_iterations corrections
+                b.compression(s["rho_pred"], rho0, s["err"])
+                e_mean, e_max = b.mean_max(s["err"])
+                e = e_mean if sv.error_norm == "mean" else e_max
+                if e <= sv.max_density_error or it >= sv.max_iterations:
+                    return e, e_mean, e_max, it
             b.pressure_update(s["rho_pred"], rho0, s["dunit"], inv_dt2, f["p"], s["err"])
             if use_wall:
                 b.wall_pressure_update(wall["rho"], wall["sigma"], wall["dunit"], inv_dt2, bnd["pb"], wall["act"],
