@@ -74,7 +74,7 @@ def main(argv=None):
     ds["step_time"] = ("frame", ds.simulation_time.values / np.maximum(ds.steps.values, 1),
                        {"units": "s", "long_name": "mean wall time per step in the frame"})
     import numba
-    ds.attrs.update({"command": " ".join(cmd[2:-3]), "frame_interval_s": dt_frame, "end_time_s": t_end,
+    ds.attrs.update({"command": "volcano-sph " + " ".join(cmd[3:-3]), "frame_interval_s": dt_frame, "end_time_s": t_end,
                      "wall_time_s": wall, "rss_peak_bytes": float(rss), "threads": os.environ.get("NUMBA_NUM_THREADS",
                                                                                                 "default"),
                      "git_rev": pv.git_rev(ROOT), "machine": platform.processor() or platform.machine(),

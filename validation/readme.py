@@ -372,7 +372,8 @@ def performance_block(reports="reports", results=None) -> str:
         nf = d.sizes["frame"]
         later = slice(2, nf)  # frame 0 is the initial state, frame 1 includes the JIT cache load
         s = (f"The paper-scale Eruption itself (`python -m benchmarks.bench_paper_frames`, "
-             f"`benchmarks/results/paper_frames.nc`, made at {a.get('git_rev', '?')}: `{a['command']}`, then its "
+             f"`benchmarks/results/paper_frames.nc`, made at {a.get('git_rev', '?')}: "
+             f"`{a['command'].replace('volcano_sph.cli', 'volcano-sph')}`, then its "
              f"Table 2): {nf - 1} frames of {float(a['frame_interval_s']):.2f} s with "
              + " / ".join(f"{int(v):,}" for v in d.n_lava.values[1:]) + " lava, "
              + " / ".join(f"{int(v):,}" for v in d.n_smoke.values[1:]) + " smoke and "
