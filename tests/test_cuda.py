@@ -163,6 +163,7 @@ for m in (1, 4):
         rec = s.step()
         assert rec["retries"] == 0
         rows.append((s.backend.readbacks - r0, int(rec["iterations"])))
+        assert rows[-1][0] > 0 and rows[-1][1] >= m, rows
     per[m] = rows
 print("READBACKS", per)
 # the corrections before min_iterations read nothing back; each one after it reads its error once

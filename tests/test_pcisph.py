@@ -254,4 +254,20 @@ def test_wall_constraint_works_on_the_wetted_boundary_only():
         pb = s.backend.to_host(s.bnd["pb"])
         assert np.all(pb[~wet] == 0.0)
         assert pb[wet].max() > 0.0
-    assert not wet[far].any()
+        assert not wet[far].any()
+
+
+def test_wall_active_set_gives_the_fluid_what_iterating_every_boundary_particle_gives():
+    """The same tiny dam with the wall constraint iterated over every boundary particle (the
+    active set replaced by all of them, as before the active set existed): the fluid's positions,
+    velocities and pressures agree bit for bit over 12 steps, while that run does iterate more."""
+    def all_active(bf, pb, act, cnt):
+        act[:] = np.arange(len(act))
+        cnt[0] = len(act)
+    a, b = Solver(tiny_dam()), Solver(tiny_dam())
+    b.backend.wall_active = all_active
+    for _ in range(12):
+        a.step(), b.step()
+        for k in ("x", "v", "p"):
+            assert np.array_equal(a.f[k], b.f[k]), k
+    assert int(b.wall["cnt"][0]) == b.n_boundary > 2 * int(a.wall["cnt"][0]) > 0

@@ -32,12 +32,15 @@ Only the boundary particles with fluid within h this step take part (the wall's 
 once per step by the backend's ``wall_active``); every other one carries p_b = 0. A constraint
 with no fluid in reach has nothing to hold: its fluid part is 0, and p_b cannot act on any fluid
 this step (b is in no fluid particle's boundary list). Iterating p_b there anyway cost, at paper
-scale, passes over all 3.07 M mountain particles in every PCISPH iteration with no lava near. With
-sigma_b >= 0 (every boundary our samplers build: min sigma_b > 0 in all cases/) the iteration
-drives such a p_b to 0 in one correction anyway, so results are unchanged (bit-identical on the
-CPU, ``benchmarks.compare_revs --results``); a packing with sigma_b < 0 (V_b < r0^3) would have
-let it grow without bound, to be felt by the first fluid particle to arrive. So the multiplier of
-an inactive constraint is 0, and the per-step wall work follows the wetted boundary.
+scale, three passes over all 3.07 M mountain particles in every PCISPH iteration with no lava near.
+This is a change of meaning, not an identity: before, a dry p_b kept iterating, each correction
+lowering it by delta_proto sigma_b / dt^2 (wall_delta_i's prototype value), so with warm start a
+p_b larger than min_iterations times that could survive a dry step, and with sigma_b < 0
+(V_b < r0^3) it would grow without bound, to be felt by the first fluid particle to arrive. Every
+boundary our samplers build has sigma_b > 0 (min over cases/: 0.07-99 kg/m^3), and on the scenes
+``benchmarks.compare_revs --results`` runs the results came out bit-identical on the CPU;
+tests/test_pcisph.py compares the active set with iterating every boundary particle. So the
+multiplier of an inactive constraint is 0, and the wall work follows the wetted boundary.
 
 Units: p [Pa], rho [kg/m^3], a [m/s^2], delta [m^2/s^2 per kg/m^3 = Pa m^3/kg].
 """
