@@ -1,17 +1,21 @@
 """Cost per step at the paper's scale against the number of lava particles (issue 15, item 1).
 
     python -m benchmarks.bench_scale [--counts 0 10000 30000 100000] [--steps 8] [--warmup 2]
-                                     [--tree DIR] [--label NAME]
+                                     [--place pond|block] [--tree DIR] [--label NAME] [--what TEXT]
 
 The scene is cases/eruption.toml at ``--scale paper`` (r0 = 5 mm: 3.0 M mountain particles, a
-6 x 6 x 3.2 m domain, ~1.2e8 grid cells of h), every effect on, with its lava already placed: a
-cube of N lava particles at 1450 K just above the crater floor (the vents start after the measured
-window, so N stays fixed). Above ~300k (a cube wider than WMAX = 0.34 m would cut the crater's
-bowl) the block keeps that footprint and grows upward (1 M: 1.1 m tall). N = 0 is the mountain
-alone. Each count runs in a fresh process (so its peak memory is its own): set-up (sampling the mountain, its static cell
-table and volumes) and the first ``--warmup`` steps (JIT cache load, first touch) are timed
-apart, then ``--steps`` steps are timed one by one; the median step, its min and max, and the
-median step's stage times are reported, with the peak resident memory of the process.
+6 x 6 x 3.2 m domain, ~1.2e8 grid cells of h), every effect on, with its lava already placed, at
+1450 K; the vents start after the measured window, so N stays fixed. ``--place pond`` (default):
+the lava stands in the crater on its rock, as columns of 8 r0 on the lattice within RPOND = 0.3 m
+of the crater centre, each from just above the rock to one level top that holds N particles, so
+the wall constraint and the heat stage see wetted rock from the first step. ``--place block``: a
+cube just above the crater floor (not touching it in the timed steps); above ~300k (a cube wider
+than WMAX = 0.34 m would cut the crater's bowl) it keeps that footprint and grows upward. N = 0 is
+the mountain alone. Each count runs in a fresh process (so its peak memory is its own): set-up
+(sampling the mountain, its static cell table and volumes) and the first ``--warmup`` steps (JIT
+cache load, first touch) are timed apart, then ``--steps`` steps are timed one by one; the median
+step, its min and max, and the median step's stage times are reported, with the peak resident
+memory of the process, the PCISPH corrections and the wall constraint's active set.
 
 The claim to check: per-step time is a line in N through ~0 (cost follows the lava, not the grid
 or the mountain): the least-squares line over the counts, its intercept against the time at the
@@ -37,6 +41,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 R0 = 0.005  # m, the paper scale's particle spacing (cases/eruption.toml [scale.paper])
 CRATER = (3.0, 3.0, 1.13)  # m: above the crater centre (floor 1.046 m; the bowl rises outward)
+RPOND = 0.3  # m: the pond's radius about the crater centre (the crater's is 0.35 m)
 WMAX = 0.34  # m: the widest block that clears the bowl at that height (300k as a cube); more lava is a taller column
 
 CHILD = r"""
@@ -44,10 +49,36 @@ import json, resource, sys, time
 import numpy as np
 from volcano_sph import scene as sc
 from volcano_sph.solver import Solver
-n, steps, warmup, root = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+n, steps, warmup, root, place = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], sys.argv[5]
 text = open(root + "/cases/eruption.toml").read()
 r0, (cx, cy, z0) = %(r0)r, %(crater)r
-if n > 0:
+if n > 0 and place == "pond":  # columns on the r0 lattice standing on the crater's rock, one level top
+    from volcano_sph.terrain import bilinear, terrain_of
+    sc0 = sc.loads(text, {"emitter.start": 1000.0}, base_dir=root + "/cases", scale="paper")
+    tb = next(b for b in sc0.boundary if b.type == "terrain")
+    Hf, cell, org = terrain_of(tb, sc0)
+    c, R = 8 * r0, %(rpond)r
+    k = int(R / c) + 1
+    cols = []
+    for i in range(-k, k):
+        for j in range(-k, k):
+            x0, y0 = cx + i * c, cy + j * c
+            if (x0 + c / 2 - cx) ** 2 + (y0 + c / 2 - cy) ** 2 > R * R:
+                continue
+            X, Y = np.meshgrid(x0 + np.linspace(0.0, c, 9), y0 + np.linspace(0.0, c, 9))
+            zs = org[2] + bilinear(Hf, cell, X.ravel() - org[0], Y.ravel() - org[1])[0]
+            cols.append((x0, y0, np.ceil((zs.max() + 0.5 * r0) / r0) * r0))  # floor on the lattice, above the rock
+    fl = np.array([f for _, _, f in cols])
+    lo_t, hi_t = fl.min(), fl.min() + n * r0 ** 3 / c ** 2 + r0
+    for _ in range(60):  # the level top that holds n r0^3 of lava
+        mid = 0.5 * (lo_t + hi_t)
+        lo_t, hi_t = (mid, hi_t) if np.maximum(mid - fl, 0.0).sum() * c * c < n * r0 ** 3 else (lo_t, mid)
+    top = float(np.round(hi_t / r0) * r0)
+    for x0, y0, f in cols:
+        if top - f >= r0:
+            text += ("\n[[fluid]]\nlower = [%%r, %%r, %%r]\nupper = [%%r, %%r, %%r]\ntemperature = 1450.0\n"
+                     %% (float(x0), float(y0), float(f), float(x0 + c), float(y0 + c), top))
+elif n > 0:
     L = (n * r0 ** 3) ** (1.0 / 3.0)
     W, H = (L, L) if L <= %(wmax)r else (%(wmax)r, n * r0 ** 3 / %(wmax)r ** 2)  # wider would cut the bowl
     text += ("\n[[fluid]]\nlower = [%%r, %%r, %%r]\nupper = [%%r, %%r, %%r]\ntemperature = 1450.0\n"
@@ -62,7 +93,7 @@ for _ in range(warmup):
     s.step()
 warm = time.perf_counter() - t0
 walls, stages, its, wet = [], [], [], []
-w = getattr(s, "wall", None) or {}
+w = (getattr(s, "wall", None) or {}) if getattr(s, "use_wall", False) else {}
 for _ in range(steps):
     for k in s.timers:
         s.timers[k] = 0.0
@@ -80,15 +111,15 @@ print("RESULT " + json.dumps(dict(n_lava=int(s.n_fluid), n_boundary=int(s.n_boun
       iterations_mean=float(np.mean(its)), n_wall_active=wet[i],
       rss_setup_bytes=rss_setup, rss_peak_bytes=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
       grid_cells=int(s.grid.n_cells))))
-""" % {"r0": R0, "crater": CRATER, "wmax": WMAX}
+""" % {"r0": R0, "crater": CRATER, "wmax": WMAX, "rpond": RPOND}
 
 
-def run_count(n, steps, warmup, tree):
+def run_count(n, steps, warmup, tree, place="pond"):
     env = dict(os.environ)
     if tree:
         env["PYTHONPATH"] = str(tree) + os.pathsep + env.get("PYTHONPATH", "")
     root = str(tree or ROOT)
-    p = subprocess.run([sys.executable, "-c", CHILD, str(n), str(steps), str(warmup), root], env=env,
+    p = subprocess.run([sys.executable, "-c", CHILD, str(n), str(steps), str(warmup), root, place], env=env,
                        capture_output=True, text=True, cwd=root)
     line = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")]
     if p.returncode != 0 or not line:
@@ -110,14 +141,18 @@ def main(argv=None):
     p.add_argument("--warmup", type=int, default=2)
     p.add_argument("--tree", type=Path, default=None, help="another checkout's root (its volcano_sph runs)")
     p.add_argument("--label", default="")
+    p.add_argument("--place", choices=("pond", "block"), default="pond",
+                   help="pond: the lava stands in the crater on the rock (wets it); block: above the floor")
+    p.add_argument("--what", default="", help="what the measured revision is (recorded, shown in the README)")
     a = p.parse_args(argv)
     if min(a.counts) < 0 or a.steps < 1 or a.warmup < 1:
         print("error: --counts >= 0, --steps >= 1, --warmup >= 1", file=sys.stderr)
         return 2
     t_all = time.perf_counter()
+    started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     rows = []
     for n in a.counts:
-        r = run_count(n, a.steps, a.warmup, a.tree)
+        r = run_count(n, a.steps, a.warmup, a.tree, a.place)
         rows.append(r)
         st = " ".join(f"{k}={v * 1e3:.1f}" for k, v in r["stages_s"].items() if v > 5e-4)
         print(f"{r['n_lava']:>8d} lava {r['n_boundary']:>8d} mountain {r['n_smoke']:>6d} smoke: step "
@@ -160,11 +195,14 @@ def main(argv=None):
                                                        "(-1: the revision iterates every boundary particle)"})},
         coords={"n": ("n", n.astype(np.int64), {"units": "1", "long_name": "lava particles"}),
                 "stage": stages},
-        attrs={"scene": "cases/eruption.toml --scale paper, lava placed as a cube above the crater floor",
+        attrs={"scene": "cases/eruption.toml --scale paper, " + (
+                   "lava standing in the crater on the rock (a pond of columns, level top)" if a.place == "pond"
+                   else "lava placed as a block above the crater floor"), "placement": a.place,
                "intercept_s": a0, "slope_s_per_particle": b0, "intercept_fraction": a0 / float(t.max()),
                "bytes_per_mountain_particle": per_mountain, "bytes_per_lava_particle": per_lava,
                "grid_cells": int(base["grid_cells"]), "steps": a.steps, "warmup": a.warmup,
-               "tree": str(a.tree or ROOT), "wall_time_s": time.perf_counter() - t_all,
+               "tree": str(a.tree or ROOT), "wall_time_s": time.perf_counter() - t_all, "what": a.what,
+               "started_utc": started, "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                "threads": os.environ.get("NUMBA_NUM_THREADS", "default")})
     import numba
     import platform

@@ -324,20 +324,28 @@ def performance_block(reports="reports", results=None) -> str:
         n = d.n.values
         lab = " / ".join(_k(int(k)) if k else "0" for k in n)
         rows = " / ".join(f"{1e3 * float(v):.0f}" for v in d.step_s.values)
-        st0 = d.stage_s.isel(n=0)
-        top = sorted(((float(v), str(k)) for k, v in zip(d.stage.values, st0.values) if float(v) > 0.005), reverse=True)
+        st0 = d.stage_s.isel(n=0)  # sorted by n: the smallest count (0 when measured)
+        top = sorted(((float(v), str(k)) for k, v in zip(d.stage.values, st0.values) if float(v) > 0.002), reverse=True)
+        rest = float(d.step_s.values[0]) - float(st0.sum())
+        big = [i for i, k in enumerate(n) if k >= 90_000]  # ~1e5 and more
+        t0 = float(d.step_s.values[0])
+        share = t0 / float(d.step_s.values[big[0]]) if big and n[0] == 0 else float("nan")
+        wet = "n_wall_active" in d and int(d.n_wall_active.max()) > 0
         s = (f"At the paper's scale (`python -m benchmarks.bench_scale`, `benchmarks/results/bench_scale.nc`, made at "
              f"{a.get('git_rev', '?')}: cases/eruption.toml --scale paper, {int(d.n_boundary[0]):,} mountain particles, "
-             f"a {float(a['grid_cells']):.3g}-cell grid, every effect on, the lava placed as a block above the crater "
-             f"floor (a cube up to 300k, a 0.34 m wide column beyond); median of {int(a['steps'])} steps after {int(a['warmup'])} warm-up steps) a step takes {rows} ms "
+             f"a {float(a['grid_cells']):.3g}-cell grid, every effect on, "
+             + ("the lava standing in the crater on its rock (columns within 0.3 m of the centre up to one level "
+                "top)" if a.get("placement") == "pond" else "the lava placed as a block above the crater floor (a "
+                "cube up to 300k, a 0.34 m wide column beyond)")
+             + f"; median of {int(a['steps'])} steps after {int(a['warmup'])} warm-up steps) a step takes {rows} ms "
              f"with {lab} lava particles: the least-squares line has its intercept at "
              f"{1e3 * float(a['intercept_s']):.0f} ms ({100 * float(a['intercept_fraction']):.2g} % of the step at "
              f"{_k(int(n.max()))}) and a slope of {1e6 * float(a['slope_s_per_particle']):.2f} µs per lava "
-             f"particle-step, "
-             + ("so the cost follows the lava" if float(a["intercept_fraction"]) < 0.1
-                else "so the cost does not yet follow the lava alone")
-             + ": with no lava the step is "
-             + ", ".join(f"{k} {1e3 * v:.0f} ms" for v, k in top)
+             f"particle-step; with no lava the step takes {1e3 * t0:.0f} ms"
+             + (f", {100 * share:.0f} % of the step at {_k(int(n[big[0]]))}" if share == share else "")
+             + (" (so the cost follows the lava" if share < 0.1 else " (so the cost does not yet follow the lava alone")
+             + ("" if wet else ", with the rock dry: the wetted wall's cost is not in these numbers") + "): "
+             + ", ".join(f"{k} {1e3 * v:.0f} ms" for v, k in top) + f", outside the stage timers {1e3 * rest:.0f} ms"
              + (". PCISPH corrections per step: " + " / ".join(str(int(v)) for v in d.iterations.values)
                 + (", boundary particles in the wall constraint's active set: "
                    + " / ".join(f"{int(v):,}" for v in d.n_wall_active.values)
@@ -350,6 +358,8 @@ def performance_block(reports="reports", results=None) -> str:
              f"{float(a['bytes_per_lava_particle']):.0f} B more per lava particle. At {_k(int(n.max()))} lava a step "
              f"costs {1e6 * float(d.step_s.values[-1]) / max(int(n.max()), 1):.2f} µs per lava particle (goal of issue "
              "15: 1.6 µs).")
+        if a.get("started_utc"):
+            s += f" Measured {a['started_utc']} to {a['finished_utc']}."
         for label, what in (("prev", "the hashed cell table, the wall constraint over the whole mountain"),
                             ("before", "the dense grid")):
             other = results / f"bench_scale_{label}.nc"
@@ -358,8 +368,10 @@ def performance_block(reports="reports", results=None) -> str:
             b = _open(other).sortby("n")
             common = [k for k in n if k in set(b.n.values)]
             if common:
-                s += (f" The same runs on {b.attrs.get('git_rev', 'an earlier revision')} ({what}; this machine, one "
-                      f"run after the other) "
+                when = (f"measured {b.attrs['started_utc']} to {b.attrs['finished_utc']}" if b.attrs.get("started_utc")
+                        else "this machine, run just before the runs above")
+                s += (f" The same runs on {b.attrs.get('git_rev', 'an earlier revision')} ({b.attrs.get('what') or what}; "
+                      f"{when}) "
                       f"with " + " / ".join(_k(int(k)) if k else "0" for k in common) + " lava: "
                       + " / ".join(f"{1e3 * float(b.step_s.sel(n=k)):.0f}" for k in common) + " ms per step, peak "
                       + " / ".join(f"{float(b.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB (now "
