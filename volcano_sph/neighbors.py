@@ -47,6 +47,8 @@ import numba
 import numpy as np
 from numba.extending import register_jitable
 
+from .stages import Stage
+
 
 def periodic_cell_size(lower, upper, h, periodic):
     """Cubic cell size [m] >= h such that every periodic axis holds a whole number of cells.
@@ -308,7 +310,7 @@ def cell_of(x0, x1, x2, ox, oy, oz, inv_cs, nx, ny, nz):
 
 
 def neighbours_of_periodic(x0, x1, x2, skip, xs, tab, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, out,
-                           offset):
+                           offset, cap):
     """``neighbours_of`` with periods p0, p1, p2 [m] (0: open axis): the cell scan wraps around on
     periodic axes and distances take the minimum image (module docstring). Same fixed order."""
     cx = min(max(int(math.floor((x0 - ox) * inv_cs)), 0), nx - 1)
@@ -348,18 +350,19 @@ def neighbours_of_periodic(x0, x1, x2, skip, xs, tab, ox, oy, oz, inv_cs, nx, ny
                     d1 = min_image(x1 - xs[j, 1], p1)
                     d2 = min_image(x2 - xs[j, 2], p2)
                     if d0 * d0 + d1 * d1 + d2 * d2 < h2:
-                        if offset >= 0:
+                        if offset >= 0 and count < cap:
                             out[offset + count] = j
                         count += 1
     return count
 
 
-def neighbours_of(x0, x1, x2, skip, xs, tab, ox, oy, oz, inv_cs, nx, ny, nz, h2, out, offset):
+def neighbours_of(x0, x1, x2, skip, xs, tab, ox, oy, oz, inv_cs, nx, ny, nz, h2, out, offset, cap):
     """Count the points j != skip of ``xs`` (sorted into the cell table ``tab``) with
     |x - xs_j|^2 < h2.
 
-    If ``offset >= 0`` their indices are also written to ``out[offset:]`` in a fixed order
-    (cells in z, y, x order, then memory order), which makes CPU runs bit-reproducible.
+    If ``offset >= 0`` the indices of the first ``cap`` of them are also written to
+    ``out[offset:offset + cap]`` in a fixed order (cells in z, y, x order, then memory order), which
+    makes CPU runs bit-reproducible; the count is always the full one.
     Open domain; a periodic one uses ``neighbours_of_periodic`` (the launchers choose, so the open
     scan stays this plain loop: one function holding both scans cost ~25 % more search time on the
     dam break, measured).
@@ -388,7 +391,40 @@ def neighbours_of(x0, x1, x2, skip, xs, tab, ox, oy, oz, inv_cs, nx, ny, nz, h2,
                     d1 = x1 - xs[j, 1]
                     d2 = x2 - xs[j, 2]
                     if d0 * d0 + d1 * d1 + d2 * d2 < h2:
-                        if offset >= 0:
+                        if offset >= 0 and count < cap:
                             out[offset + count] = j
                         count += 1
     return count
+
+
+def pair_kernel_i(i, x, nb_start, nb_idx, xb, bnb_start, bnb_idx, h, per, F, nb_F, bnb_F):
+    """The kernel's gradient factor F(|x_i - x_j|) [1/m^5] (volcano_sph.kernels) of every listed pair
+    of fluid particle i, stored at the pair's slot: nb_F[k] for the fluid pair nb_idx[k], bnb_F[k]
+    for the boundary pair bnb_idx[k].
+
+    Computed once per step, right after the lists, at the positions they were built from (the
+    solver's ``_neighbour_search``). Every pair force evaluated at those positions in the step
+    (pressure, viscosity, heat, the local PCISPH factor) reads F from here instead of evaluating
+    sqrt and the kernel again: the PCISPH loop alone evaluates its pressure force 3 or more times a
+    step at the same positions. The value is the one the pair functions computed themselves (same
+    minimum-image difference, same sum of squares, same kernel), so their results are unchanged to
+    the bit. Memory: 8 bytes per listed pair."""
+    xi0 = x[i, 0]
+    xi1 = x[i, 1]
+    xi2 = x[i, 2]
+    for k in range(nb_start[i], nb_start[i + 1]):
+        j = nb_idx[k]
+        d0 = min_image(xi0 - x[j, 0], per[0])
+        d1 = min_image(xi1 - x[j, 1], per[1])
+        d2 = min_image(xi2 - x[j, 2], per[2])
+        nb_F[k] = F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
+    for k in range(bnb_start[i], bnb_start[i + 1]):
+        b = bnb_idx[k]
+        d0 = min_image(xi0 - xb[b, 0], per[0])
+        d1 = min_image(xi1 - xb[b, 1], per[1])
+        d2 = min_image(xi2 - xb[b, 2], per[2])
+        bnb_F[k] = F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
+
+
+#: the per-particle stage of this module (volcano_sph/stages.py generates its launchers)
+STAGES = (Stage(pair_kernel_i, over="x"),)

@@ -202,6 +202,9 @@ class Solver:
         self.cell_start = b.asarray(new_table(n, self.grid.n_cells))  # the fluid's cell table (resized as it grows)
         self.nb_idx = b.zeros(max(1, 40 * n), np.int64)
         self.bnb_idx = b.zeros(max(1, 10 * n), np.int64)
+        # each listed pair's kernel gradient factor [1/m^5], per slot (neighbors.pair_kernel_i)
+        self.nb_F = b.zeros(self.nb_idx.shape[0], np.float64)
+        self.bnb_F = b.zeros(self.bnb_idx.shape[0], np.float64)
         self._setup_boundary(st.boundary)
         # what the stages before the pressure solve write and later read back (each effect declares it:
         # `writes`, fluid fields; `bnd_writes`, boundary arrays), saved before a try that may be
@@ -341,12 +344,14 @@ class Solver:
         total = b.neighbour_counts(x, True, x, self.cell_start, self.grid, self.h, self.nb_start)
         if total > self.nb_idx.shape[0]:
             self.nb_idx = b.zeros(int(total * 1.25) + 1, np.int64)
+            self.nb_F = b.zeros(self.nb_idx.shape[0], np.float64)
         b.neighbour_fill(x, True, x, self.cell_start, self.grid, self.h, self.nb_start, self.nb_idx)
         if self.n_boundary:
             btotal = b.neighbour_counts(x, False, self.bnd["x"], self.bcell_start, self.grid, self.h,
                                         self.bnb_start)
             if btotal > self.bnb_idx.shape[0]:
                 self.bnb_idx = b.zeros(int(btotal * 1.25) + 1, np.int64)
+                self.bnb_F = b.zeros(self.bnb_idx.shape[0], np.float64)
             b.neighbour_fill(x, False, self.bnd["x"], self.bcell_start, self.grid, self.h, self.bnb_start,
                              self.bnb_idx)
             if self.need_bf:
@@ -356,7 +361,9 @@ class Solver:
                     w["slot"] = b.zeros(w["idx"].shape[0], np.int64)
                 b.transpose(self.bnb_start, self.bnb_idx, w["start"], w["idx"], w["slot"])
                 self.bf = (w["start"], w["idx"], w["slot"])  # slot: the pair's place in the fluid's list
-        self.nb = (self.nb_start, self.nb_idx, self.bnb_start, self.bnb_idx)
+        self.nb = (self.nb_start, self.nb_idx, self.bnb_start, self.bnb_idx, self.nb_F, self.bnb_F)
+        # every pair force of the step is evaluated at these positions: F once per pair, here
+        b.pair_kernel(x, self.nb, self.bnd, self.h)
 
     def _emit(self):
         """Inject the layers that the vents owe for the last step (volcano_sph/emitter.py)."""

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 KERNEL_ARGS = ("W", "F")
 
 #: modules outside volcano_sph.physics that declare stages (physics modules are discovered)
-EXTRA_MODULES = ("volcano_sph.ops", "volcano_sph.emitter", "volcano_sph.surface")
+EXTRA_MODULES = ("volcano_sph.ops", "volcano_sph.emitter", "volcano_sph.surface", "volcano_sph.neighbors")
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,9 @@ converted here. A backend supplies ``_launch_stage(name, n, args, kernel)`` and 
 differ per device (sorts, scans, reductions, atomics, row copies).
 
 The named methods below are the calls the solver and the effects make today; each unpacks the
-neighbour lists ``nb = (start, idx, bstart, bidx)`` and the boundary dict ``bnd`` once for both
+neighbour lists ``nb = (start, idx, bstart, bidx, F, bF)`` (CSR of the fluid and the boundary
+neighbours of each fluid particle, then each listed pair's kernel gradient factor at the positions
+the lists were built from, neighbors.pair_kernel_i) and the boundary dict ``bnd`` once for both
 backends. A new stage needs no method here: call ``backend.run("name", ...)``.
 """
 from __future__ import annotations
@@ -65,16 +67,20 @@ class StageBackend:
     def pressure_update(self, rho_pred, rho0, dunit, inv_dt2, p, err):
         self.run("pressure_update", rho_pred, rho0, dunit, float(inv_dt2), p, err)
 
+    def pair_kernel(self, x, nb, bnd, h):
+        """nb[4], nb[5] <- F(|x_ij|) of every listed pair at positions x (right after the lists)."""
+        self.run("pair_kernel", x, nb[0], nb[1], bnd["x"], nb[2], nb[3], h, self.per, nb[4], nb[5])
+
     def local_delta(self, x, m, rho0, nb, bnd, h, dunit_proto, dunit):
-        self.run("local_delta", x, m, rho0, nb[0], nb[1], bnd["x"], bnd["psi"], nb[2], nb[3], h, self.per,
+        self.run("local_delta", x, m, rho0, nb[0], nb[1], nb[4], bnd["x"], bnd["psi"], nb[2], nb[3], nb[5], self.per,
                  float(dunit_proto), dunit)
 
     def compression(self, rho, rho0, err):
         self.run("compression", rho, rho0, err)
 
     def pressure_accel(self, x, m, p, rho0, nb, bnd, h, a_p):
-        self.run("pressure_accel", x, m, p, rho0, nb[0], nb[1], bnd["x"], bnd["psi"], bnd["pb"], nb[2], nb[3], h,
-                 self.per, a_p)
+        self.run("pressure_accel", x, m, p, rho0, nb[0], nb[1], nb[4], bnd["x"], bnd["psi"], bnd["pb"], nb[2], nb[3],
+                 nb[5], self.per, a_p)
 
     def integrate(self, x, v, x_pred, v_pred, lo, hi, clamped):
         self.run("integrate", x, v, x_pred, v_pred, lo[0], lo[1], lo[2], hi[0], hi[1], hi[2], self.per, clamped)
@@ -95,8 +101,8 @@ class StageBackend:
         self.run("seeton_mu", T, float(q), float(y), float(gamma), float(rho0), float(mu_min), float(mu_max), mu)
 
     def viscosity_var(self, x, v, m, rho, mu, mu_b, wall, rho0, nb, bnd, h, a_np):
-        self.run("viscosity_var", x, v, m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0], nb[1], bnd["xnd"],
-                 bnd["psi"], nb[2], nb[3], h, self.per, a_np)
+        self.run("viscosity_var", x, v, m, rho, mu, float(mu_b), int(wall), float(rho0), nb[0], nb[1], nb[4],
+                 bnd["xnd"], bnd["psi"], nb[2], nb[3], nb[5], h, self.per, a_np)
 
     def xsph(self, x, v, m, rho, nb, h, coef, a_np):
         self.run("xsph", x, v, m, rho, nb[0], nb[1], h, self.per, float(coef), a_np)
@@ -198,8 +204,8 @@ class StageBackend:
             if getattr(self, "_z1", None) is None:
                 self._z1 = self.zeros(1, "float64")
             Vb = Tb = kb = self._z1
-        self.run("heat_rate", x, m, rho, T, k, nb[0], nb[1], bnd["x"], Vb, Tb, kb, nb[2], nb[3], h, self.per,
-                 int(form), q, pairq)
+        self.run("heat_rate", x, m, rho, T, k, nb[0], nb[1], nb[4], bnd["x"], Vb, Tb, kb, nb[2], nb[3], nb[5], h,
+                 self.per, int(form), q, pairq)
 
     def boundary_heat_rate(self, bnd, bb, m, rho, bf, pairq, form, qb):
         self.run("boundary_heat_rate", bnd["T"], bnd["k"], bb[0], bb[1], bb[2], m, rho, bf[0], bf[1], bf[2], pairq,

@@ -47,20 +47,41 @@ def gather1(src, perm, dst):
 
 
 @njit(parallel=True, cache=True)
-def count_neighbours(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, counts, dummy):
+def count_rows(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2, counts, rows, K):
+    """counts[i + 1] = the neighbours of point i (neighbours_of); the first K of them are written to
+    rows[i K:(i + 1) K]."""
     for i in prange(xq.shape[0]):
         skip = i if same else -1
         counts[i + 1] = neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                                      ox, oy, oz, inv_cs, nx, ny, nz, h2, dummy, -1)
+                                      ox, oy, oz, inv_cs, nx, ny, nz, h2, rows, i * K, K)
 
 
 @njit(parallel=True, cache=True)
-def count_neighbours_periodic(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, counts,
-                              dummy):
+def count_rows_periodic(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, counts, rows, K):
     for i in prange(xq.shape[0]):
         skip = i if same else -1
         counts[i + 1] = neighbours_of_periodic(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                                               ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, dummy, -1)
+                                               ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, rows, i * K, K)
+
+
+@njit(parallel=True, cache=True)
+def rows_to_csr(rows, K, start, idx):
+    """idx[start[i]:start[i + 1]] = rows[i K:...] (every count <= K)."""
+    for i in prange(start.shape[0] - 1):
+        b = start[i]
+        for c in range(start[i + 1] - b):
+            idx[b + c] = rows[i * K + c]
+
+
+@njit(cache=True)
+def scan_max(a):
+    """a[0] = 0 on entry; a[1:] counts -> a becomes the CSR offsets; returns the largest count."""
+    mx = 0
+    for i in range(1, a.shape[0]):
+        if a[i] > mx:
+            mx = a[i]
+        a[i] += a[i - 1]
+    return mx
 
 
 @njit(cache=True)
@@ -75,7 +96,7 @@ def fill_neighbours(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, h2
     for i in prange(xq.shape[0]):
         skip = i if same else -1
         neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                      ox, oy, oz, inv_cs, nx, ny, nz, h2, idx, start[i])
+                      ox, oy, oz, inv_cs, nx, ny, nz, h2, idx, start[i], start[i + 1] - start[i])
 
 
 @njit(parallel=True, cache=True)
@@ -83,7 +104,7 @@ def fill_neighbours_periodic(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, n
     for i in prange(xq.shape[0]):
         skip = i if same else -1
         neighbours_of_periodic(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                               ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, idx, start[i])
+                               ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, idx, start[i], start[i + 1] - start[i])
 
 
 @njit(cache=True)
@@ -207,6 +228,13 @@ def count_nonzero(a):
     return c
 
 
+def _grow(a, n):
+    """An int32 scratch of at least n entries (grown 1.5x)."""
+    if a is None or a.shape[0] < n:
+        a = np.empty(max(n + n // 2, 16), np.int32)
+    return a
+
+
 class CPUBackend(StageBackend):
     """Array management and launches on the host. Arrays are numpy arrays."""
 
@@ -250,14 +278,34 @@ class CPUBackend(StageBackend):
     def gather(self, src, perm, dst):
         (gather2 if src.ndim == 2 else gather1)(src, perm, dst)
 
+    #: neighbours kept per point by the counting pass (grown to the largest count seen, + 25 %, up to
+    #: ROW_CAP_MAX; int32, 4 bytes per point and slot)
+    ROW_CAP0, ROW_CAP_MAX = 48, 128
+
     def neighbour_counts(self, xq, same, xs, cell_start, grid, h, counts):
+        """The counts, and, while every count fits the row capacity K, the lists themselves: the
+        counting pass keeps each point's first K neighbours in a row of a scratch, so that
+        ``neighbour_fill`` only copies the rows into the CSR instead of searching a second time
+        (the same indices in the same order). A point with more than K makes the fill search
+        again, and K grows for the next search."""
+        K = getattr(self, "_row_cap", self.ROW_CAP0)
+        rows = self._rows = _grow(getattr(self, "_rows", None), xq.shape[0] * K)
         if any(grid.per):
-            count_neighbours_periodic(xq, same, xs, cell_start, *grid.nargs(), h * h, counts, counts)
+            count_rows_periodic(xq, same, xs, cell_start, *grid.nargs(), h * h, counts, rows, K)
         else:
-            count_neighbours(xq, same, xs, cell_start, *grid.args(), h * h, counts, counts)
-        return self._scan_total(counts)
+            count_rows(xq, same, xs, cell_start, *grid.args(), h * h, counts, rows, K)
+        counts[0] = 0
+        mx = int(scan_max(counts))
+        self._pending = (counts, K, mx)
+        if mx > K:
+            self._row_cap = min(max(K, mx + mx // 4), self.ROW_CAP_MAX)
+        return int(counts[-1])
 
     def neighbour_fill(self, xq, same, xs, cell_start, grid, h, start, idx):
+        p, self._pending = getattr(self, "_pending", None), None
+        if p is not None and p[0] is start and p[2] <= p[1]:  # every list is in its row: copy
+            rows_to_csr(self._rows, p[1], start, idx)
+            return
         if any(grid.per):
             fill_neighbours_periodic(xq, same, xs, cell_start, *grid.nargs(), h * h, start, idx)
         else:

@@ -183,7 +183,7 @@ def count_neighbours_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz,
     if i < xq.shape[0]:
         skip = i if same else -1
         counts[i + 1] = neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                                      ox, oy, oz, inv_cs, nx, ny, nz, h2, counts, -1)
+                                      ox, oy, oz, inv_cs, nx, ny, nz, h2, counts, -1, 0)
     if i == 0:
         counts[0] = 0
 
@@ -194,7 +194,7 @@ def count_neighbours_periodic_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx
     if i < xq.shape[0]:
         skip = i if same else -1
         counts[i + 1] = neighbours_of_periodic(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                                               ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, counts, -1)
+                                               ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, counts, -1, 0)
     if i == 0:
         counts[0] = 0
 
@@ -205,7 +205,7 @@ def fill_neighbours_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx, ny, nz, 
     if i < xq.shape[0]:
         skip = i if same else -1
         neighbours_of(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                      ox, oy, oz, inv_cs, nx, ny, nz, h2, idx, start[i])
+                      ox, oy, oz, inv_cs, nx, ny, nz, h2, idx, start[i], start[i + 1] - start[i])
 
 
 @cuda.jit
@@ -214,7 +214,7 @@ def fill_neighbours_periodic_k(xq, same, xs, cell_start, ox, oy, oz, inv_cs, nx,
     if i < xq.shape[0]:
         skip = i if same else -1
         neighbours_of_periodic(xq[i, 0], xq[i, 1], xq[i, 2], skip, xs, cell_start,
-                               ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, idx, start[i])
+                               ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, h2, idx, start[i], start[i + 1] - start[i])
 
 
 @cuda.jit

@@ -21,6 +21,7 @@ import volcano_sph.physics.xsph_monaghan1989 as m_xsph_monaghan1989
 import volcano_sph.ops as m_ops
 import volcano_sph.emitter as m_emitter
 import volcano_sph.surface as m_surface
+import volcano_sph.neighbors as m_neighbors
 
 _collide_i = njit(cache=True)(m_collision_ihmsen2010.collide_i)
 _heat_rate_i = njit(cache=True)(m_conduction_cleary1999.heat_rate_i)
@@ -73,6 +74,7 @@ _in_slab_i = njit(cache=True)(m_emitter.in_slab_i)
 _drive_i = njit(cache=True)(m_emitter.drive_i)
 _shift_column_i = njit(cache=True)(m_emitter.shift_column_i)
 _field_vertex_i = njit(cache=True)(m_surface.field_vertex_i)
+_pair_kernel_i = njit(cache=True)(m_neighbors.pair_kernel_i)
 
 
 @njit(parallel=True, cache=True)
@@ -82,9 +84,9 @@ def collide(x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx, ny, 
 
 
 @njit(parallel=True, cache=True)
-def heat_rate(x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, per, form, out, pairq, F):
+def heat_rate(x, m, rho, T, k, nb_start, nb_idx, nb_F, xb, Vb, Tb, kb, bnb_start, bnb_idx, bnb_F, h, per, form, out, pairq):
     for i_ in prange(x.shape[0]):
-        _heat_rate_i(i_, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, per, F, form, out, pairq)
+        _heat_rate_i(i_, x, m, rho, T, k, nb_start, nb_idx, nb_F, xb, Vb, Tb, kb, bnb_start, bnb_idx, bnb_F, h, per, form, out, pairq)
 
 
 @njit(parallel=True, cache=True)
@@ -184,9 +186,9 @@ def pressure_update(rho_pred, rho0, dunit, inv_dt2, p, err):
 
 
 @njit(parallel=True, cache=True)
-def local_delta(x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, dunit_proto, dunit, F):
+def local_delta(x, m, rho0, nb_start, nb_idx, nb_F, xb, psi_b, bnb_start, bnb_idx, bnb_F, per, dunit_proto, dunit):
     for i_ in prange(x.shape[0]):
-        dunit[i_] = _delta_i(i_, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dunit_proto)
+        dunit[i_] = _delta_i(i_, x, m, rho0, nb_start, nb_idx, nb_F, xb, psi_b, bnb_start, bnb_idx, bnb_F, per, dunit_proto)
 
 
 @njit(parallel=True, cache=True)
@@ -196,9 +198,9 @@ def compression(rho, rho0, err):
 
 
 @njit(parallel=True, cache=True)
-def pressure_accel(x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, per, a_p, F):
+def pressure_accel(x, m, p, rho0, nb_start, nb_idx, nb_F, xb, psi_b, pb, bnb_start, bnb_idx, bnb_F, per, a_p):
     for i_ in prange(x.shape[0]):
-        _pressure_accel_i(i_, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, per, F, a_p)
+        _pressure_accel_i(i_, x, m, p, rho0, nb_start, nb_idx, nb_F, xb, psi_b, pb, bnb_start, bnb_idx, bnb_F, per, a_p)
 
 
 @njit(parallel=True, cache=True)
@@ -328,9 +330,9 @@ def cg_accel(v, u, dt, a_np):
 
 
 @njit(parallel=True, cache=True)
-def viscosity_var(x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, a_np, F):
+def viscosity_var(x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, nb_F, xb, psi_b, bnb_start, bnb_idx, bnb_F, h, per, a_np):
     for i_ in prange(x.shape[0]):
-        _viscosity_i(i_, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, a_np)
+        _viscosity_i(i_, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, nb_F, xb, psi_b, bnb_start, bnb_idx, bnb_F, h, per, a_np)
 
 
 @njit(parallel=True, cache=True)
@@ -387,11 +389,17 @@ def surface_field(ox, oy, oz, dx, ny, nz, x, vol, T, cell_start, order, cs, cnx,
         _field_vertex_i(i_, ox, oy, oz, dx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, W, with_T, phi, Tv)
 
 
+@njit(parallel=True, cache=True)
+def pair_kernel(x, nb_start, nb_idx, xb, bnb_start, bnb_idx, h, per, nb_F, bnb_F, F):
+    for i_ in prange(x.shape[0]):
+        _pair_kernel_i(i_, x, nb_start, nb_idx, xb, bnb_start, bnb_idx, h, per, F, nb_F, bnb_F)
+
+
 #: launcher name -> (position of the loop-domain argument, kernel argument 'W' | 'F' | None,
 #:                  ((position, 'float' | 'int'), ...) of the scalars converted before a launch)
 META = {
     'collide': (0, None, ()),
-    'heat_rate': (0, 'F', ()),
+    'heat_rate': (0, None, ()),
     'boundary_heat_rate': (0, None, ()),
     'boundary_heat_rate_active': (0, None, ()),
     'advance_Tb_active': (1, None, ()),
@@ -408,9 +416,9 @@ META = {
     'mask_solid': (0, None, ()),
     'predict': (0, None, ()),
     'pressure_update': (4, None, ()),
-    'local_delta': (0, 'F', ()),
+    'local_delta': (0, None, ()),
     'compression': (0, None, ()),
-    'pressure_accel': (0, 'F', ()),
+    'pressure_accel': (0, None, ()),
     'integrate': (0, None, ()),
     'wall_density': (0, 'W', ()),
     'wall_delta': (0, 'F', ()),
@@ -432,7 +440,7 @@ META = {
     'xpby': (0, None, ()),
     'cg_rhs': (0, None, ()),
     'cg_accel': (0, None, ()),
-    'viscosity_var': (0, 'F', ()),
+    'viscosity_var': (0, None, ()),
     'seeton_mu': (0, None, ()),
     'xsph': (0, 'W', ()),
     'fill_vec': (0, None, ((1, 'float'), (2, 'float'), (3, 'float'))),
@@ -442,6 +450,7 @@ META = {
     'drive': (0, None, ()),
     'shift_column': (0, None, ()),
     'surface_field': (17, 'W', ()),
+    'pair_kernel': (0, 'F', ()),
 }
 
-LAUNCHERS = {'collide': collide, 'heat_rate': heat_rate, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'bb_weights': bb_weights, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'cool': cool, 'damping': damping, 'density': density, 'kernel_sums': kernel_sums, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'local_delta': local_delta, 'compression': compression, 'pressure_accel': pressure_accel, 'integrate': integrate, 'wall_density': wall_density, 'wall_delta': wall_delta, 'wall_pressure_update': wall_pressure_update, 'wall_reset': wall_reset, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_density': smoke_density, 'smoke_vorticity': smoke_vorticity, 'smoke_accel': smoke_accel, 'smoke_commit': smoke_commit, 'visc_lap': visc_lap, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'viscosity_var': viscosity_var, 'seeton_mu': seeton_mu, 'xsph': xsph, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column, 'surface_field': surface_field}
+LAUNCHERS = {'collide': collide, 'heat_rate': heat_rate, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'bb_weights': bb_weights, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'cool': cool, 'damping': damping, 'density': density, 'kernel_sums': kernel_sums, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'local_delta': local_delta, 'compression': compression, 'pressure_accel': pressure_accel, 'integrate': integrate, 'wall_density': wall_density, 'wall_delta': wall_delta, 'wall_pressure_update': wall_pressure_update, 'wall_reset': wall_reset, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_density': smoke_density, 'smoke_vorticity': smoke_vorticity, 'smoke_accel': smoke_accel, 'smoke_commit': smoke_commit, 'visc_lap': visc_lap, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'viscosity_var': viscosity_var, 'seeton_mu': seeton_mu, 'xsph': xsph, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column, 'surface_field': surface_field, 'pair_kernel': pair_kernel}

@@ -21,6 +21,7 @@ import volcano_sph.physics.xsph_monaghan1989 as m_xsph_monaghan1989
 import volcano_sph.ops as m_ops
 import volcano_sph.emitter as m_emitter
 import volcano_sph.surface as m_surface
+import volcano_sph.neighbors as m_neighbors
 
 _collide_i = cuda.jit(device=True)(m_collision_ihmsen2010.collide_i)
 _heat_rate_i = cuda.jit(device=True)(m_conduction_cleary1999.heat_rate_i)
@@ -73,6 +74,7 @@ _in_slab_i = cuda.jit(device=True)(m_emitter.in_slab_i)
 _drive_i = cuda.jit(device=True)(m_emitter.drive_i)
 _shift_column_i = cuda.jit(device=True)(m_emitter.shift_column_i)
 _field_vertex_i = cuda.jit(device=True)(m_surface.field_vertex_i)
+_pair_kernel_i = cuda.jit(device=True)(m_neighbors.pair_kernel_i)
 
 
 @cuda.jit
@@ -80,6 +82,13 @@ def collide(x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx, ny, 
     i_ = cuda.grid(1)
     if i_ < x.shape[0]:
         _collide_i(i_, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase, use_phase, nb_start, nb_idx, r0, eps, lam, g0, g1, g2, dt, contact)
+
+
+@cuda.jit
+def heat_rate(x, m, rho, T, k, nb_start, nb_idx, nb_F, xb, Vb, Tb, kb, bnb_start, bnb_idx, bnb_F, h, per, form, out, pairq):
+    i_ = cuda.grid(1)
+    if i_ < x.shape[0]:
+        _heat_rate_i(i_, x, m, rho, T, k, nb_start, nb_idx, nb_F, xb, Vb, Tb, kb, bnb_start, bnb_idx, bnb_F, h, per, form, out, pairq)
 
 
 @cuda.jit
@@ -167,10 +176,24 @@ def pressure_update(rho_pred, rho0, dunit, inv_dt2, p, err):
 
 
 @cuda.jit
+def local_delta(x, m, rho0, nb_start, nb_idx, nb_F, xb, psi_b, bnb_start, bnb_idx, bnb_F, per, dunit_proto, dunit):
+    i_ = cuda.grid(1)
+    if i_ < x.shape[0]:
+        dunit[i_] = _delta_i(i_, x, m, rho0, nb_start, nb_idx, nb_F, xb, psi_b, bnb_start, bnb_idx, bnb_F, per, dunit_proto)
+
+
+@cuda.jit
 def compression(rho, rho0, err):
     i_ = cuda.grid(1)
     if i_ < rho.shape[0]:
         _compression_i(i_, rho, rho0, err)
+
+
+@cuda.jit
+def pressure_accel(x, m, p, rho0, nb_start, nb_idx, nb_F, xb, psi_b, pb, bnb_start, bnb_idx, bnb_F, per, a_p):
+    i_ = cuda.grid(1)
+    if i_ < x.shape[0]:
+        _pressure_accel_i(i_, x, m, p, rho0, nb_start, nb_idx, nb_F, xb, psi_b, pb, bnb_start, bnb_idx, bnb_F, per, a_p)
 
 
 @cuda.jit
@@ -279,6 +302,13 @@ def cg_accel(v, u, dt, a_np):
 
 
 @cuda.jit
+def viscosity_var(x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, nb_F, xb, psi_b, bnb_start, bnb_idx, bnb_F, h, per, a_np):
+    i_ = cuda.grid(1)
+    if i_ < x.shape[0]:
+        _viscosity_i(i_, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, nb_F, xb, psi_b, bnb_start, bnb_idx, bnb_F, h, per, a_np)
+
+
+@cuda.jit
 def seeton_mu(T, q, y, gamma, rho0, mu_min, mu_max, mu):
     i_ = cuda.grid(1)
     if i_ < T.shape[0]:
@@ -331,12 +361,6 @@ def make(W, F):
     """The kernels of the stages that take the smoothing kernel, for one (W, F)."""
 
     @cuda.jit
-    def heat_rate(x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, per, form, out, pairq):
-        i_ = cuda.grid(1)
-        if i_ < x.shape[0]:
-            _heat_rate_i(i_, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, per, F, form, out, pairq)
-
-    @cuda.jit
     def bb_weights(xb, Vb, bb_start, bb_idx, h, per, w):
         i_ = cuda.grid(1)
         if i_ < xb.shape[0]:
@@ -359,18 +383,6 @@ def make(W, F):
         i_ = cuda.grid(1)
         if i_ < xb.shape[0]:
             out[i_] = _kernel_sum_i(i_, xb, nb_start, nb_idx, h, per, W)
-
-    @cuda.jit
-    def local_delta(x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, dunit_proto, dunit):
-        i_ = cuda.grid(1)
-        if i_ < x.shape[0]:
-            dunit[i_] = _delta_i(i_, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dunit_proto)
-
-    @cuda.jit
-    def pressure_accel(x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, per, a_p):
-        i_ = cuda.grid(1)
-        if i_ < x.shape[0]:
-            _pressure_accel_i(i_, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, per, F, a_p)
 
     @cuda.jit
     def wall_density(act, cnt, xb, x, m, bf_start, bf_idx, h, per, rho_w):
@@ -409,12 +421,6 @@ def make(W, F):
             _visc_lap_i(i_, x, nb_start, nb_idx, xb, bnb_start, bnb_idx, h, per, F, wall, lapf, lapb)
 
     @cuda.jit
-    def viscosity_var(x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, a_np):
-        i_ = cuda.grid(1)
-        if i_ < x.shape[0]:
-            _viscosity_i(i_, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, a_np)
-
-    @cuda.jit
     def xsph(x, v, m, rho, nb_start, nb_idx, h, per, coef, a_np):
         i_ = cuda.grid(1)
         if i_ < x.shape[0]:
@@ -426,14 +432,20 @@ def make(W, F):
         if i_ < phi.shape[0]:
             _field_vertex_i(i_, ox, oy, oz, dx, ny, nz, x, vol, T, cell_start, order, cs, cnx, cny, cnz, h, W, with_T, phi, Tv)
 
-    return {'heat_rate': heat_rate, 'bb_weights': bb_weights, 'cool': cool, 'density': density, 'kernel_sums': kernel_sums, 'local_delta': local_delta, 'pressure_accel': pressure_accel, 'wall_density': wall_density, 'wall_delta': wall_delta, 'smoke_density': smoke_density, 'smoke_vorticity': smoke_vorticity, 'smoke_accel': smoke_accel, 'visc_lap': visc_lap, 'viscosity_var': viscosity_var, 'xsph': xsph, 'surface_field': surface_field}
+    @cuda.jit
+    def pair_kernel(x, nb_start, nb_idx, xb, bnb_start, bnb_idx, h, per, nb_F, bnb_F):
+        i_ = cuda.grid(1)
+        if i_ < x.shape[0]:
+            _pair_kernel_i(i_, x, nb_start, nb_idx, xb, bnb_start, bnb_idx, h, per, F, nb_F, bnb_F)
+
+    return {'bb_weights': bb_weights, 'cool': cool, 'density': density, 'kernel_sums': kernel_sums, 'wall_density': wall_density, 'wall_delta': wall_delta, 'smoke_density': smoke_density, 'smoke_vorticity': smoke_vorticity, 'smoke_accel': smoke_accel, 'visc_lap': visc_lap, 'xsph': xsph, 'surface_field': surface_field, 'pair_kernel': pair_kernel}
 
 
 #: launcher name -> (position of the loop-domain argument, kernel argument 'W' | 'F' | None,
 #:                  ((position, 'float' | 'int'), ...) of the scalars converted before a launch)
 META = {
     'collide': (0, None, ()),
-    'heat_rate': (0, 'F', ()),
+    'heat_rate': (0, None, ()),
     'boundary_heat_rate': (0, None, ()),
     'boundary_heat_rate_active': (0, None, ()),
     'advance_Tb_active': (1, None, ()),
@@ -450,9 +462,9 @@ META = {
     'mask_solid': (0, None, ()),
     'predict': (0, None, ()),
     'pressure_update': (4, None, ()),
-    'local_delta': (0, 'F', ()),
+    'local_delta': (0, None, ()),
     'compression': (0, None, ()),
-    'pressure_accel': (0, 'F', ()),
+    'pressure_accel': (0, None, ()),
     'integrate': (0, None, ()),
     'wall_density': (0, 'W', ()),
     'wall_delta': (0, 'F', ()),
@@ -474,7 +486,7 @@ META = {
     'xpby': (0, None, ()),
     'cg_rhs': (0, None, ()),
     'cg_accel': (0, None, ()),
-    'viscosity_var': (0, 'F', ()),
+    'viscosity_var': (0, None, ()),
     'seeton_mu': (0, None, ()),
     'xsph': (0, 'W', ()),
     'fill_vec': (0, None, ((1, 'float'), (2, 'float'), (3, 'float'))),
@@ -484,6 +496,7 @@ META = {
     'drive': (0, None, ()),
     'shift_column': (0, None, ()),
     'surface_field': (17, 'W', ()),
+    'pair_kernel': (0, 'F', ()),
 }
 
-PLAIN = {'collide': collide, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'damping': damping, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'compression': compression, 'integrate': integrate, 'wall_pressure_update': wall_pressure_update, 'wall_reset': wall_reset, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_commit': smoke_commit, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'seeton_mu': seeton_mu, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column}
+PLAIN = {'collide': collide, 'heat_rate': heat_rate, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'damping': damping, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'local_delta': local_delta, 'compression': compression, 'pressure_accel': pressure_accel, 'integrate': integrate, 'wall_pressure_update': wall_pressure_update, 'wall_reset': wall_reset, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_commit': smoke_commit, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'viscosity_var': viscosity_var, 'seeton_mu': seeton_mu, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column}

@@ -79,8 +79,8 @@ def pair_flux(form, ki, kj, Ti, Tj):
     return -2.0 * (kj * Tj - ki * Ti)
 
 
-def heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start, bnb_idx, h, per, F, form,
-                out, pairq):
+def heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, nb_F, xb, Vb, Tb, kb, bnb_start, bnb_idx, bnb_F, h, per,
+                form, out, pairq):
     """out[i] = Q_i = sum_j V_j flux_ij K_ij (fluid and boundary pairs), the heat power per volume into
     fluid particle i [W/m^3]; dT_i/dt = Q_i / (rho_i c_i). Each boundary pair's flux_ib K_ib is kept
     in pairq[slot] (slot = its place in i's boundary list) for the boundary side, which then needs
@@ -101,7 +101,7 @@ def heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start,
         d1 = min_image(xi1 - x[j, 1], per[1])
         d2 = min_image(xi2 - x[j, 2], per[2])
         r2 = d0 * d0 + d1 * d1 + d2 * d2
-        K = F(math.sqrt(r2), h) * r2 / (r2 + h2)
+        K = nb_F[kk] * r2 / (r2 + h2)  # F at the lists' positions (neighbors.pair_kernel_i)
         kj = k[j]
         fl = (4.0 * ki * kj / (ki + kj) * (Ti - Tj) if ki + kj > 0.0 else 0.0) if form == 0 else -2.0 * (kj * Tj - ki * Ti)
         q += m[j] / rho[j] * fl * K
@@ -115,7 +115,7 @@ def heat_rate_i(i, x, m, rho, T, k, nb_start, nb_idx, xb, Vb, Tb, kb, bnb_start,
         d1 = min_image(xi1 - xb[b, 1], per[1])
         d2 = min_image(xi2 - xb[b, 2], per[2])
         r2 = d0 * d0 + d1 * d1 + d2 * d2
-        K = F(math.sqrt(r2), h) * r2 / (r2 + h2)
+        K = bnb_F[kk] * r2 / (r2 + h2)
         kj = kb[b]
         fl = (4.0 * ki * kj / (ki + kj) * (Ti - Tj) if ki + kj > 0.0 else 0.0) if form == 0 else -2.0 * (kj * Tj - ki * Ti)
         pairq[kk] = fl * K

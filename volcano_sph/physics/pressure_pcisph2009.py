@@ -80,7 +80,7 @@ def predict_i(i, x, v, a_np, a_p, dt, x_pred, v_pred):
         x_pred[i, d] = x[i, d] + dt * vp
 
 
-def delta_i(i, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, F, dunit_proto):
+def delta_i(i, x, m, rho0, nb_start, nb_idx, nb_F, xb, psi_b, bnb_start, bnb_idx, bnb_F, per, dunit_proto):
     """Per-particle PCISPH factor times dt^2, delta_i dt^2 [Pa m^3 s^2/kg], never above the prototype's.
 
     The density response of particle i to its own pressure p_i is (dt/rho0)^2 (|G|^2 + sum_j
@@ -106,7 +106,7 @@ def delta_i(i, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, p
         d0 = min_image(xi0 - x[j, 0], per[0])
         d1 = min_image(xi1 - x[j, 1], per[1])
         d2 = min_image(xi2 - x[j, 2], per[2])
-        c = m[j] * F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
+        c = m[j] * nb_F[k]  # F(|x_ij|) at the lists' positions (neighbors.pair_kernel_i)
         f0 += c * d0
         f1 += c * d1
         f2 += c * d2
@@ -119,7 +119,7 @@ def delta_i(i, x, m, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, p
         d0 = min_image(xi0 - xb[b, 0], per[0])
         d1 = min_image(xi1 - xb[b, 1], per[1])
         d2 = min_image(xi2 - xb[b, 2], per[2])
-        c = psi_b[b] * F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
+        c = psi_b[b] * bnb_F[k]
         b0 += c * d0
         b1 += c * d1
         b2 += c * d2
@@ -197,8 +197,9 @@ def wall_reset_i(b, pb):
     pb[b] = 0.0
 
 
-def pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_start, bnb_idx, h, per, F, a_p):
-    """Pressure acceleration [m/s^2] at positions ``x``.
+def pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, nb_F, xb, psi_b, pb, bnb_start, bnb_idx, bnb_F, per, a_p):
+    """Pressure acceleration [m/s^2] at positions ``x``, the positions the lists were built from: the
+    kernel gradient factor of each pair is read from nb_F / bnb_F (``neighbors.pair_kernel_i``).
 
     Fluid pairs: -sum_j m_j (p_i + p_j) / rho0^2 grad W_ij (symmetric, momentum conserving; rho0 in
     the denominator is the linearisation PCISPH's delta is derived with). Boundary:
@@ -225,7 +226,7 @@ def pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_star
         d0 = min_image(xi0 - x[j, 0], per[0])
         d1 = min_image(xi1 - x[j, 1], per[1])
         d2 = min_image(xi2 - x[j, 2], per[2])
-        f = -m[j] * (pi + p[j]) * inv_r02 * F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
+        f = -m[j] * (pi + p[j]) * inv_r02 * nb_F[k]
         a0 += f * d0
         a1 += f * d1
         a2 += f * d2
@@ -236,7 +237,7 @@ def pressure_accel_i(i, x, m, p, rho0, nb_start, nb_idx, xb, psi_b, pb, bnb_star
             d0 = min_image(xi0 - xb[b, 0], per[0])
             d1 = min_image(xi1 - xb[b, 1], per[1])
             d2 = min_image(xi2 - xb[b, 2], per[2])
-            f = -psi_b[b] * pp * inv_r02 * F(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
+            f = -psi_b[b] * pp * inv_r02 * bnb_F[k]
             a0 += f * d0
             a1 += f * d1
             a2 += f * d2

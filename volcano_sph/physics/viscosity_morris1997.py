@@ -27,11 +27,13 @@ from dataclasses import dataclass
 from ..params import param as _f
 
 
-def viscosity_i(i, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx,
-                    h, per, F, a_np):
+def viscosity_i(i, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, nb_F, xb, psi_b, bnb_start, bnb_idx,
+                    bnb_F, h, per, a_np):
     """Adds the Morris viscous acceleration with per-particle mu [Pa s] to a_np[i] [m/s^2];
     ``wall`` != 0 adds the no-slip wall term with (mu_i + mu_b). The one pair force of every viscosity
-    model: constant mu (this module) passes a filled array, Seeton passes mu(T)."""
+    model: constant mu (this module) passes a filled array, Seeton passes mu(T). ``x`` are the positions
+    the lists were built from: each pair's kernel gradient factor is read from nb_F / bnb_F
+    (neighbors.pair_kernel_i)."""
     xi0 = x[i, 0]
     xi1 = x[i, 1]
     xi2 = x[i, 2]
@@ -47,7 +49,7 @@ def viscosity_i(i, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi
         d1 = min_image(xi1 - x[j, 1], per[1])
         d2 = min_image(xi2 - x[j, 2], per[2])
         r2 = d0 * d0 + d1 * d1 + d2 * d2
-        xgw = F(math.sqrt(r2), h) * r2
+        xgw = nb_F[k] * r2  # F(|x_ij|) at the lists' positions (neighbors.pair_kernel_i)
         c = m[j] * (mui + mu[j]) / (rho_i * rho[j]) * xgw / (r2 + 0.01 * h2)
         a0 += c * (v[i, 0] - v[j, 0])
         a1 += c * (v[i, 1] - v[j, 1])
@@ -59,7 +61,7 @@ def viscosity_i(i, x, v, m, rho, mu, mu_b, wall, rho0, nb_start, nb_idx, xb, psi
             d1 = min_image(xi1 - xb[b, 1], per[1])
             d2 = min_image(xi2 - xb[b, 2], per[2])
             r2 = d0 * d0 + d1 * d1 + d2 * d2
-            xgw = F(math.sqrt(r2), h) * r2
+            xgw = bnb_F[k] * r2
             dn = d0 * xb[b, 3] + d1 * xb[b, 4] + d2 * xb[b, 5] - xb[b, 6]  # fluid distance to the wall face
             beta = 2.0  # cap, see viscosity_morris1997.py
             if dn > 0.0:
