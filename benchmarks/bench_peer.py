@@ -19,9 +19,12 @@ the start-of-step density, so the per-iteration work is comparable but not ident
 SPlisHSPlasH's own stop rule uses the signed mean (negative at free surfaces), so it always stops at
 minIterations; compare at the realised compression, not at maxError.
 SPlisHSPlasH runs in variants of minIterations (default 2 and 3: its usual setting, and ours). Ours
-runs twice: with its own step limits, and like for like with SPlisHSPlasH's dt cap (the same steps,
-so the compression of the two can be compared at equal dt). Ratios: ours (own settings) / each. Repeats alternate the
-codes (ours, it, it, ours, it, it, ...) so that machine drift hits all; median and min-max are
+runs with its own step limits, like for like with SPlisHSPlasH's dt cap (the same steps, so the
+compression of the two can be compared at equal dt), and at that cap with min 2 iterations
+(``--our-min-iterations``, SPlisHSPlasH's default minimum). A variant of ours is compared with a
+variant of SPlisHSPlasH only where it ends at equal or lower realised compression (mean and max).
+The stored ``*_ratio`` is ours (own settings) / each. Repeats alternate the codes (ours, ours at
+its cap, ours min 2 at its cap, it, it, ours, ...) so that machine drift hits all; median and min-max are
 reported. Machines vary +-30 % between sittings: compare only within one output.
 
 Usage (needs the ``peer`` extra: pip install 'volcano-sph[peer]'):
@@ -68,9 +71,12 @@ def peer_dt_cap(r0):
     return 0.2 * r0 / math.sqrt(2 * G * COLUMN[2])
 
 
-def our_scene(r0, dt_max=None):
-    """The dam break of cases/dam_break.toml at this geometry and spacing (``dt_max`` [s]: its cap)."""
+def our_scene(r0, dt_max=None, min_iterations=None):
+    """The dam break of cases/dam_break.toml at this geometry and spacing (``dt_max`` [s]: its cap;
+    ``min_iterations``: the PCISPH minimum, else the case's)."""
     extra = {"solver.dt_max": float(dt_max)} if dt_max else {}
+    if min_iterations:
+        extra["solver.min_iterations"] = int(min_iterations)
     return sc.load(ROOT / "cases" / "dam_break.toml", {
         **extra, "solver.particle_spacing": float(r0), "solver.end_time": END_TIME,
         "domain.lower": [-0.1, -0.1, -0.1], "domain.upper": [TANK[0] + 0.1, TANK[1] + 0.1, TANK[2] + 0.1],
@@ -84,13 +90,19 @@ def _stats(dt, mean, mx):
                 compression_max_avg=float(np.sum(w * mx)), compression_max_peak=float(mx.max()))
 
 
-def run_ours(r0, backend="cpu", same_dt=False):
+def our_code(same_dt=False, min_iterations=None):
+    """The name of one of our variants in the output."""
+    return "volcano-sph" + (f" min_it {min_iterations}" if min_iterations else "") + (", its dt cap" if same_dt else "")
+
+
+def run_ours(r0, backend="cpu", same_dt=False, min_iterations=None):
     """One whole run of ours; the stepping loop is timed alone (setup and JIT apart). ``same_dt``:
-    with SPlisHSPlasH's step cap (peer_dt_cap) instead of our own dt_max, like for like."""
+    with SPlisHSPlasH's step cap (peer_dt_cap) instead of our own dt_max, like for like;
+    ``min_iterations``: PCISPH's minimum (SPlisHSPlasH's default is 2, ours 3)."""
     dt_max = peer_dt_cap(r0) if same_dt else None
     t0 = time.perf_counter()
-    s = Solver(our_scene(r0, dt_max), backend)
-    w = Solver(our_scene(r0, dt_max), backend)  # JIT (or its cache load) on a throw-away copy, outside the timer
+    s = Solver(our_scene(r0, dt_max, min_iterations), backend)
+    w = Solver(our_scene(r0, dt_max, min_iterations), backend)  # JIT (or its cache load), outside the timer
     w.step()
     del w
     setup = time.perf_counter() - t0
@@ -106,7 +118,7 @@ def run_ours(r0, backend="cpu", same_dt=False):
     # the timed steps accepted (as in validation/pcisph_density_error.py)
     st = _stats(d["dt"], d2["rho_err_mean"][1:n + 1], d2["rho_err_max"][1:n + 1])
     st["compression_mean_start"] = float(d["rho_err_mean"][0])  # the initial column (rest: ~0)
-    return dict(code="volcano-sph, its dt cap" if same_dt else "volcano-sph", n_fluid=s.n_fluid,
+    return dict(code=our_code(same_dt, min_iterations), n_fluid=s.n_fluid,
                 n_boundary=s.n_boundary, steps=n, t_sim=float(np.sum(d["dt"])),  # the timed steps only
                 wall=wall, cpu=cpu, setup=setup, dt_mean=float(d["dt"].mean()), dt_max=float(d["dt"].max()),
                 iterations=float(d["iterations"][:n].mean()), **st)
@@ -262,6 +274,9 @@ def main(argv=None):
     p.add_argument("--peer-min-iterations", type=int, nargs="+", default=[2, 3],
                    help="SPlisHSPlasH variants: its PCISPH minIterations (2: its usual setting; its signed-mean "
                         "stop rule always stops there; 3: ours, for equal compression)")
+    p.add_argument("--our-min-iterations", type=int, nargs="*", default=[2],
+                   help="extra variants of ours at SPlisHSPlasH's dt cap with this PCISPH minimum (ours is 3; 2 is "
+                        "SPlisHSPlasH's default): a variant counts only where its realised compression is equal or lower")
     p.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "bench_peer.nc"))
     a = p.parse_args(argv)
     if len(a.repeats) not in (1, len(a.counts)) or min(a.repeats) < 1:
@@ -283,8 +298,10 @@ def main(argv=None):
     for n, nrep in zip(a.counts, reps):
         r0 = spacing_for(n)
         for k in range(nrep):  # alternate the codes: drift of the machine hits both
-            for code in ["ours", "ours_same_dt"] + a.peer_min_iterations:
+            for code in ["ours", "ours_same_dt"] + [("ours_min", m) for m in a.our_min_iterations] + \
+                    a.peer_min_iterations:
                 r = (run_ours(r0) if code == "ours" else run_ours(r0, same_dt=True) if code == "ours_same_dt"
+                     else run_ours(r0, same_dt=True, min_iterations=code[1]) if isinstance(code, tuple)
                      else run_splish(r0, code))
                 r.update(target=n, r0=r0, repeat=k,
                          us_per_particle_step=1e6 * r["wall"] / (r["steps"] * r["n_fluid"]),
@@ -296,7 +313,8 @@ def main(argv=None):
                       f"compression mean {100 * r['compression_mean_avg']:.3f} % (peak "
                       f"{100 * r['compression_mean_peak']:.3f} %), max {100 * r['compression_max_avg']:.2f} %",
                       flush=True)
-    codes = ["volcano-sph", "volcano-sph, its dt cap"] + [f"SPlisHSPlasH min_it {m}" for m in a.peer_min_iterations]
+    codes = ["volcano-sph", "volcano-sph, its dt cap"] + [our_code(True, m) for m in a.our_min_iterations] + \
+        [f"SPlisHSPlasH min_it {m}" for m in a.peer_min_iterations]
     keys = [("wall", "s", "wall time of the stepping loop"), ("cpu", "s", "process CPU time of the stepping loop"),
             ("setup", "s", "setup, boundary sampling and JIT (not in wall)"),
             ("us_per_particle_step", "us", "wall time per fluid particle-step"),
@@ -331,7 +349,8 @@ def main(argv=None):
         ds[f"{key}_ratio"] = ratio.assign_attrs(units="1", long_name="ours / this code, medians")
     ds.attrs.update({
         "geometry": f"column {COLUMN} m in a tank {TANK} m (x, y, z; z up), whole run to {END_TIME} s",
-        "ours": "cases/dam_break.toml solver at this geometry (PCISPH + wall constraint, eta 1 % mean, min 3 it)",
+        "ours": "cases/dam_break.toml solver at this geometry (PCISPH + wall constraint, eta 1 % mean, min 3 it)"
+                + "".join(f"; also min {m} it at SPlisHSPlasH's dt cap" for m in a.our_min_iterations),
         "peer": "SPlisHSPlasH 2.19 PCISPH, Akinci boundary, maxError 1 %, minIterations "
                 f"{' and '.join(map(str, a.peer_min_iterations))} (one variant each), CFL factor 1, dt cap "
                 "0.2 (2r)/sqrt(2 g H)",

@@ -155,3 +155,95 @@ def test_cell_table_rows_probe_past_collisions():
     for c, k in enumerate(sorted(keys)):
         assert cell_range(k, tab) == (3 * c, 3 * c + 3)
     assert cell_range(keys[0] + 1, tab) == (0, 0)  # absent key: empty
+
+
+def _lists(b, xq, xs, grid, cs, h, same):
+    start = np.zeros(len(xq) + 1, np.int64)
+    total = b.neighbour_counts(xq, same, xs, cs, grid, h, start)
+    idx = np.full(max(total, 1), -7, np.int64)
+    b.neighbour_fill(xq, same, xs, cs, grid, h, start, idx)
+    return start, idx
+
+
+def test_one_pass_rows_give_the_two_pass_lists_in_the_same_order():
+    """The CPU counting pass keeps each point's first K neighbours in a row and the fill copies the
+    rows (one search instead of two) while every count fits K; a point with more makes the fill
+    search again. Both must give the same CSR, index for index (the order fixes the sums, so CPU
+    runs stay bit-reproducible), and K must grow after an overflow so the next search copies."""
+    rng = np.random.default_rng(11)
+    xs = rng.uniform(0, 1, (3000, 3))
+    xs[:60] = 0.5 + rng.uniform(0, 0.01, (60, 3))  # a clump: counts far above the rest
+    h = 0.1
+    grid = Grid([0, 0, 0], [1, 1, 1], h)
+    cs, order = grid.cell_table(grid.cells(xs))
+    xs = np.ascontiguousarray(xs[order])
+    for same, xq in ((True, xs), (False, np.ascontiguousarray(rng.uniform(0, 1, (700, 3))))):
+        wide = CPUBackend()
+        wide._row_cap = 128  # every list fits a row: the fill copies
+        s1, i1 = _lists(wide, xq, xs, grid, cs, h, same)
+        mx = int(np.diff(s1).max())
+        assert mx <= 128 and wide._row_cap == 128
+        narrow = CPUBackend()
+        narrow._row_cap = 8  # the clump overflows: the fill searches again
+        s2, i2 = _lists(narrow, xq, xs, grid, cs, h, same)
+        assert mx > 8 and narrow._row_cap > 8  # grown for the next search
+        assert np.array_equal(s1, s2) and np.array_equal(i1[:s1[-1]], i2[:s2[-1]])
+        want = oracle(xq, xs, h, same)
+        assert [set(i1[s1[i]:s1[i + 1]]) for i in range(len(xq))] == want
+        # the grown capacity now holds the clump: copied rows, the same lists again
+        s3, i3 = _lists(narrow, xq, xs, grid, cs, h, same)
+        assert np.array_equal(s3, s1) and np.array_equal(i3[:s3[-1]], i1[:s1[-1]])
+
+
+def _kernel_factors_at(s):
+    """F(|x_i - x_j|) of every listed pair of the solver's lists, at the fluid's present positions
+    (numpy, minimum image on periodic axes): nb_F and bnb_F must hold these."""
+    from volcano_sph import kernels
+    F = np.vectorize(kernels.KERNELS[s.scene.solver.kernel][1])
+    b = s.backend
+    x = b.to_host(s.f["x"])
+    per = np.asarray(s.grid.per)
+    out = []
+    for start, idx, other in ((s.nb[0], s.nb[1], x), (s.nb[2], s.nb[3], b.to_host(s.bnd["x"]))):
+        start, idx = b.to_host(start), b.to_host(idx)
+        i = np.repeat(np.arange(len(x)), np.diff(start[:len(x) + 1]))
+        d = x[i] - other[idx[:start[len(x)]]]
+        d = np.where(per > 0, d - per * np.floor(d / np.where(per > 0, per, 1.0) + 0.5), d)
+        out.append(F(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]), s.h))
+    return out
+
+
+@pytest.mark.parametrize("scene", ["tiny_dam", "tiny_hot_dam", "tiny_vent", "tiny_periodic"])
+def test_pair_kernel_factors_are_the_kernel_at_the_positions_each_pair_force_sees(scene, monkeypatch):
+    """nb_F / bnb_F (neighbors.pair_kernel_i), which the pressure, viscosity and heat pair loops
+    read instead of evaluating the kernel, equal the kernel's gradient factor at the fluid's
+    positions at the moment those loops run (the heat and viscosity stages, each PCISPH solve),
+    over steps with reordering, emission (the vent), heat and periodic seams. A factor computed
+    before the reorder, left from the last step, or missing a list shows here."""
+    from tests import scenes
+    from volcano_sph.physics import pressure_pcisph2009 as pc
+    from volcano_sph.solver import Solver
+    checked = []
+    solve = pc.PCISPH.solve
+
+    def checking(self, ctx, dt, restart):
+        s = sol  # the solver under test (the context exposes only its READ names)
+        ff, fb = _kernel_factors_at(s)
+        n_ff, n_fb = len(ff), len(fb)
+        got_ff, got_fb = s.backend.to_host(s.nb[4])[:n_ff], s.backend.to_host(s.nb[5])[:n_fb]
+        scale = max(np.abs(ff).max(initial=0.0), 1.0)
+        np.testing.assert_allclose(got_ff, ff, rtol=1e-12, atol=1e-12 * scale)
+        np.testing.assert_allclose(got_fb, fb, rtol=1e-12, atol=1e-12 * scale)
+        checked.append((n_ff, n_fb))
+        return solve(self, ctx, dt, restart)
+
+    monkeypatch.setattr(pc.PCISPH, "solve", checking)
+    sol = Solver(getattr(scenes, scene)())
+    n0 = sol.n_fluid
+    for _ in range(6):
+        sol.step()
+    assert len(checked) >= 6 and all(a > 0 for a, _ in checked)
+    if scene != "tiny_periodic" or sol.n_boundary:
+        assert any(b > 0 for _, b in checked)  # boundary pairs were checked too
+    if scene == "tiny_vent":
+        assert sol.n_fluid > n0  # particles were emitted during the checked steps

@@ -238,7 +238,7 @@ class Solver:
         self.n_boundary = nbd
         self.use_wall = bool(self.scene.solver.wall_pressure) and nbd > 0
         self.need_bf = False
-        self.wall = None  # the wall constraint's arrays (below), when the scene has boundary particles
+        self.wall = None  # boundary->fluid lists and the wall constraint's arrays (below), if any boundary
         if nbd == 0:  # keep valid (never read) arrays so the launchers have something to bind
             self.bnd_host = {"x": xb, "n": nrm, "V": np.zeros(0), "psi": np.zeros(0), "gamma": gamma,
                              "pb": np.zeros(0)}
@@ -270,11 +270,12 @@ class Solver:
         # boundary-fluid lists: for the wall constraint and the effects that need them (conduction)
         self.need_bf = self.use_wall or any(getattr(e, "needs_bf", False) for e in self.effects)
         if self.need_bf:
-            self.wall = {"sigma": b.asarray(sigma), "dunit": b.zeros(nbd, np.float64),
-                         "rho": b.zeros(nbd, np.float64), "start": b.zeros(nbd + 1, np.int64),
-                         "idx": b.zeros(max(1, 10 * self.n_fluid), np.int64),
-                         "slot": b.zeros(max(1, 10 * self.n_fluid), np.int64),
-                         "act": b.zeros(nbd, np.int64), "cnt": b.zeros(1, np.int64)}  # the wall's active set
+            self.wall = {"start": b.zeros(nbd + 1, np.int64), "idx": b.zeros(max(1, 10 * self.n_fluid), np.int64),
+                         "slot": b.zeros(max(1, 10 * self.n_fluid), np.int64)}
+        if self.use_wall:  # the wall constraint's own arrays: multiplier data and its active set
+            self.wall.update({"sigma": b.asarray(sigma), "dunit": b.zeros(nbd, np.float64),
+                              "rho": b.zeros(nbd, np.float64), "act": b.zeros(nbd, np.int64),
+                              "cnt": b.zeros(1, np.int64)})
 
     # --------------------------------------------------------------------------- bookkeeping
     def diag_names(self):
