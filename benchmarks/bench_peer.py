@@ -282,6 +282,9 @@ def main(argv=None):
     if len(a.repeats) not in (1, len(a.counts)) or min(a.repeats) < 1:
         print(f"error: --repeats: one value or one per count ({len(a.counts)}), each >= 1", file=sys.stderr)
         return 2
+    if any(m < 1 for m in a.our_min_iterations + a.peer_min_iterations):
+        print("error: --our-min-iterations / --peer-min-iterations: each >= 1", file=sys.stderr)
+        return 2
     reps = a.repeats * len(a.counts) if len(a.repeats) == 1 else a.repeats
     try:
         _load_splish()

@@ -165,43 +165,59 @@ def _lists(b, xq, xs, grid, cs, h, same):
     return start, idx
 
 
-def test_one_pass_rows_give_the_two_pass_lists_in_the_same_order():
+@pytest.mark.parametrize("periodic", [(False, False, False), (True, True, False)], ids=["open", "periodic"])
+def test_one_pass_rows_give_the_two_pass_lists_in_the_same_order(periodic, monkeypatch):
     """The CPU counting pass keeps each point's first K neighbours in a row and the fill copies the
     rows (one search instead of two) while every count fits K; a point with more makes the fill
     search again. Both must give the same CSR, index for index (the order fixes the sums, so CPU
-    runs stay bit-reproducible), and K must grow after an overflow so the next search copies."""
+    runs stay bit-reproducible), and K must grow after an overflow so the next search copies.
+    Which path ran is counted (the second search is cpu.fill_neighbours / _periodic)."""
+    from volcano_sph.backends import cpu
+    searches = []
+    for name in ("fill_neighbours", "fill_neighbours_periodic"):
+        orig = getattr(cpu, name)
+        monkeypatch.setattr(cpu, name, lambda *a, _f=orig: (searches.append(1), _f(*a))[1])
     rng = np.random.default_rng(11)
     xs = rng.uniform(0, 1, (3000, 3))
     xs[:60] = 0.5 + rng.uniform(0, 0.01, (60, 3))  # a clump: counts far above the rest
     h = 0.1
-    grid = Grid([0, 0, 0], [1, 1, 1], h)
+    grid = Grid([0, 0, 0], [1, 1, 1], h, periodic)
     cs, order = grid.cell_table(grid.cells(xs))
     xs = np.ascontiguousarray(xs[order])
     for same, xq in ((True, xs), (False, np.ascontiguousarray(rng.uniform(0, 1, (700, 3))))):
         wide = CPUBackend()
         wide._row_cap = 128  # every list fits a row: the fill copies
+        del searches[:]
         s1, i1 = _lists(wide, xq, xs, grid, cs, h, same)
+        assert len(searches) == 0  # copied, not searched again
         mx = int(np.diff(s1).max())
         assert mx <= 128 and wide._row_cap == 128
         narrow = CPUBackend()
         narrow._row_cap = 8  # the clump overflows: the fill searches again
         s2, i2 = _lists(narrow, xq, xs, grid, cs, h, same)
-        assert mx > 8 and narrow._row_cap > 8  # grown for the next search
+        assert len(searches) == 1 and mx > 8 and narrow._row_cap > 8  # grown for the next search
         assert np.array_equal(s1, s2) and np.array_equal(i1[:s1[-1]], i2[:s2[-1]])
-        want = oracle(xq, xs, h, same)
-        assert [set(i1[s1[i]:s1[i + 1]]) for i in range(len(xq))] == want
+        if not any(periodic):  # (the periodic lists against their oracle: test_periodic_search_...)
+            assert [set(i1[s1[i]:s1[i + 1]]) for i in range(len(xq))] == oracle(xq, xs, h, same)
         # the grown capacity now holds the clump: copied rows, the same lists again
         s3, i3 = _lists(narrow, xq, xs, grid, cs, h, same)
+        assert len(searches) == 1
         assert np.array_equal(s3, s1) and np.array_equal(i3[:s3[-1]], i1[:s1[-1]])
+        # count only (rows=False, the set-up search): no rows kept, the fill searches; same lists
+        s4 = np.zeros(len(xq) + 1, np.int64)
+        t4 = narrow.neighbour_counts(xq, same, xs, cs, grid, h, s4, rows=False)
+        i4 = np.zeros(max(t4, 1), np.int64)
+        narrow.neighbour_fill(xq, same, xs, cs, grid, h, s4, i4)
+        assert len(searches) == 2 and np.array_equal(s4, s1) and np.array_equal(i4[:t4], i1[:s1[-1]])
 
 
-def _kernel_factors_at(s):
-    """F(|x_i - x_j|) of every listed pair of the solver's lists, at the fluid's present positions
-    (numpy, minimum image on periodic axes): nb_F and bnb_F must hold these."""
+def _kernel_factors_at(s, x):
+    """F(|x_i - x_j|) of every listed pair of the solver's lists at positions x (numpy, minimum
+    image on periodic axes): nb_F and bnb_F must hold these wherever a pair loop reads them."""
     from volcano_sph import kernels
     F = np.vectorize(kernels.KERNELS[s.scene.solver.kernel][1])
     b = s.backend
-    x = b.to_host(s.f["x"])
+    x = b.to_host(x)
     per = np.asarray(s.grid.per)
     out = []
     for start, idx, other in ((s.nb[0], s.nb[1], x), (s.nb[2], s.nb[3], b.to_host(s.bnd["x"]))):
@@ -213,37 +229,42 @@ def _kernel_factors_at(s):
     return out
 
 
-@pytest.mark.parametrize("scene", ["tiny_dam", "tiny_hot_dam", "tiny_vent", "tiny_periodic"])
+@pytest.mark.parametrize("scene", ["tiny_dam", "tiny_hot_dam", "tiny_lava", "tiny_vent", "tiny_periodic"])
 def test_pair_kernel_factors_are_the_kernel_at_the_positions_each_pair_force_sees(scene, monkeypatch):
-    """nb_F / bnb_F (neighbors.pair_kernel_i), which the pressure, viscosity and heat pair loops
-    read instead of evaluating the kernel, equal the kernel's gradient factor at the fluid's
-    positions at the moment those loops run (the heat and viscosity stages, each PCISPH solve),
-    over steps with reordering, emission (the vent), heat and periodic seams. A factor computed
-    before the reorder, left from the last step, or missing a list shows here."""
+    """nb_F / bnb_F (neighbors.pair_kernel_i), which the pressure, viscosity, heat and local-delta
+    pair loops read instead of evaluating the kernel, equal the kernel's gradient factor at the
+    positions each of those loops is handed, at every call (each backend method is wrapped), over
+    steps with reordering, emission (the vent), heat, Seeton viscosity and periodic seams. A factor
+    computed before the reorder, left from the last step, or missing a list shows here."""
     from tests import scenes
-    from volcano_sph.physics import pressure_pcisph2009 as pc
     from volcano_sph.solver import Solver
-    checked = []
-    solve = pc.PCISPH.solve
+    calls = {}
 
-    def checking(self, ctx, dt, restart):
-        s = sol  # the solver under test (the context exposes only its READ names)
-        ff, fb = _kernel_factors_at(s)
-        n_ff, n_fb = len(ff), len(fb)
-        got_ff, got_fb = s.backend.to_host(s.nb[4])[:n_ff], s.backend.to_host(s.nb[5])[:n_fb]
-        scale = max(np.abs(ff).max(initial=0.0), 1.0)
-        np.testing.assert_allclose(got_ff, ff, rtol=1e-12, atol=1e-12 * scale)
-        np.testing.assert_allclose(got_fb, fb, rtol=1e-12, atol=1e-12 * scale)
-        checked.append((n_ff, n_fb))
-        return solve(self, ctx, dt, restart)
+    def wrap(name):
+        orig = getattr(CPUBackend, name)
 
-    monkeypatch.setattr(pc.PCISPH, "solve", checking)
-    sol = Solver(getattr(scenes, scene)())
+        def checked(self, x, *a, **k):
+            ff, fb = _kernel_factors_at(sol, x)
+            got_ff = sol.backend.to_host(sol.nb[4])[:len(ff)]
+            got_fb = sol.backend.to_host(sol.nb[5])[:len(fb)]
+            scale = max(np.abs(ff).max(initial=0.0), 1.0)
+            np.testing.assert_allclose(got_ff, ff, rtol=1e-12, atol=1e-12 * scale)
+            np.testing.assert_allclose(got_fb, fb, rtol=1e-12, atol=1e-12 * scale)
+            calls.setdefault(name, []).append((len(ff), len(fb)))
+            return orig(self, x, *a, **k)
+        monkeypatch.setattr(CPUBackend, name, checked)
+    for name in ("pressure_accel", "viscosity_var", "heat_rate", "local_delta"):
+        wrap(name)
+    ov = {"solver.local_delta": True, "solver.warm_start": True} if scene == "tiny_dam" else {}
+    sol = Solver(getattr(scenes, scene)(**ov))
     n0 = sol.n_fluid
     for _ in range(6):
         sol.step()
-    assert len(checked) >= 6 and all(a > 0 for a, _ in checked)
-    if scene != "tiny_periodic" or sol.n_boundary:
-        assert any(b > 0 for _, b in checked)  # boundary pairs were checked too
+    assert len(calls["pressure_accel"]) >= 18 and all(a > 0 for a, _ in calls["pressure_accel"])
+    assert any(b > 0 for _, b in calls["pressure_accel"])  # boundary pairs were checked too
+    want = {"tiny_dam": {"viscosity_var", "local_delta"}, "tiny_hot_dam": {"viscosity_var", "heat_rate"},
+            "tiny_lava": {"viscosity_var", "heat_rate"}, "tiny_vent": {"viscosity_var"},
+            "tiny_periodic": {"viscosity_var", "heat_rate"}}[scene]
+    assert want <= set(calls)  # the other pair loops were checked where the scene runs them
     if scene == "tiny_vent":
         assert sol.n_fluid > n0  # particles were emitted during the checked steps

@@ -14,12 +14,13 @@ import os
 
 import numpy as np
 
-#: bytes per particle of the solver's arrays (measured layout: persistent fields, their reorder
-#: buffers, scratch fields, 40 fluid-fluid + 10 fluid-boundary neighbour slots of int64, plus the
-#: effects' fields, rounded up): fluid, boundary (positions, normals, volumes, lists, wall
+#: bytes per particle of the solver's arrays (layout: persistent fields, their reorder buffers,
+#: scratch fields, 40 fluid-fluid + 10 fluid-boundary neighbour slots of int64 and their kernel
+#: factors of float64 (neighbors.pair_kernel_i), the CPU search's rows of 48 int32 grown 1.5x, plus
+#: the effects' fields, rounded up): fluid, boundary (positions, normals, volumes, lists, wall
 #: constraint); their cell tables (volcano_sph/neighbors.py) come on top, from ``table_bytes``:
 #: 2-6 rows of 3 int64 per point hashed, one row per grid cell when direct-mapped (a small grid).
-BYTES_FLUID = 1200
+BYTES_FLUID = 1900
 BYTES_BOUNDARY = 800
 #: refuse a scene whose estimate exceeds this fraction of the machine's physical memory
 MEMORY_FRACTION = 0.8

@@ -238,7 +238,7 @@ class Solver:
         self.n_boundary = nbd
         self.use_wall = bool(self.scene.solver.wall_pressure) and nbd > 0
         self.need_bf = False
-        self.wall = None  # boundary->fluid lists and the wall constraint's arrays (below), if any boundary
+        self.wall = None  # boundary->fluid lists and the wall constraint's arrays (below), where needed
         if nbd == 0:  # keep valid (never read) arrays so the launchers have something to bind
             self.bnd_host = {"x": xb, "n": nrm, "V": np.zeros(0), "psi": np.zeros(0), "gamma": gamma,
                              "pb": np.zeros(0)}
@@ -247,7 +247,7 @@ class Solver:
             return
         dx = b.asarray(xb)
         start = b.zeros(nbd + 1, np.int64)
-        total = b.neighbour_counts(dx, True, dx, self.bcell_start, self.grid, self.h, start)
+        total = b.neighbour_counts(dx, True, dx, self.bcell_start, self.grid, self.h, start, rows=False)
         idx = b.zeros(max(total, 1), np.int64)
         b.neighbour_fill(dx, True, dx, self.bcell_start, self.grid, self.h, start, idx)
         ksum = b.zeros(nbd, np.float64)

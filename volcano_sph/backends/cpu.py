@@ -279,32 +279,34 @@ class CPUBackend(StageBackend):
         (gather2 if src.ndim == 2 else gather1)(src, perm, dst)
 
     #: neighbours kept per point by the counting pass (grown to the largest count seen, + 25 %, up to
-    #: ROW_CAP_MAX; int32, 4 bytes per point and slot)
-    ROW_CAP0, ROW_CAP_MAX = 48, 128
+    #: ROW_CAP_MAX, which holds a support of 4 r0, ~270 neighbours; int32, 4 bytes per point and slot)
+    ROW_CAP0, ROW_CAP_MAX = 48, 320
 
-    def neighbour_counts(self, xq, same, xs, cell_start, grid, h, counts):
+    def neighbour_counts(self, xq, same, xs, cell_start, grid, h, counts, rows=True):
         """The counts, and, while every count fits the row capacity K, the lists themselves: the
         counting pass keeps each point's first K neighbours in a row of a scratch, so that
         ``neighbour_fill`` only copies the rows into the CSR instead of searching a second time
         (the same indices in the same order). A point with more than K makes the fill search
-        again, and K grows for the next search."""
-        K = getattr(self, "_row_cap", self.ROW_CAP0)
-        rows = self._rows = _grow(getattr(self, "_rows", None), xq.shape[0] * K)
+        again, and K grows for the next search. ``rows=False``: count only (a one-off search, such
+        as the static boundary's at set-up, whose rows would only inflate the scratch)."""
+        K = getattr(self, "_row_cap", self.ROW_CAP0) if rows else 0
+        buf = self._rows = _grow(getattr(self, "_rows", None), xq.shape[0] * K)
         if any(grid.per):
-            count_rows_periodic(xq, same, xs, cell_start, *grid.nargs(), h * h, counts, rows, K)
+            count_rows_periodic(xq, same, xs, cell_start, *grid.nargs(), h * h, counts, buf, K)
         else:
-            count_rows(xq, same, xs, cell_start, *grid.args(), h * h, counts, rows, K)
+            count_rows(xq, same, xs, cell_start, *grid.args(), h * h, counts, buf, K)
         counts[0] = 0
         mx = int(scan_max(counts))
-        self._pending = (counts, K, mx)
-        if mx > K:
+        self._pending = (counts, xq, xs, same, K, mx) if rows else None
+        if rows and mx > K:
             self._row_cap = min(max(K, mx + mx // 4), self.ROW_CAP_MAX)
         return int(counts[-1])
 
     def neighbour_fill(self, xq, same, xs, cell_start, grid, h, start, idx):
         p, self._pending = getattr(self, "_pending", None), None
-        if p is not None and p[0] is start and p[2] <= p[1]:  # every list is in its row: copy
-            rows_to_csr(self._rows, p[1], start, idx)
+        if (p is not None and p[0] is start and p[1] is xq and p[2] is xs and p[3] == same
+                and p[5] <= p[4]):  # the search just counted, and every list is in its row: copy
+            rows_to_csr(self._rows, p[4], start, idx)
             return
         if any(grid.per):
             fill_neighbours_periodic(xq, same, xs, cell_start, *grid.nargs(), h * h, start, idx)

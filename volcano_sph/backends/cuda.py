@@ -516,7 +516,7 @@ class CUDABackend(StageBackend):
             k = gather1f_k if src.dtype == np.float64 else gather1i_k
         self._launch(k, perm.shape[0], src, perm, dst)
 
-    def neighbour_counts(self, xq, same, xs, cell_start, grid, h, counts):
+    def neighbour_counts(self, xq, same, xs, cell_start, grid, h, counts, rows=True):  # rows: a CPU hint
         if any(grid.per):
             self._launch(count_neighbours_periodic_k, xq.shape[0], xq, same, xs, cell_start, *grid.nargs(), h * h,
                          counts)
