@@ -97,3 +97,11 @@ def test_bench_paper_frames_refuses_a_frame_count_below_one(capsys):
     from benchmarks import bench_paper_frames
     assert bench_paper_frames.main(["--frames", "0"]) == 2
     assert "--frames must be >= 1" in capsys.readouterr().err
+
+
+def test_bench_peer_refuses_a_min_iterations_below_one(capsys):
+    """0 would name no variant (``our_code``) and merge with the dt-cap run in the output."""
+    from benchmarks import bench_peer
+    assert bench_peer.main(["--our-min-iterations", "0"]) == 2
+    assert "each >= 1" in capsys.readouterr().err
+    assert bench_peer.main(["--peer-min-iterations", "2", "0"]) == 2

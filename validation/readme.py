@@ -202,7 +202,8 @@ def _peer_block(results):
                 verdict.append((max(best[:2]), f"{n} vs {p}"))
     worst = max(verdict)
     out += ["", "Ours / SPlisHSPlasH where ours ends at equal or lower realised compression (mean and max; "
-                "our fastest variant that does): " + "; ".join(lines) + ".", "",
+                f"our fastest variant that does, of {len(ours)}, on medians: taking the best of several "
+                "variants favours ours somewhat where the repeats are few): " + "; ".join(lines) + ".", "",
             f"Goal (issue 15): <= {PEER_GOAL}x per particle-step and per simulated second against every variant: "
             + ("met." if worst[0] <= PEER_GOAL else f"not met (worst: {worst[1]}).")]
     return out
