@@ -129,7 +129,7 @@ def test_a_forced_step_above_the_stability_limits_is_refused(dt, msg):
     ("eruption", {"emitter[0].position": [3.0, 3.0, 0.2]}, r"emitter\[0\].position: .* inside the rock of boundary\[0\]"),
     ("eruption", {"boundary[0].lower": [0.0, 0.0, 0.0]}, r'boundary\[0\].lower: does not apply to type = "terrain"'),
     ("dam_break", {"boundary[0].height": 2.0}, r'boundary\[0\].height: does not apply to type = "box"'),
-    ("dam_break", {"solver.particle_spacing": 1e-3}, r"scene size: about 166 GB .* raise solver.particle_spacing"),
+    ("dam_break", {"solver.particle_spacing": 1e-3}, r"scene size: about 236 GB .* raise solver.particle_spacing"),
     ("dam_break", {"solver.particle_spacing": 1e-5}, r"domain: about 1.26e\+14 grid cells .* exceed"),
     ("eruption", {"emitter[0].rate": 1e6}, r"scene size: .* the vents"),
     ("eruption", {"domain.upper": [1e300, 10.0, 10.0]}, r"domain: about .* grid cells"),
