@@ -34,7 +34,7 @@ def test_shipped_report_is_fresh(name):
 
 #: community benchmarks scored against external theory or data (issue 16: "where the solver misses, the
 #: report says so"): their shipped report may record a miss, which the README row must then show as FAIL
-MAY_MISS = {"huppert_bm1", "huppert_bm_a"}
+MAY_MISS = {"huppert_bm1", "huppert_bm_a", "lister_bm_c"}
 
 
 @pytest.mark.reports

@@ -190,9 +190,9 @@ def test_the_multi_run_cases_declare_their_levels():
 
     from validation.runner import case_levels
     multi = {"heat_vs_fipy", "pcisph_density_error", "surface_accuracy", "poiseuille_morris1997", "damping_settle",
-             "huppert_bm1", "huppert_bm_a", "garel_bm3"}
-    # quick: huppert_bm1 one resolution and its dt / 2, huppert_bm_a and garel_bm3 one resolution (full: 3)
-    fewest = {"huppert_bm1": 2, "huppert_bm_a": 1, "garel_bm3": 1}
+             "huppert_bm1", "huppert_bm_a", "garel_bm3", "lister_bm_c"}
+    # quick: huppert_bm1 one resolution and its dt / 2, the other benchmarks one resolution (full: 3)
+    fewest = {"huppert_bm1": 2, "huppert_bm_a": 1, "garel_bm3": 1, "lister_bm_c": 1}
     for name in CASES:
         mod = importlib.import_module(f"validation.{name}")
         for quick in (True, False):

@@ -59,6 +59,10 @@ WHAT = {
                  "through the substrate's resistance k_s / d; global energy budget (in = stored + radiated + convected + "
                  "conducted), cooled and contact area vs the footprint, radius vs the isothermal law, surface "
                  "temperature field; 3 resolutions",
+    "lister_bm_c": "BM-C (Dietterich 2017): point source on an inclined no-slip plane vs Lister 1992's six "
+                   "outlines of silicone oil on 2.5 degrees, in Lister's similarity variables (scaled: slope 10 "
+                   "degrees, Q / (l nu) = 1, to 7.2 T); downslope front and half-width NRMSE at 3 resolutions, "
+                   "late exponent, early half-width vs the axisymmetric law, dt halved",
 }
 
 #: SPlisHSPlasH 2.19 reference timings (external, measured once by hand; not ours): fluid count -> cell

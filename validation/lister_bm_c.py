@@ -1,0 +1,543 @@
+"""BM-C of the lava-flow benchmark series (Dietterich et al. 2017): a viscous current fed at a constant
+flux from a point source on an inclined plane, against Lister's silicone-oil experiment on a 2.5 degree
+slope (Lister 1992, JFM 242, 631-653; six outlines, ../shared/LAVA_BENCHMARKS.md) and against the two
+limits of Lister's lubrication theory: the axisymmetric constant-flux law at early times and x_N ~
+t^(7/9) downslope at late times. The whole solver: vent, PCISPH pressure, implicit viscosity, no-slip
+plane, at Re << 1.
+
+Similarity (lubrication theory on a plane inclined at theta, x downslope, y across, h normal to it):
+
+    h_t + (g sin(theta) / 3 nu) (h^3)_x = (g cos(theta) / 3 nu) div(h^3 grad h),   flux Q at the origin.
+
+With H = L tan(theta), L = (3 nu Q / (g sin(theta) tan(theta)^3))^(1/4) and T = L^3 tan(theta) / Q every
+coefficient is 1 and the flux is 1: the current is one universal function of (x / L, y / L, t / T)
+while the lubrication approximation holds (aspect ratio H / L = tan(theta) << 1, Re << 1). At t << T
+it is the axisymmetric current of validation/huppert_bm_a.py (r_N / L = 0.715 (t / T)^(1/2)); at
+t >> T it runs downslope, x_N ~ t^(7/9), y_max ~ t^(1/3) (Lister 1992). Lister's outlines, mapped
+with the experiment's own L and T (Q = 1.48e-6 m^3/s, nu = 1.13e-3 m^2/s, theta = 2.5 degrees: L =
+0.109 m, T = 38.1 s), are at t / T = 0.84, 1.55, 3.20, 7.10, 12.7, 19.1.
+
+What was changed, and why (the cost of the experiment itself). In units of l = (3 nu Q / g)^(1/4) the
+fed volume is Q t = (t / T) l^3 / tan(theta)^2: at 2.5 degrees, 19 T are 1.0e4 l^3, 6.4e5 particles at
+l / 4 over 8e5 steps (the pressure solve's step, BM-A's), years of 2-core time; even t / T = 1.55 is
+4.4 h at l / 4. Both the volume and the number of time units scale as 1 / tan(theta)^2, so:
+- the slope: theta = 10 degrees instead of 2.5 (the experiment's 2.5-degree outlines are compared in
+  Lister's similarity variables, in which they are one curve for every theta). The lubrication
+  corrections grow as tan(theta)^2: 0.2 % at 2.5 degrees, 3.1 % at 10 (aspect ratio 0.18; BM-A's
+  window starts at 0.14). This is the systematic error of the comparison that the scaling adds;
+- the duration: one run (l / 4) to t / T = 7.2 (the first four outlines), the others to 3.3 (the first
+  three; quick: 1.6, the first two), not 19: the late exponent is fitted over t / T in [3.2, 7.1] (the
+  third to the fourth outline), where the data give 0.748 (7/9 = 0.778 is the limit t >> T, which the
+  experiment itself reaches only near its end: 0.76 over [7.1, 19]);
+- the flux, as BM-A: Lister's fluid (rho 970 kg/m^3, nu 1.13e-3 m^2/s), Q = g l^4 / (3 nu) with Q /
+  (l nu) = 1 (Lister: 0.28), l = 7.3 mm. The current's Re = U H / nu with the downslope speed U =
+  g sin(theta) H^2 / (3 nu) is sin(theta) Q / (l nu) = 0.17 at most (measured: ``reynolds``).
+Vent, floor, viscosity, time step and the isothermal set-up are validation/huppert_bm_a.py's (its
+docstring): a disc of radius l / 2 in the plane delivering exactly Q, a 2-layer no-slip plane, seeton2006
+with y = 0 (one nu at every T), implicit viscosity with incremental pressure coupling, dt_max = 0.08
+sqrt(r0 / g). The plane is the floor z = 0 and gravity is tilted, (g sin(theta), 0, -g cos(theta)): the
+same problem in the plane's frame. The domain (-2.5 L .. 5.6 L downslope, +-2.8 L across, 12 l high)
+holds the current to the end (particles_clamped, 0 asked). Splashes: now and then the vent (lifting
+the column above it while submerged, volcano_sph/emitter.py) throws a pair of particles off the top
+of the dome at 3-4x its jet speed (measured at l / 5 and 1.2 T: 0.66 m/s, against 0.18 m/s); they
+fly up to 4 l high and land up to 1.5 L upslope, where they stick to the no-slip plane (with the
+domain first tried, -1.5 L upslope, one was held at its box). The outline ignores them (a single
+particle is below the threshold thickness); ``speed_max_ratio`` reports the fastest particle against
+the jet speed, and the criterion still asks that none reach the box.
+
+The outline. Lister drew the edge of the oil; a particle current has a ragged one-particle rim. The
+plan is binned in square columns of side 2 r0 (thickness = particles x r0^3 / column area) and the
+outline is where that thickness falls to H_STAR l = 0.3 l, interpolated between columns as in BM-A:
+x_N the largest x along any row of columns, y_max the largest half-width (the outermost |y| of the
+outline on either side, any column of x), the upslope extent the smallest x. The threshold's own bias
+is small on the slope: at the downslope nose the lubrication front is a shock with h^3 ~ 3 c (x_N -
+x) (c ~ 1 in the similarity variables), so h = 0.3 H lies 0.01 L behind the edge (0.3 % of x_N at
+the last outline); across the slope the edge spreads by diffusion only and the bias is larger (not
+computed here: reported as the difference to the outermost particle, ``outer_*``).
+tests/test_validation.py checks the outline on a lattice filled to a known shape.
+
+Measured per resolution r0 = l / 3, l / 4, l / 5 (quick: l / 3 to 1.6 T), every 0.1 T and at each
+outline's t / T: x_N, y_max and the upslope extent (threshold and outermost particle), their NRMSE
+against the outlines each run reaches (RMSE / (max - min of the data), LAVA_BENCHMARKS.md's
+normalisation; also over the three every run reaches, ``*_common``), the late exponent of x_N (log-log
+fit over t / T in [3.2, 7.1], the long run) against the data's over the same span, the early
+half-width against the axisymmetric law (the mean of the outline's y_max / (xi* 0.715 (t / T)^(1/2)
+L) over t / T in [0.4, 0.6], BM-A's xi* = 0.965 for the threshold), the delivered volume against Q t,
+Re, the aspect ratio (mean thickness of the columns inside the outline / y_max), the particles across
+that mean thickness (fewest from 0.4 T), steps and wall time; dt convergence: l / 3 again at dt / 2.
+The upslope extent is given for two outlines only, whose range (0.11 L) makes an NRMSE meaningless:
+its RMS relative error is reported, not judged.
+Particles across: the current is about H = l thick at its centre and thinner towards its rim: the mean
+thickness inside the outline is ~0.6 l (``particles_across``: 1.9 at l / 3), far fewer than the 6
+LAVA_BENCHMARKS.md asks; l / 10 would give 6 at ~(10 / 4)^4 = 40x the cost of the l / 4 run (hours on
+2 cores; the case's share of the 40 min budget is ~13 min): the resolutions show the trend instead.
+Criterion (full): NRMSE of x_N and of y_max < 10 % (Dietterich's good fit) at the finest resolution
+(three outlines) and in the long run (four), the long run's late exponent within 0.05 of the data's,
+the finest's early half-width within 10 % of the axisymmetric law; x_N at dt / 2 within 1 % (RMS from
+0.4 T); every run: volume within 1 % (or 3 vent layers) of Q t, no particle clamped to the domain,
+Re < 0.3. Quick: at the two outlines x_N within 9 % and y_max within 5 % of the data (RMS relative;
+measured 6.6 % and 3.3 %), the volume, no clamped particle, Re.
+"""
+import math
+import time
+
+import numpy as np
+import xarray as xr
+
+from validation import huppert_bm_a as bma
+from volcano_sph import scene as sc
+from volcano_sph.emitter import OWED_MAX, disc_template
+from volcano_sph.solver import Solver
+
+CASE = "lister_bm_c"
+SOURCES = ["validation/figures.py", "validation/huppert_bm_a.py"]  # besides volcano_sph/ (provenance)
+
+RHO = 970.0  # kg/m^3 (Lister's silicone oil)
+NU = 1.13e-3  # m^2/s
+G = 9.81  # m/s^2
+THETA = math.radians(10.0)  # the slope of the runs (the experiment's: 2.5 degrees)
+RE_Q = 1.0  # Q / (l nu): sets the scaled flux
+ELL = (3.0 * NU ** 2 * RE_Q / G) ** (1.0 / 3.0)  # m, l = (3 nu Q / g)^(1/4)
+Q = G * ELL ** 4 / (3.0 * NU)  # m^3/s
+TAU = ELL ** 3 / Q  # s
+VENT_RADIUS = 0.5 * ELL  # m
+
+# the experiment (Lister 1992 as in ../shared/LAVA_BENCHMARKS.md)
+THETA_EXP = math.radians(2.5)
+Q_EXP = 1.48e-6  # m^3/s
+NU_EXP = 1.13e-3  # m^2/s
+LISTER = np.array([  # t [s], downslope front x_N [m], upslope extent [m] (nan: not given), max half-width [m]
+    [32.0, 0.0967, -0.053, 0.070],
+    [59.0, 0.1455, -0.065, 0.092],
+    [122.0, 0.2446, np.nan, 0.128],
+    [271.0, 0.4442, np.nan, 0.180],
+    [486.0, 0.6920, np.nan, 0.226],
+    [727.0, 0.9431, np.nan, 0.263]])
+
+
+def slope_scales(theta, q, nu, g=G):
+    """Lister's (L, H, T) [m, m, s] for a plane at theta [rad], flux q [m^3/s], viscosity nu [m^2/s]."""
+    L = (3.0 * nu * q / (g * math.sin(theta) * math.tan(theta) ** 3)) ** 0.25
+    return L, L * math.tan(theta), L ** 3 * math.tan(theta) / q
+
+
+L_S, H_S, T_S = slope_scales(THETA, Q, NU)  # the runs' scales
+L_EXP, H_EXP, T_EXP = slope_scales(THETA_EXP, Q_EXP, NU_EXP)  # the experiment's
+
+
+def data_scaled():
+    """Lister's outlines in the similarity variables: (t / T, x_N / L, upslope / L, y_max / L)."""
+    d = LISTER.copy()
+    d[:, 0] /= T_EXP
+    d[:, 1:] /= L_EXP
+    return d
+
+
+T_END = 7.2  # in T: the long run (the first four outlines; quick: 1.6)
+SHORT_END = 3.3  # in T: the other runs (the first three outlines)
+LATE = (3.198, 7.104)  # t / T of the late-exponent fit: the third and fourth outlines (data_scaled())
+EARLY = (0.4, 0.6)  # t / T of the early half-width
+EVERY = 0.1  # in T between samples
+H_STAR = 0.3  # outline thickness, in units of H (= l / cos(theta)^(1/4), the axisymmetric scale)
+X_LO, X_HI, Y_HALF = -2.5 * L_S, 5.6 * L_S, 2.8 * L_S  # m: the domain in the plane (module docstring: splashes)
+TOP = 12.0 * ELL  # m (BM-A's: the start-up column over the vent)
+DT_FACTOR = bma.DT_FACTOR
+NRMSE_GOOD = bma.NRMSE_GOOD
+NRMSE_BEST = bma.NRMSE_BEST
+RE_MAX = 0.3
+QUICK_X, QUICK_Y = 0.09, 0.05  # quick: RMS relative error of x_N and y_max at the first two outlines (measured 6.6 %, 3.3 %)
+
+
+def vent_speed(r0):
+    """Jet speed [m/s] at which the lattice disc of radius VENT_RADIUS delivers Q."""
+    return Q / (len(disc_template(VENT_RADIUS, r0, (0.0, 0.0, 1.0))) * r0 ** 2)
+
+
+def scene_text(r0, dt, t_end):
+    """The scene at spacing r0 [m], dt_max dt [s], to t_end [s] (module docstring)."""
+    h = 2.0 * r0
+    mu = NU * RHO
+    gx, gz = G * math.sin(THETA), -G * math.cos(THETA)
+    return f"""
+name = "{CASE}"
+[domain]
+lower = [{X_LO}, {-Y_HALF}, {-3 * r0 - h}]
+upper = [{X_HI}, {Y_HALF}, {TOP}]
+gravity = [{gx!r}, 0.0, {gz!r}]
+[solver]
+particle_spacing = {r0}
+max_density_error = 0.01
+dt_max = {dt}
+end_time = {t_end}
+output_interval = {EVERY * T_S}
+[material]
+rest_density = {RHO}
+viscosity = {mu}
+boundary_viscosity = {mu}
+conductivity = 0.0
+heat_capacity = 1000.0
+[effects.conduction]
+boundary_conductivity = 0.0
+[effects.viscosity]
+model = "seeton2006"
+wall = "no_slip"
+q = {bma._q_of_nu(NU)!r}
+y = 0.0
+mu_min = 1e-4
+mu_max = 1e9
+integration = "implicit"
+pressure_coupling = "incremental"
+[[emitter]]
+position = [0.0, 0.0, {0.5 * r0}]
+direction = [0.0, 0.0, 1.0]
+radius = {VENT_RADIUS}
+speed = {vent_speed(r0)!r}
+temperature = 300.0
+start = 0.0
+duration = {1.01 * t_end}
+[[boundary]]
+# size: along t1 = n x e_x = e_y, then t2 = n x t1 = e_x (volcano_sph/sampling.py plane)
+type = "plane"
+point = [{0.5 * (X_LO + X_HI)}, 0.0, 0.0]
+normal = [0.0, 0.0, 1.0]
+size = [{2 * Y_HALF}, {X_HI - X_LO}]
+"""
+
+
+def _res(quick):
+    return [ELL / 3] if quick else [ELL / 3, ELL / 4, ELL / 5]
+
+
+#: the resolution (in _res) that runs to T_END in full mode; the others stop at SHORT_END
+LONG = 1
+
+
+def _t_end(quick):
+    return (1.6 if quick else T_END) * T_S
+
+
+def sample_times(quick):
+    """Sample times [s]: every EVERY T, and each outline inside the run at its t / T."""
+    end = _t_end(quick)
+    t = np.arange(EVERY, end / T_S + 0.5 * EVERY, EVERY) * T_S
+    d = data_scaled()[:, 0] * T_S
+    return np.unique(np.round(np.concatenate([t, d[d <= end]]), 12))
+
+
+def levels(quick):
+    lv = [{"name": f"r0=l/{ELL / r:.0f}", "r0": r, "dt": DT_FACTOR * math.sqrt(r / G)} for r in _res(quick)]
+    if quick:
+        return lv
+    for i, x in enumerate(lv):
+        x["t_end"] = (T_END if i == LONG else SHORT_END) * T_S
+    c = lv[0]  # the coarsest again at dt / 2
+    lv.append({"name": c["name"] + " dt/2", "r0": c["r0"], "dt": 0.5 * c["dt"], "t_end": SHORT_END * T_S})
+    return lv
+
+
+def column_thickness(x, r0, cells=False):
+    """(x edges, y edges, thickness [m]) of particles x binned in square columns of side 2 r0 in the
+    plane (volume r0^3 each / column area), the grid anchored at the origin (the vent); with
+    ``cells`` also each particle's (column x index, column y index)."""
+    w = 2.0 * r0
+    ix = np.floor(x[:, 0] / w).astype(int)
+    iy = np.floor(x[:, 1] / w).astype(int)
+    x0, y0 = ix.min() - 1, iy.min() - 1
+    nx, ny = ix.max() - x0 + 2, iy.max() - y0 + 2
+    cnt = np.zeros((nx, ny))
+    np.add.at(cnt, (ix - x0, iy - y0), 1.0)
+    res = ((x0 + np.arange(nx + 1)) * w, (y0 + np.arange(ny + 1)) * w, cnt * r0 ** 3 / (w * w))
+    return res + ((ix - x0, iy - y0),) if cells else res
+
+
+def _edge_hi(c, h, level):
+    """Largest coordinate along the centres c where h (non-negative) falls to level (linear between
+    the last centre at or above level and the next one; nan where none reaches it)."""
+    above = np.nonzero(h >= level)[0]
+    if above.size == 0:
+        return float("nan")
+    i = above[-1]
+    if i + 1 >= h.size:
+        return float(c[i])
+    return float(c[i] + (h[i] - level) / (h[i] - h[i + 1]) * (c[i + 1] - c[i]))
+
+
+def outline(x, r0, level):
+    """(x_N, upslope extent, y_max) [m]: the outline where the column thickness falls to ``level`` [m]
+    (module docstring)."""
+    xe, ye, th = column_thickness(x, r0)
+    xc, yc = 0.5 * (xe[1:] + xe[:-1]), 0.5 * (ye[1:] + ye[:-1])
+    down = [_edge_hi(xc, th[:, j], level) for j in range(th.shape[1])]
+    up = [-_edge_hi(-xc[::-1], th[::-1, j], level) for j in range(th.shape[1])]
+    half = [max(_edge_hi(yc, th[i], level), _edge_hi(-yc[::-1], th[i, ::-1], level)) for i in range(th.shape[0])]
+    return (float(np.nanmax(down)) if np.isfinite(down).any() else float("nan"),
+            float(np.nanmin(up)) if np.isfinite(up).any() else float("nan"),
+            float(np.nanmax(half)) if np.isfinite(half).any() else float("nan"))
+
+
+def measure(x, v, r0):
+    """The sample of one output time; x, v [m, m/s] of the fluid."""
+    xn, up, ym = outline(x, r0, H_STAR * H_S)
+    _, _, th, (cx, cy) = column_thickness(x, r0, cells=True)
+    occ = th[th >= H_STAR * H_S]  # the columns inside the outline
+    # Re of the downslope flow: mean downslope speed x the median thickness, over the particles in
+    # columns thicker than 0.5 H (the current, not its rim)
+    thick = th >= 0.5 * H_S
+    inside = thick[cx, cy]
+    re = float(np.mean(v[inside, 0]) * np.median(th[thick]) / NU) if inside.any() else float("nan")
+    return {"x_front": xn, "x_back": up, "y_half": ym,
+            "x_front_outer": float(x[:, 0].max() + 0.5 * r0), "x_back_outer": float(x[:, 0].min() - 0.5 * r0),
+            "y_half_outer": float(np.abs(x[:, 1]).max() + 0.5 * r0),
+            "h_max": float(th.max()), "h_mean": float(occ.mean()) if occ.size else float("nan"), "reynolds": re,
+            "speed_max": float(np.sqrt((v ** 2).sum(axis=1)).max()),
+            "volume": x.shape[0] * r0 ** 3}
+
+
+KEYS = ("x_front", "x_back", "y_half", "x_front_outer", "x_back_outer", "y_half_outer", "h_max", "h_mean",
+        "reynolds", "volume", "speed_max")
+
+
+def run_level(level, quick=False, backend="cpu"):
+    r0, dt = level["r0"], level["dt"]
+    t_end = level.get("t_end", _t_end(quick))
+    s = Solver(sc.loads(scene_text(r0, dt, t_end), {"solver.backend": backend}))
+    times = sample_times(quick)
+    times = times[times <= t_end + 1e-9]
+    out = {k: np.full(times.size, np.nan) for k in KEYS}
+    t0 = time.perf_counter()
+    k = 0
+    while k < times.size:
+        if s.t >= times[k] - 1e-9:
+            f = s.fluid_host(["x", "v"])
+            for key, val in measure(f["x"], f["v"], r0).items():
+                out[key][k] = val
+            k += 1
+            continue
+        s.step()
+    wall = time.perf_counter() - t0
+    d = s.diag
+    out.update({"wall": wall, "steps": s.step_count, "n_fluid": s.n_fluid, "n_boundary": s.n_boundary,
+                "clamped": s.n_clamped_total, "iterations": float(np.mean(d["iterations"])),
+                "cg_iterations": float(np.mean(d["cg_iterations"])), "dt_mean": float(np.mean(d["dt"]))})
+    return out
+
+
+def run(quick=False, backend="cpu") -> xr.Dataset:
+    return assemble([run_level(lv, quick, backend) for lv in levels(quick)], quick, backend)
+
+
+def axisymmetric_half_width(t):
+    """The early limit [m]: where BM-A's similarity profile is H_STAR (xi* r_N), r_N = 0.715 L (t /
+    T)^(1/2) (validation/huppert_bm_a.py, in Lister's scales)."""
+    en = bma.similarity_profile()[0]
+    return bma.xi_star() * en * L_S * np.sqrt(np.asarray(t, float) / T_S)
+
+
+def _nrmse(model, data):
+    """(NRMSE = RMSE / (max - min of data), relative RMS error) over the finite pairs."""
+    ok = np.isfinite(data) & np.isfinite(model)
+    e = model[ok] - data[ok]
+    return float(np.sqrt(np.mean(e ** 2)) / (data[ok].max() - data[ok].min())), \
+        float(np.sqrt(np.mean((e / data[ok]) ** 2)))
+
+
+def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
+    """The report from the results of ``levels(quick)``, in that order."""
+    lvs = levels(quick)
+    t = sample_times(quick)
+    tt = t / T_S
+    runs = [lv["name"] for lv in lvs]
+    st = {}
+    for k in KEYS:  # a run shorter than the case (dt / 2) is padded with nan
+        a = np.full((len(results), t.size), np.nan)
+        for i, r in enumerate(results):
+            a[i, :len(r[k])] = r[k]
+        st[k] = a
+    d = data_scaled()
+    inside = d[:, 0] <= _t_end(quick) / T_S + 1e-9
+    d = d[inside]
+    at = np.array([int(np.argmin(np.abs(tt - td))) for td in d[:, 0]])  # the samples at the outlines
+    xs, ys, us = (st[k][:, at] / L_S for k in ("x_front", "y_half", "x_back"))
+    fx = [_nrmse(x, d[:, 1]) for x in xs]
+    fy = [_nrmse(y, d[:, 3]) for y in ys]
+    up = d[:, 2]
+    fu = [_nrmse(u, up) if np.isfinite(up).sum() >= 2 else (np.nan, np.nan) for u in us]
+    nx, rx = np.array(fx).T
+    ny, ry = np.array(fy).T
+    common = np.all(np.isfinite(xs), axis=0)  # the outlines every run reaches
+    nx3 = np.array([_nrmse(x[common], d[common, 1])[0] for x in xs])
+    ny3 = np.array([_nrmse(y[common], d[common, 3])[0] for y in ys])
+    nu_, ru = np.array(fu).T
+    late = (tt >= LATE[0] - 1e-9) & (tt <= LATE[1] + 1e-9)
+    data_expo = float(np.log(d[3, 1] / d[2, 1]) / np.log(d[3, 0] / d[2, 0])) if len(d) >= 4 else float("nan")
+
+    def expo(f):  # only a run that covers the whole span
+        ok = late & np.isfinite(f)
+        if not (np.isfinite(f[tt >= LATE[1] - 1e-9]).any() and ok.sum() >= 3):
+            return float("nan")
+        return float(np.polyfit(np.log(t[ok]), np.log(f[ok]), 1)[0])
+    late_expo = np.array([expo(f) for f in st["x_front"]])
+    late_expo_y = np.array([expo(f) for f in st["y_half"]])
+    early = (tt >= EARLY[0] - 1e-9) & (tt <= EARLY[1] + 1e-9)
+    y_axi = axisymmetric_half_width(t)
+    early_ratio = np.nanmean(st["y_half"][:, early] / y_axi[early], axis=1)
+    win = tt >= EARLY[0] - 1e-9
+    vol_err = st["volume"] / (Q * t) - 1.0
+    layer = np.array([len(disc_template(VENT_RADIUS, lv["r0"], (0.0, 0.0, 1.0))) * lv["r0"] ** 3 for lv in lvs])
+    vol_err_max = np.nanmax(np.abs(vol_err[:, win]), axis=1)
+    vol_tol = np.maximum(0.01, (1 + OWED_MAX) * layer / (Q * t[win][0]))
+    re = np.nanmax(st["reynolds"][:, win], axis=1)
+    aspect_t = st["h_mean"] / st["y_half"]
+    aspect = np.nanmax(aspect_t[:, win], axis=1)
+    across = np.nanmin(st["h_mean"][:, win], axis=1) / np.array([lv["r0"] for lv in lvs])
+    clamped = np.array([r["clamped"] for r in results])
+    splash = np.array([np.nanmax(st["speed_max"][i, win]) / vent_speed(lv["r0"]) for i, lv in enumerate(lvs)])
+    finest = len(_res(quick)) - 1
+    if quick:
+        dt_change = float("nan")
+    else:
+        both = np.isfinite(st["x_front"][-1]) & win
+        rel_dt = (st["x_front"][-1, both] - st["x_front"][0, both]) / st["x_front"][0, both]
+        dt_change = float(np.sqrt(np.mean(rel_dt ** 2)))
+    regime = bool(np.all(clamped == 0) and np.all(re < RE_MAX))
+    vol_ok = bool(np.all(vol_err_max <= vol_tol))
+    if quick:
+        ok = bool(rx[finest] < QUICK_X and ry[finest] < QUICK_Y and vol_ok and regime)
+    else:
+        ok = bool(nx[finest] < NRMSE_GOOD and ny[finest] < NRMSE_GOOD and nx[LONG] < NRMSE_GOOD
+                  and ny[LONG] < NRMSE_GOOD and abs(late_expo[LONG] - data_expo) <= 0.05
+                  and abs(early_ratio[finest] - 1.0) < 0.1 and dt_change < 0.01 and vol_ok and regime)
+    u = {"units": "m"}
+    ds = xr.Dataset(
+        {"x_front": (("run", "time"), st["x_front"], {**u, "long_name": f"downslope front x_N: outline at h = {H_STAR} H"}),
+         "y_half": (("run", "time"), st["y_half"], {**u, "long_name": f"largest half-width y_max: outline at h = {H_STAR} H"}),
+         "x_back": (("run", "time"), st["x_back"], {**u, "long_name": f"upslope extent: outline at h = {H_STAR} H"}),
+         "x_front_outer": (("run", "time"), st["x_front_outer"], {**u, "long_name": "largest x of a particle + r0/2"}),
+         "y_half_outer": (("run", "time"), st["y_half_outer"], {**u, "long_name": "largest |y| of a particle + r0/2"}),
+         "x_back_outer": (("run", "time"), st["x_back_outer"], {**u, "long_name": "smallest x of a particle - r0/2"}),
+         "thickness_max": (("run", "time"), st["h_max"], {**u, "long_name": "thickest 2 r0 column (volume / area)"}),
+         "reynolds_t": (("run", "time"), st["reynolds"], {"units": "1", "long_name": "mean downslope speed x median thickness / nu (columns > 0.5 H)"}),
+         "volume": (("run", "time"), st["volume"], {"units": "m3", "long_name": "fluid particles x r0^3"}),
+         "volume_error": (("run", "time"), vol_err, {"units": "1", "long_name": "volume / (Q t) - 1"}),
+         "half_width_axisymmetric": ("time", y_axi, {**u, "long_name": "xi* 0.715 L (t / T)^(1/2): the early (axisymmetric) limit at h = 0.3 H"}),
+         "data_t": ("outline", d[:, 0], {"units": "1", "long_name": "Lister 1992 outline time / T (experiment's T = 38.1 s)"}),
+         "data_x_front": ("outline", d[:, 1], {"units": "1", "long_name": "Lister 1992 downslope front / L"}),
+         "data_x_back": ("outline", d[:, 2], {"units": "1", "long_name": "Lister 1992 upslope extent / L (nan: not given)"}),
+         "data_y_half": ("outline", d[:, 3], {"units": "1", "long_name": "Lister 1992 max half-width / L"}),
+         "model_x_front": (("run", "outline"), xs, {"units": "1", "long_name": "x_N / L at the outline times"}),
+         "model_y_half": (("run", "outline"), ys, {"units": "1", "long_name": "y_max / L at the outline times"}),
+         "model_x_back": (("run", "outline"), us, {"units": "1", "long_name": "upslope extent / L at the outline times"}),
+         "nrmse_x_front": ("run", nx, {"units": "1", "long_name": "NRMSE of x_N against the outlines (RMSE / data range)"}),
+         "nrmse_y_half": ("run", ny, {"units": "1", "long_name": "NRMSE of y_max against the outlines"}),
+         "nrmse_x_front_common": ("run", nx3, {"units": "1", "long_name": "NRMSE of x_N over the outlines every run reaches"}),
+         "nrmse_y_half_common": ("run", ny3, {"units": "1", "long_name": "NRMSE of y_max over the outlines every run reaches"}),
+         "speed_max_ratio": ("run", splash, {"units": "1", "long_name": "largest particle speed from 0.4 T / the vent's jet speed (splashes)"}),
+         "t_end": ("run", [lv.get("t_end", _t_end(quick)) for lv in lvs], {"units": "s"}),
+         "nrmse_x_back": ("run", nu_, {"units": "1", "long_name": "NRMSE of the upslope extent (two outlines)"}),
+         "relative_rms_x_front": ("run", rx, {"units": "1", "long_name": "RMS of (x_N - data) / data over the outlines"}),
+         "relative_rms_y_half": ("run", ry, {"units": "1", "long_name": "RMS of (y_max - data) / data over the outlines"}),
+         "relative_rms_x_back": ("run", ru, {"units": "1", "long_name": "RMS relative error of the upslope extent"}),
+         "late_exponent": ("run", late_expo, {"units": "1", "long_name": f"log-log slope of x_N over t / T in [{LATE[0]}, {LATE[1]}]"}),
+         "late_exponent_y": ("run", late_expo_y, {"units": "1", "long_name": "the same for y_max (1/3 in the limit t >> T)"}),
+         "data_late_exponent": ((), data_expo, {"units": "1", "long_name": "Lister's x_N exponent between the third and fourth outlines"}),
+         "early_half_width_ratio": ("run", early_ratio, {"units": "1", "long_name": f"mean y_max / axisymmetric law over t / T in [{EARLY[0]}, {EARLY[1]}]"}),
+         "volume_error_max": ("run", vol_err_max, {"units": "1", "long_name": "largest |volume / (Q t) - 1| from 0.4 T"}),
+         "volume_tolerance": ("run", vol_tol, {"units": "1", "long_name": "1 % or 1 + OWED_MAX vent layers, whichever is larger"}),
+         "reynolds": ("run", re, {"units": "1", "long_name": "largest Re from 0.4 T"}),
+         "aspect_ratio": ("run", aspect, {"units": "1", "long_name": "largest mean thickness inside the outline / y_max from 0.4 T"}),
+         "particles_across": ("run", across, {"units": "1", "long_name": "fewest particles across the mean thickness inside the outline, from 0.4 T"}),
+         "thickness_mean": (("run", "time"), st["h_mean"], {**u, "long_name": "mean thickness of the columns inside the outline"}),
+         "dt_halving_change": ((), dt_change, {"units": "1", "long_name": "RMS of (x_N(dt/2) - x_N(dt)) / x_N(dt), coarsest r0, 0.4 T to the dt/2 run's end"}),
+         "r0": ("run", [lv["r0"] for lv in lvs], {"units": "m"}),
+         "dt_max": ("run", [lv["dt"] for lv in lvs], {"units": "s"}),
+         "dt_mean": ("run", [r["dt_mean"] for r in results], {"units": "s"}),
+         "steps": ("run", [r["steps"] for r in results], {"units": "1"}),
+         "particles_clamped": ("run", clamped, {"units": "1", "long_name": "particle-steps held at the domain's box (0 asked)"}),
+         "n_fluid": ("run", [r["n_fluid"] for r in results], {"units": "1"}),
+         "n_boundary": ("run", [r["n_boundary"] for r in results], {"units": "1"}),
+         "pressure_iterations": ("run", [r["iterations"] for r in results], {"units": "1", "long_name": "mean PCISPH iterations per step"}),
+         "cg_iterations": ("run", [r["cg_iterations"] for r in results], {"units": "1", "long_name": "mean implicit-viscosity CG iterations per step"}),
+         "wall_time": ("run", [r["wall"] for r in results], {"units": "s", "long_name": "wall time of the run (stepping and sampling)"}),
+         "L": ((), L_S, {**u, "long_name": "Lister's length L = (3 nu Q / (g sin tan^3))^(1/4) of the runs"}),
+         "T": ((), T_S, {"units": "s", "long_name": "Lister's time T = L^3 tan / Q of the runs"}),
+         "H": ((), H_S, {**u, "long_name": "Lister's thickness H = L tan of the runs"}),
+         "L_experiment": ((), L_EXP, u), "T_experiment": ((), T_EXP, {"units": "s"}),
+         "slope": ((), math.degrees(THETA), {"units": "degree", "long_name": "slope of the runs (experiment: 2.5)"}),
+         "flux": ((), Q, {"units": "m3 s-1", "long_name": "vent volume rate (scaled; Lister: 1.48e-6)"}),
+         "length_scale": ((), ELL, {**u, "long_name": "l = (3 nu Q / g)^(1/4)"}),
+         "time_scale": ((), TAU, {"units": "s", "long_name": "tau = l^3 / Q"}),
+         "nu": ((), NU, {"units": "m2 s-1"}), "gravity": ((), G, {"units": "m s-2"}),
+         "vent_radius": ((), VENT_RADIUS, u)},
+        coords={"run": runs, "time": ("time", t, {"units": "s"})},
+        attrs={"case": CASE,
+               "reference": "Lister 1992 (JFM 242) silicone oil on a 2.5 degree slope, six outlines (as in "
+                            "../shared/LAVA_BENCHMARKS.md), in Lister's similarity variables; early limit: the "
+                            "axisymmetric constant-flux law (Huppert 1982)",
+               "criterion": (f"quick: x_N within {100 * QUICK_X:.0f} % and y_max within {100 * QUICK_Y:.0f} % (RMS) of the first two outlines" if quick else
+                             "NRMSE of x_N and of y_max against the outlines each run reaches < 10 % (Dietterich "
+                             "et al. 2017 good fit) at the finest resolution (three outlines) and the long run "
+                             "(four), the long run's late x_N exponent within 0.05 of the data's, early half-width "
+                             "at the finest within 10 % of the axisymmetric law; x_N changes < 1 % at dt / 2")
+                            + "; volume within 1 % (or 3 vent layers) of Q t; every run: no particle clamped, Re < 0.3",
+               "setup": f"scaled BM-C: theta {math.degrees(THETA):g} degrees (experiment 2.5, compared in Lister's "
+                        f"variables), rho {RHO} kg/m^3, nu {NU} m^2/s, Q {Q:.4g} m^3/s (Lister 1.48e-6), L {L_S:.4g} m, "
+                        f"T {T_S:.4g} s, to {_t_end(quick) / T_S:g} T; vent radius l/2 in a no-slip plane, tilted "
+                        "gravity, implicit viscosity with incremental pressure coupling",
+               "nrmse_good": NRMSE_GOOD, "nrmse_best_dietterich": NRMSE_BEST,
+               "passed": int(ok), "backend": backend, "quick": int(quick)})
+    return ds
+
+
+def plot(ds, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from validation.figures import log_ticks, title
+    fig, ax = plt.subplots(1, 4, figsize=(16, 3.8))
+    L, T = float(ds.L), float(ds["T"])
+    t = ds.time.values / T
+    ax[0].loglog(ds.data_t.values, ds.data_x_front.values, "ks", ms=6, label="Lister 1992: x_N")
+    ax[0].loglog(ds.data_t.values, ds.data_y_half.values, "k^", ms=6, label="Lister 1992: y_max")
+    ax[0].loglog(t, ds.half_width_axisymmetric.values / L, "k:", lw=1, label="axisymmetric law")
+    for i, r in enumerate(ds.run.values):
+        ax[0].loglog(t, ds.x_front.sel(run=r).values / L, "-", lw=1, color=f"C{i}", label=f"{r}: x_N")
+        ax[0].loglog(t, ds.y_half.sel(run=r).values / L, "--", lw=1, color=f"C{i}")
+    ax[0].set_xlabel("t / T"); ax[0].set_ylabel("x_N / L (solid), y_max / L (dashed)"); ax[0].legend(fontsize=6)
+    res = [r for r in ds.run.values if "dt/2" not in str(r)]
+    r0 = ds.r0.sel(run=res).values
+    ax[1].loglog(r0, ds.nrmse_x_front.sel(run=res).values * 100, "o-", label="x_N")
+    ax[1].loglog(r0, ds.nrmse_y_half.sel(run=res).values * 100, "s-", label="y_max")
+    ax[1].axhline(100 * ds.attrs["nrmse_good"], color="C3", ls=":", label="10 % (good fit)")
+    ax[1].axhline(100 * ds.attrs["nrmse_best_dietterich"], color="C2", ls=":", label="3.69 % (best code)")
+    ax[1].set_xlabel("r0 [m]"); ax[1].set_ylabel("NRMSE against the outlines [%]"); ax[1].legend(fontsize=7)
+    ax[2].loglog(r0, ds.wall_time.sel(run=res).values, "o-")
+    ax[2].set_xlabel("r0 [m]"); ax[2].set_ylabel(f"wall time to {float(t[-1]):g} T [s]")
+    for i, r in enumerate(res):
+        ax[3].plot(ds.data_t.values, ds.model_x_front.sel(run=r).values / ds.data_x_front.values - 1, "o-",
+                   color=f"C{i}", label=f"{r}: x_N")
+        ax[3].plot(ds.data_t.values, ds.model_y_half.sel(run=r).values / ds.data_y_half.values - 1, "^--",
+                   color=f"C{i}")
+    ax[3].axhline(0, color="k", lw=0.5)
+    ax[3].set_xlabel("t / T (outlines)"); ax[3].set_ylabel("ours / Lister - 1 (o x_N, ^ y_max)"); ax[3].legend(fontsize=7)
+    for a in ax[:3]:
+        log_ticks(a)
+    title(fig, CASE, ds)
+    fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
+
+
+def summary(ds):
+    """README result cell (validation/readme.py)."""
+    res = [r for r in ds.run.values if "dt/2" not in str(r)]
+    cells = ", ".join(f"{100 * float(ds.nrmse_x_front.sel(run=r)):.1f} / {100 * float(ds.nrmse_y_half.sel(run=r)):.1f} % "
+                      f"({str(r)[3:]}, {float(ds.wall_time.sel(run=r)):.0f} s)" for r in res)
+    f = res[-1]
+    return (f"x_N / y_max NRMSE against Lister's outlines {cells} vs Dietterich's 10 % good fit / 3.69 % best; "
+            f"late x_N exponent {float(ds.late_exponent.sel(run=f)):.3f} (data {float(ds.data_late_exponent):.3f}, "
+            f"7/9 in the limit); early half-width {float(ds.early_half_width_ratio.sel(run=f)):.3f} x the "
+            f"axisymmetric law; upslope extent {100 * float(ds.relative_rms_x_back.sel(run=f)):.0f} % (RMS) from the data; "
+            + ("" if np.isnan(float(ds.dt_halving_change)) else
+               f"dt/2 changes x_N by {100 * float(ds.dt_halving_change):.2f} %; ")
+            + f"volume within {100 * float(ds.volume_error_max.max()):.2f} % of Q t; Re <= {float(ds.reynolds.max()):.3f}, "
+            f"aspect <= {float(ds.aspect_ratio.max()):.2f} (slope {float(ds.slope):g} degrees: lubrication "
+            f"corrections ~tan^2 = {100 * math.tan(math.radians(float(ds.slope))) ** 2:.0f} %), particles across "
+            f"{float(ds.particles_across.sel(run=f)):.1f}")
