@@ -425,6 +425,145 @@ def test_bm_a_quick_criterion():
     assert int(c.assemble(_bm_a_runs(True, [1.0], vol=0.97), quick=True).attrs["passed"]) == 0
 
 
+# ----------------------------------------------------------------------------- lister_bm_c
+def test_bm_c_scales_make_the_slope_equation_universal():
+    """Lister's scales (validation/lister_bm_c.py ``slope_scales``): with them every coefficient of
+    h_t + (g sin / 3 nu) (h^3)_x = (g cos / 3 nu) div(h^3 grad h) and the flux balance Q T = H L^2 are 1, at
+    the experiment's 2.5 degrees and the runs' 10; the experiment's L = 0.109 m, T = 38.1 s (the module
+    docstring) from LAVA_BENCHMARKS.md's Q and nu; the table's late exponent (~0.76 over the last three
+    outlines) and the one over the third to fourth outline that the case compares (0.748)."""
+    from validation import lister_bm_c as c
+    g = 9.81
+    for deg, q, nu in ((2.5, 1.48e-6, 1.13e-3), (10.0, c.Q, c.NU)):
+        th = np.radians(deg)
+        L, H, T = c.slope_scales(th, q, nu)
+        unit = H / T  # h_t in these scales
+        assert abs(g * np.sin(th) * H ** 3 / (3 * nu) / L / unit - 1) < 1e-12
+        assert abs(g * np.cos(th) * H ** 4 / (3 * nu) / L ** 2 / unit - 1) < 1e-12
+        assert abs(q * T / (H * L ** 2) - 1) < 1e-12
+    assert abs(c.L_EXP - 0.109) < 5e-4 and abs(c.T_EXP - 38.1) < 0.1
+    d = c.LISTER
+    late = np.polyfit(np.log(d[3:, 0]), np.log(d[3:, 1]), 1)[0]
+    assert abs(late - 0.76) < 0.01
+    ds = c.assemble(_bm_c_runs(False))
+    assert abs(float(ds.data_late_exponent) - 0.748) < 0.001
+
+
+def _stacked(r0, a, b, xc, h0):
+    """Particles stacked on an r0 lattice to h = h0 (1 - rho^2)^(1/3) inside the ellipse rho^2 = ((x - xc) /
+    a)^2 + (y / b)^2 < 1 (the lubrication nose shape), round(h / r0) per column."""
+    from validation import lister_bm_c as c
+    g = np.arange(-6 * c.L_S, 6 * c.L_S, r0) + 0.5 * r0
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    rho2 = ((X - xc) / a) ** 2 + (Y / b) ** 2
+    k = np.round(np.where(rho2 < 1, h0 * np.clip(1 - rho2, 0, None) ** (1 / 3), 0.0) / r0).astype(int)
+    keep = k.ravel() > 0
+    n = k.ravel()[keep]
+    z = np.concatenate([(np.arange(m) + 0.5) * r0 for m in n])
+    return np.column_stack([np.repeat(X.ravel()[keep], n), np.repeat(Y.ravel()[keep], n), z])
+
+
+@pytest.mark.parametrize("div", [3, 4, 5])
+def test_bm_c_outline_of_a_known_current(div):
+    """Particles stacked to a known current (``_stacked``, three shapes: a / L, b / L, xc / L, h0 / H =
+    3 / 1.5 / 1 / 1.6, 2 / 1 / 0.7 / 1.3, 4 / 1.8 / 1.5 / 2) at r0 = l / 3, l / 4, l / 5: the outline where
+    the 2 r0 columns hold 0.3 H lies on the exact contour rho* = (1 - (0.3 H / h0)^3)^(1/2) within 0.9 r0
+    downslope, upslope and across (measured: up to 0.82 r0, across at l / 3, where one column of
+    particles is a third of l), and the sample's volume, outermost particle, thickness, Re and speed."""
+    from validation import lister_bm_c as c
+    r0 = c.ELL / div
+    for af, bf, cf, hf in ((3.0, 1.5, 1.0, 1.6), (2.0, 1.0, 0.7, 1.3), (4.0, 1.8, 1.5, 2.0)):
+        a, b, xc, h0 = af * c.L_S, bf * c.L_S, cf * c.L_S, hf * c.H_S
+        x = _stacked(r0, a, b, xc, h0)
+        rs = np.sqrt(1 - (c.H_STAR * c.H_S / h0) ** 3)
+        xn, up, ym = c.outline(x, r0, c.H_STAR * c.H_S)
+        err = np.array([xn - (xc + a * rs), up - (xc - a * rs), ym - b * rs]) / r0
+        assert np.all(np.abs(err) < 0.9), (af, err)
+    v = np.zeros_like(x)
+    v[:, 0] = 0.01
+    m = c.measure(x, v, r0)
+    assert m["volume"] == len(x) * r0 ** 3 and abs(m["x_front_outer"] - (x[:, 0].max() + 0.5 * r0)) < 1e-15
+    assert c.H_STAR * c.H_S < m["h_mean"] < h0 and m["h_max"] <= h0 + r0
+    assert m["reynolds"] > 0 and abs(m["speed_max"] - 0.01) < 1e-15
+
+
+def _power_through(tp, yp, tq):
+    """The piecewise power law through the points (tp, yp) at tq, its end pieces extended."""
+    lt, ly, lq = np.log(tp), np.log(yp), np.log(tq)
+    i = np.clip(np.searchsorted(lt, lq) - 1, 0, len(lt) - 2)
+    return np.exp(ly[i] + (ly[i + 1] - ly[i]) / (lt[i + 1] - lt[i]) * (lq - lt[i]))
+
+
+def _bm_c_runs(quick, x_scale=None, y_scale=None, late=None, early=None, vol=1.0, re=0.1, clamped=None):
+    """Synthetic runs of validation/lister_bm_c.py (one per level, each to its own t_end) that follow
+    Lister's outlines (a piecewise power law through them) and, before the first, the axisymmetric law
+    across the slope. x_scale / y_scale: per level factors (y's from t / T = 0.8); late: an extra
+    (t / t_3)^late on x_N from the third outline (the long run); early: a factor on y_max before 0.7 T
+    (the finest); clamped: per level counts."""
+    from validation import lister_bm_c as c
+    lv = c.levels(quick)
+    d = c.data_scaled()
+    tq_all = c.sample_times(quick)
+    out = []
+    for i, level in enumerate(lv):
+        t = tq_all[tq_all <= level.get("t_end", tq_all[-1]) + 1e-9]
+        tt = t / c.T_S
+        x = _power_through(d[:, 0], d[:, 1], tt) * c.L_S
+        ta = np.array([0.05, 0.6])
+        y = _power_through(np.r_[ta, d[:, 0]], np.r_[c.axisymmetric_half_width(ta * c.T_S) / c.L_S, d[:, 3]], tt) * c.L_S
+        x = x * (x_scale[i] if x_scale else 1.0)
+        y = np.where(tt >= 0.8, y * (y_scale[i] if y_scale else 1.0), y)
+        if late is not None and i == c.LONG:
+            x = np.where(tt > d[2, 0], x * (tt / d[2, 0]) ** late, x)
+        if early is not None and i == len(c._res(quick)) - 1:
+            y = np.where(tt < 0.7, y * early, y)
+        n = t.size
+        out.append(dict(x_front=x, x_back=np.full(n, -0.5 * c.L_S), y_half=y, x_front_outer=x + 0.1 * c.ELL,
+                        x_back_outer=np.full(n, -0.6 * c.L_S), y_half_outer=y + 0.1 * c.ELL,
+                        h_max=np.full(n, 1.5 * c.H_S), h_mean=np.full(n, 0.7 * c.H_S), reynolds=np.full(n, re),
+                        volume=vol * c.Q * t, speed_max=np.full(n, 0.05), wall=1.0, steps=10, n_fluid=100,
+                        n_boundary=10, clamped=(clamped[i] if clamped else 0), iterations=3.0, cg_iterations=8.0,
+                        dt_mean=1e-3))
+    return out
+
+
+@pytest.mark.parametrize("what", ["exact", "finest_x", "finest_y", "long_x", "long_y", "late", "early", "dt",
+                                  "volume", "clamped", "inertia"])
+def test_bm_c_criterion_fails_on_each_part(what):
+    """validation/lister_bm_c.py fed runs that follow Lister's outlines passes; each part alone fails it:
+    the finest run's x_N 12 % or its y_max 10 % off (NRMSE over three outlines > 10 %), the long run's x_N
+    15 % or y_max 20 % off (over four), a late x_N exponent 0.07 above the data's (its NRMSE still < 10 %),
+    the early half-width 15 % narrow, the dt / 2 run 2 % off, a volume 10 % short (the tolerance is 3 vent
+    layers at l / 3), a particle held at the box, Re 0.5."""
+    from validation import lister_bm_c as c
+    n = len(c.levels(False))
+    fin = len(c._res(False)) - 1
+    one = [1.0] * n
+    kw = {"finest_x": dict(x_scale=[1.12 if i == fin else 1.0 for i in range(n)]),
+          "finest_y": dict(y_scale=[1.10 if i == fin else 1.0 for i in range(n)]),
+          "long_x": dict(x_scale=[1.15 if i == c.LONG else 1.0 for i in range(n)]),
+          "long_y": dict(y_scale=[1.20 if i == c.LONG else 1.0 for i in range(n)]),
+          "late": dict(late=0.07), "early": dict(early=0.85), "dt": dict(x_scale=one[:-1] + [1.02]),
+          "volume": dict(vol=0.9), "clamped": dict(clamped=[0] * (n - 1) + [1]), "inertia": dict(re=0.5)}.get(what, {})
+    ds = c.assemble(_bm_c_runs(False, **kw))
+    assert int(ds.attrs["passed"]) == (1 if what == "exact" else 0), (
+        what, ds.nrmse_x_front.values, ds.nrmse_y_half.values, ds.late_exponent.values, ds.early_half_width_ratio.values)
+    if what == "exact":
+        assert np.all(ds.nrmse_x_front.values < 1e-9) and np.all(ds.nrmse_y_half.values < 1e-9)
+        assert abs(float(ds.early_half_width_ratio.isel(run=fin)) - 1) < 0.01
+    if what == "late":
+        assert float(ds.nrmse_x_front.isel(run=c.LONG)) < 0.1
+    assert c.summary(ds)
+
+
+def test_bm_c_quick_criterion():
+    """Quick mode (one run, two outlines): the outlines pass; x_N 10 % off fails, y_max 6 % off fails."""
+    from validation import lister_bm_c as c
+    assert int(c.assemble(_bm_c_runs(True), quick=True).attrs["passed"]) == 1
+    assert int(c.assemble(_bm_c_runs(True, x_scale=[1.10]), quick=True).attrs["passed"]) == 0
+    assert int(c.assemble(_bm_c_runs(True, y_scale=[1.06]), quick=True).attrs["passed"]) == 0
+
+
 def _bm3_results(quick=False, **bad):
     """Synthetic runs of validation/garel_bm3.py that meet its criterion: the front on the law, an energy
     budget that closes (losses 5 / 2 / 8 % of the input), surface theta falling outward; ``bad`` replaces

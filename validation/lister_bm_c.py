@@ -68,7 +68,7 @@ that mean thickness (fewest from 0.4 T), steps and wall time; dt convergence: l 
 The upslope extent is given for two outlines only, whose range (0.11 L) makes an NRMSE meaningless:
 its RMS relative error is reported, not judged.
 Particles across: the current is about H = l thick at its centre and thinner towards its rim: the mean
-thickness inside the outline is ~0.6 l (``particles_across``: 1.9 at l / 3), far fewer than the 6
+thickness inside the outline is ~0.6 l (``particles_across``: 1.8 / 2.4 / 3.2 at l / 3, 4, 5), fewer than the 6
 LAVA_BENCHMARKS.md asks; l / 10 would give 6 at ~(10 / 4)^4 = 40x the cost of the l / 4 run (hours on
 2 cores; the case's share of the 40 min budget is ~13 min): the resolutions show the trend instead.
 Criterion (full): NRMSE of x_N and of y_max < 10 % (Dietterich's good fit) at the finest resolution
@@ -505,13 +505,23 @@ def plot(ds, path):
     ax[0].set_xlabel("t / T"); ax[0].set_ylabel("x_N / L (solid), y_max / L (dashed)"); ax[0].legend(fontsize=6)
     res = [r for r in ds.run.values if "dt/2" not in str(r)]
     r0 = ds.r0.sel(run=res).values
-    ax[1].loglog(r0, ds.nrmse_x_front.sel(run=res).values * 100, "o-", label="x_N")
-    ax[1].loglog(r0, ds.nrmse_y_half.sel(run=res).values * 100, "s-", label="y_max")
+    ax[1].loglog(r0, ds.nrmse_x_front_common.sel(run=res).values * 100, "o-", color="C0", label="x_N (outlines 1-3)")
+    ax[1].loglog(r0, ds.nrmse_y_half_common.sel(run=res).values * 100, "s-", color="C1", label="y_max (outlines 1-3)")
+    longest = [r for r in res if float(ds.t_end.sel(run=r)) == float(ds.t_end.max())]
+    if len(longest) < len(res):  # the long run over every outline it reaches
+        ax[1].loglog(ds.r0.sel(run=longest).values, ds.nrmse_x_front.sel(run=longest).values * 100, "o",
+                     mfc="none", ms=10, color="C0", label=f"x_N, {longest[0]} (all)")
+        ax[1].loglog(ds.r0.sel(run=longest).values, ds.nrmse_y_half.sel(run=longest).values * 100, "s",
+                     mfc="none", ms=10, color="C1", label=f"y_max, {longest[0]} (all)")
     ax[1].axhline(100 * ds.attrs["nrmse_good"], color="C3", ls=":", label="10 % (good fit)")
     ax[1].axhline(100 * ds.attrs["nrmse_best_dietterich"], color="C2", ls=":", label="3.69 % (best code)")
-    ax[1].set_xlabel("r0 [m]"); ax[1].set_ylabel("NRMSE against the outlines [%]"); ax[1].legend(fontsize=7)
+    ax[1].set_ylim(1.0, 40.0)
+    ax[1].set_xlabel("r0 [m]"); ax[1].set_ylabel("NRMSE against the outlines [%]"); ax[1].legend(fontsize=6, ncol=2, loc="upper left")
     ax[2].loglog(r0, ds.wall_time.sel(run=res).values, "o-")
-    ax[2].set_xlabel("r0 [m]"); ax[2].set_ylabel(f"wall time to {float(t[-1]):g} T [s]")
+    for r in res:
+        ax[2].annotate(f"to {float(ds.t_end.sel(run=r)) / T:.1f} T", (float(ds.r0.sel(run=r)),
+                       float(ds.wall_time.sel(run=r))), fontsize=7, textcoords="offset points", xytext=(4, 4))
+    ax[2].set_xlabel("r0 [m]"); ax[2].set_ylabel("wall time of the run [s]")
     for i, r in enumerate(res):
         ax[3].plot(ds.data_t.values, ds.model_x_front.sel(run=r).values / ds.data_x_front.values - 1, "o-",
                    color=f"C{i}", label=f"{r}: x_N")
@@ -529,10 +539,12 @@ def summary(ds):
     """README result cell (validation/readme.py)."""
     res = [r for r in ds.run.values if "dt/2" not in str(r)]
     cells = ", ".join(f"{100 * float(ds.nrmse_x_front.sel(run=r)):.1f} / {100 * float(ds.nrmse_y_half.sel(run=r)):.1f} % "
-                      f"({str(r)[3:]}, {float(ds.wall_time.sel(run=r)):.0f} s)" for r in res)
+                      f"({str(r)[3:]}, {int(np.isfinite(ds.model_x_front.sel(run=r).values).sum())} outlines, "
+                      f"{float(ds.wall_time.sel(run=r)):.0f} s)" for r in res)
     f = res[-1]
+    long_run = str(ds.run.values[int(np.nanargmax(ds.late_exponent.values))]) if np.isfinite(ds.late_exponent.values).any() else f
     return (f"x_N / y_max NRMSE against Lister's outlines {cells} vs Dietterich's 10 % good fit / 3.69 % best; "
-            f"late x_N exponent {float(ds.late_exponent.sel(run=f)):.3f} (data {float(ds.data_late_exponent):.3f}, "
+            f"late x_N exponent {float(ds.late_exponent.sel(run=long_run)):.3f} (data {float(ds.data_late_exponent):.3f}, "
             f"7/9 in the limit); early half-width {float(ds.early_half_width_ratio.sel(run=f)):.3f} x the "
             f"axisymmetric law; upslope extent {100 * float(ds.relative_rms_x_back.sel(run=f)):.0f} % (RMS) from the data; "
             + ("" if np.isnan(float(ds.dt_halving_change)) else
