@@ -449,13 +449,13 @@ def test_bm_c_scales_make_the_slope_equation_universal():
     assert abs(float(ds.data_late_exponent) - 0.748) < 0.001
 
 
-def _stacked(r0, a, b, xc, h0):
+def _stacked(r0, a, b, xc, h0, yc=0.0):
     """Particles stacked on an r0 lattice to h = h0 (1 - rho^2)^(1/3) inside the ellipse rho^2 = ((x - xc) /
-    a)^2 + (y / b)^2 < 1 (the lubrication nose shape), round(h / r0) per column."""
+    a)^2 + ((y - yc) / b)^2 < 1 (the lubrication nose shape), round(h / r0) per column."""
     from validation import lister_bm_c as c
     g = np.arange(-6 * c.L_S, 6 * c.L_S, r0) + 0.5 * r0
     X, Y = np.meshgrid(g, g, indexing="ij")
-    rho2 = ((X - xc) / a) ** 2 + (Y / b) ** 2
+    rho2 = ((X - xc) / a) ** 2 + ((Y - yc) / b) ** 2
     k = np.round(np.where(rho2 < 1, h0 * np.clip(1 - rho2, 0, None) ** (1 / 3), 0.0) / r0).astype(int)
     keep = k.ravel() > 0
     n = k.ravel()[keep]
@@ -465,19 +465,20 @@ def _stacked(r0, a, b, xc, h0):
 
 @pytest.mark.parametrize("div", [3, 4, 5])
 def test_bm_c_outline_of_a_known_current(div):
-    """Particles stacked to a known current (``_stacked``, three shapes: a / L, b / L, xc / L, h0 / H =
-    3 / 1.5 / 1 / 1.6, 2 / 1 / 0.7 / 1.3, 4 / 1.8 / 1.5 / 2) at r0 = l / 3, l / 4, l / 5: the outline where
+    """Particles stacked to a known current (``_stacked``, three shapes: a / L, b / L, xc / L, h0 / H, yc / L =
+    3 / 1.5 / 1 / 1.6 / 0, 2 / 1 / 0.7 / 1.3 / -0.4 (off the axis: y_max is on the far side), 4 / 1.8 / 1.5 /
+    2 / 0.25) at r0 = l / 3, l / 4, l / 5: the outline where
     the 2 r0 columns hold 0.3 H lies on the exact contour rho* = (1 - (0.3 H / h0)^3)^(1/2) within 0.9 r0
     downslope, upslope and across (measured: up to 0.82 r0, across at l / 3, where one column of
     particles is a third of l), and the sample's volume, outermost particle, thickness, Re and speed."""
     from validation import lister_bm_c as c
     r0 = c.ELL / div
-    for af, bf, cf, hf in ((3.0, 1.5, 1.0, 1.6), (2.0, 1.0, 0.7, 1.3), (4.0, 1.8, 1.5, 2.0)):
-        a, b, xc, h0 = af * c.L_S, bf * c.L_S, cf * c.L_S, hf * c.H_S
-        x = _stacked(r0, a, b, xc, h0)
+    for af, bf, cf, hf, yf in ((3.0, 1.5, 1.0, 1.6, 0.0), (2.0, 1.0, 0.7, 1.3, -0.4), (4.0, 1.8, 1.5, 2.0, 0.25)):
+        a, b, xc, h0, yc = af * c.L_S, bf * c.L_S, cf * c.L_S, hf * c.H_S, yf * c.L_S
+        x = _stacked(r0, a, b, xc, h0, yc)
         rs = np.sqrt(1 - (c.H_STAR * c.H_S / h0) ** 3)
         xn, up, ym = c.outline(x, r0, c.H_STAR * c.H_S)
-        err = np.array([xn - (xc + a * rs), up - (xc - a * rs), ym - b * rs]) / r0
+        err = np.array([xn - (xc + a * rs), up - (xc - a * rs), ym - (abs(yc) + b * rs)]) / r0
         assert np.all(np.abs(err) < 0.9), (af, err)
     v = np.zeros_like(x)
     v[:, 0] = 0.01
