@@ -468,9 +468,9 @@ def test_bm_c_outline_of_a_known_current(div):
     """Particles stacked to a known current (``_stacked``, three shapes: a / L, b / L, xc / L, h0 / H, yc / L =
     3 / 1.5 / 1 / 1.6 / 0, 2 / 1 / 0.7 / 1.3 / -0.4 (off the axis: y_max is on the far side), 4 / 1.8 / 1.5 /
     2 / 0.25) at r0 = l / 3, l / 4, l / 5: the outline where
-    the 2 r0 columns hold 0.3 H lies on the exact contour rho* = (1 - (0.3 H / h0)^3)^(1/2) within 0.9 r0
-    downslope, upslope and across (measured: up to 0.82 r0, across at l / 3, where one column of
-    particles is a third of l), and the sample's volume, outermost particle, thickness, Re and speed."""
+    the 2 r0 columns hold 0.3 H lies on the exact contour rho* = (1 - (0.3 H / h0)^3)^(1/2) within 0.75 r0
+    downslope, upslope and across (measured: up to 0.61 r0, the particle columns quantise the thickness
+    in steps of r0), and the sample's volume, outermost particle, thickness, Re and speed."""
     from validation import lister_bm_c as c
     r0 = c.ELL / div
     for af, bf, cf, hf, yf in ((3.0, 1.5, 1.0, 1.6, 0.0), (2.0, 1.0, 0.7, 1.3, -0.4), (4.0, 1.8, 1.5, 2.0, 0.25)):
@@ -479,7 +479,7 @@ def test_bm_c_outline_of_a_known_current(div):
         rs = np.sqrt(1 - (c.H_STAR * c.H_S / h0) ** 3)
         xn, up, ym = c.outline(x, r0, c.H_STAR * c.H_S)
         err = np.array([xn - (xc + a * rs), up - (xc - a * rs), ym - (abs(yc) + b * rs)]) / r0
-        assert np.all(np.abs(err) < 0.9), (af, err)
+        assert np.all(np.abs(err) < 0.75), (af, err)
     v = np.zeros_like(x)
     v[:, 0] = 0.01
     m = c.measure(x, v, r0)
