@@ -495,12 +495,12 @@ def _power_through(tp, yp, tq):
     return np.exp(ly[i] + (ly[i + 1] - ly[i]) / (lt[i + 1] - lt[i]) * (lq - lt[i]))
 
 
-def _bm_c_runs(quick, x_scale=None, y_scale=None, late=None, early=None, vol=1.0, re=0.1, clamped=None):
+def _bm_c_runs(quick, x_scale=None, y_scale=None, late=None, early=None, vol=1.0, re=0.1, clamped=None, h_max=1.5):
     """Synthetic runs of validation/lister_bm_c.py (one per level, each to its own t_end) that follow
     Lister's outlines (a piecewise power law through them) and, before the first, the axisymmetric law
     across the slope. x_scale / y_scale: per level factors (y's from t / T = 0.8); late: an extra
     (t / t_3)^late on x_N from the third outline (the long run); early: a factor on y_max before 0.7 T
-    (the finest); clamped: per level counts."""
+    (the finest); clamped: per level counts; h_max: the thickest column in H."""
     from validation import lister_bm_c as c
     lv = c.levels(quick)
     d = c.data_scaled()
@@ -521,7 +521,7 @@ def _bm_c_runs(quick, x_scale=None, y_scale=None, late=None, early=None, vol=1.0
         n = t.size
         out.append(dict(x_front=x, x_back=np.full(n, -0.5 * c.L_S), y_half=y, x_front_outer=x + 0.1 * c.ELL,
                         x_back_outer=np.full(n, -0.6 * c.L_S), y_half_outer=y + 0.1 * c.ELL,
-                        h_max=np.full(n, 1.5 * c.H_S), h_mean=np.full(n, 0.7 * c.H_S), reynolds=np.full(n, re),
+                        h_max=np.full(n, h_max * c.H_S), h_mean=np.full(n, 0.7 * c.H_S), reynolds=np.full(n, re),
                         volume=vol * c.Q * t, speed_max=np.full(n, 0.05), wall=1.0, steps=10, n_fluid=100,
                         n_boundary=10, clamped=(clamped[i] if clamped else 0), iterations=3.0, cg_iterations=8.0,
                         dt_mean=1e-3))
@@ -529,13 +529,14 @@ def _bm_c_runs(quick, x_scale=None, y_scale=None, late=None, early=None, vol=1.0
 
 
 @pytest.mark.parametrize("what", ["exact", "finest_x", "finest_y", "long_x", "long_y", "late", "early", "dt",
-                                  "volume", "clamped", "inertia"])
+                                  "volume", "clamped", "inertia", "thin_film_inertia", "too_few_across"])
 def test_bm_c_criterion_fails_on_each_part(what):
     """validation/lister_bm_c.py fed runs that follow Lister's outlines passes; each part alone fails it:
     the finest run's x_N 12 % or its y_max 10 % off (NRMSE over three outlines > 10 %), the long run's x_N
     15 % or y_max 20 % off (over four), a late x_N exponent 0.07 above the data's (its NRMSE still < 10 %),
-    the early half-width 15 % narrow, the dt / 2 run 2 % off, a volume 10 % short (the tolerance is 3 vent
-    layers at l / 3), a particle held at the box, Re 0.5."""
+    the early half-width 15 % narrow, the dt / 2 run 1.5 % off, a volume 3 % short (over 1 % once 3 vent
+    layers are less than 1 % of Q t), a particle held at the box, Re 0.5, Re 0.25 (below 0.3, but aspect x Re
+    above 0.05 in the early window), a thickest column of 1 H (5 particles at l / 5)."""
     from validation import lister_bm_c as c
     n = len(c.levels(False))
     fin = len(c._res(False)) - 1
@@ -544,8 +545,9 @@ def test_bm_c_criterion_fails_on_each_part(what):
           "finest_y": dict(y_scale=[1.10 if i == fin else 1.0 for i in range(n)]),
           "long_x": dict(x_scale=[1.15 if i == c.LONG else 1.0 for i in range(n)]),
           "long_y": dict(y_scale=[1.20 if i == c.LONG else 1.0 for i in range(n)]),
-          "late": dict(late=0.07), "early": dict(early=0.85), "dt": dict(x_scale=one[:-1] + [1.02]),
-          "volume": dict(vol=0.9), "clamped": dict(clamped=[0] * (n - 1) + [1]), "inertia": dict(re=0.5)}.get(what, {})
+          "late": dict(late=0.07), "early": dict(early=0.85), "dt": dict(x_scale=one[:-1] + [1.015]),
+          "volume": dict(vol=0.97), "clamped": dict(clamped=[0] * (n - 1) + [1]), "inertia": dict(re=0.5),
+          "thin_film_inertia": dict(re=0.25), "too_few_across": dict(h_max=1.0)}.get(what, {})
     ds = c.assemble(_bm_c_runs(False, **kw))
     assert int(ds.attrs["passed"]) == (1 if what == "exact" else 0), (
         what, ds.nrmse_x_front.values, ds.nrmse_y_half.values, ds.late_exponent.values, ds.early_half_width_ratio.values)

@@ -22,9 +22,12 @@ fed volume is Q t = (t / T) l^3 / tan(theta)^2: at 2.5 degrees, 19 T are 1.0e4 l
 l / 4 over 8e5 steps (the pressure solve's step, BM-A's), years of 2-core time; even t / T = 1.55 is
 4.4 h at l / 4. Both the volume and the number of time units scale as 1 / tan(theta)^2, so:
 - the slope: theta = 10 degrees instead of 2.5 (the experiment's 2.5-degree outlines are compared in
-  Lister's similarity variables, in which they are one curve for every theta). The lubrication
-  corrections grow as tan(theta)^2: 0.2 % at 2.5 degrees, 3.1 % at 10 (aspect ratio 0.18; BM-A's
-  window starts at 0.14). This is the systematic error of the comparison that the scaling adds;
+  Lister's similarity variables, in which they are one curve for every theta). The aspect ratio
+  (mean thickness inside the outline / y_max) scales as tan(theta): measured 0.19 / 0.14 / 0.09 / 0.06
+  at the four outlines (``aspect_at_outlines``; the experiment's, at 2.5 degrees, about a quarter of
+  that), 0.21-0.28 in the early window (0.4-0.6 T, the dome over the vent). The lubrication
+  corrections, O(aspect^2), are thus ~3.5 % at the first outline, ~2 % at the second and < 1 % from
+  the third: the systematic error that the scaling adds to the comparison, largest at early times;
 - the duration: one run (l / 4) to t / T = 7.2 (the first four outlines), the others to 3.3 (the first
   three; quick: 1.6, the first two), not 19: the late exponent is fitted over t / T in [3.2, 7.1] (the
   third to the fourth outline), where the data give 0.748 (7/9 = 0.778 is the limit t >> T, which the
@@ -47,13 +50,23 @@ the jet speed, and the criterion still asks that none reach the box.
 
 The outline. Lister drew the edge of the oil; a particle current has a ragged one-particle rim. The
 plan is binned in square columns of side 2 r0 (thickness = particles x r0^3 / column area) and the
-outline is where that thickness falls to H_STAR l = 0.3 l, interpolated between columns as in BM-A:
+outline is where that thickness falls to H_STAR H = 0.3 H, interpolated between columns as in BM-A:
 x_N the largest x along any row of columns, y_max the largest half-width (the outermost |y| of the
 outline on either side, any column of x), the upslope extent the smallest x. The threshold's own bias
-is small on the slope: at the downslope nose the lubrication front is a shock with h^3 ~ 3 c (x_N -
-x) (c ~ 1 in the similarity variables), so h = 0.3 H lies 0.01 L behind the edge (0.3 % of x_N at
-the last outline); across the slope the edge spreads by diffusion only and the bias is larger (not
-computed here: reported as the difference to the outermost particle, ``outer_*``).
+is small downslope: at the nose the lubrication front is a shock with h^3 ~ 3 c (x_N - x), c the
+front speed in the similarity variables (measured 0.45-0.65), so h = 0.3 H lies 0.015-0.02 L behind
+the edge (0.5 % of x_N at the fourth outline, ~2 % at the first). Across the slope the edge spreads by
+diffusion only and the threshold lies further inside it: in the axisymmetric profile at xi* = 0.965
+of r_N (3.5 %). The NRMSE compares the threshold outline with Lister's edge uncorrected, so y_max's
+carries that bias (the early ratio corrects it: it compares with xi* r_N). Upslope the current is
+thinnest and its edge most diffusive: the threshold's upslope extent is 16-25 % short of the data,
+while the outermost particle is within ~10 % at the first two outlines (``model_x_back_outer``; later
+it marks splashes). The outermost-particle values are reported beside every threshold value.
+
+Early downslope front. At the first outline x_N is ahead of the data by 4-12 % (l / 5: 3.7 %; not
+monotone in r0), falling to 0-3 % by the third. The start is a dome over the vent (aspect ~1, not a
+thin current), whose collapse BM-A excludes with its 50 tau window; here it collapses downslope. With
+the range normalisation an early error weighs little in the NRMSE: compare relative_rms_x_front.
 tests/test_validation.py checks the outline on a lattice filled to a known shape.
 
 Measured per resolution r0 = l / 3, l / 4, l / 5 (quick: l / 3 to 1.6 T), every 0.1 T and at each
@@ -71,11 +84,22 @@ Particles across: the current is about H = l thick at its centre and thinner tow
 thickness inside the outline is ~0.6 l (``particles_across``: 1.8 / 2.4 / 3.2 at l / 3, 4, 5), fewer than the 6
 LAVA_BENCHMARKS.md asks; l / 10 would give 6 at ~(10 / 4)^4 = 40x the cost of the l / 4 run (hours on
 2 cores; the case's share of the 40 min budget is ~13 min): the resolutions show the trend instead.
+dt / 2 (l / 3 to 3.3 T). Measured: x_N at dt / 2 is behind by 1.7 % on average from 0.4 T (RMS 2.1
+%, the fitted power laws 1.4-1.9 % apart), above the 1 % asked, so the case misses on this part.
+The delivered volumes agree within a vent layer, so the vent's rate is not the cause; the cause is
+not established here. BM-A's dt / 2 changed its front by 0.84 % at l / 4 (3 particles across its
+mid-radius); l / 3 here has 1.8 across the mean thickness and the start-up dome, whose height depends
+on dt (BM-A), sends the current downslope; a dt / 2 run at l / 4 to 3.3 T (~8 min more) would tell
+the resolution's share, beyond the case's budget. Reported: ``dt_halving_change`` (RMS),
+``dt_halving_bias`` (mean signed), ``dt_halving_change_fit`` (power laws fitted from 0.4 T).
 Criterion (full): NRMSE of x_N and of y_max < 10 % (Dietterich's good fit) at the finest resolution
 (three outlines) and in the long run (four), the long run's late exponent within 0.05 of the data's,
-the finest's early half-width within 10 % of the axisymmetric law; x_N at dt / 2 within 1 % (RMS from
-0.4 T); every run: volume within 1 % (or 3 vent layers) of Q t, no particle clamped to the domain,
-Re < 0.3. Quick: at the two outlines x_N within 9 % and y_max within 5 % of the data (RMS relative;
+the finest's early half-width within 10 % of the axisymmetric law and >= 6 particles across its
+thickest column from 0.4 T (BM-A's central thickness; the mean thickness has ~3, reported); x_N at
+dt / 2 within 1 % (RMS from 0.4 T); every run: volume within 1 % (or 3 vent layers) of Q t at every
+sample from 0.4 T, no particle clamped to the domain, Re < 0.3 and aspect x Re < 0.05 (BM-A's
+thin-film inertia bound; BM-A's aspect bound 0.15 is not asked, the dome exceeds it until ~1.3 T
+at this slope: see above). Quick: at the two outlines x_N within 9 % and y_max within 5 % of the data (RMS relative;
 measured 6.6 % and 3.3 %), the volume, no clamped particle, Re.
 """
 import math
@@ -196,7 +220,7 @@ temperature = 300.0
 start = 0.0
 duration = {1.01 * t_end}
 [[boundary]]
-# size: along t1 = n x e_x = e_y, then t2 = n x t1 = e_x (volcano_sph/sampling.py plane)
+# size: along t1 = n x e_x = e_y, then t2 = n x t1 = -e_x (volcano_sph/sampling.py plane)
 type = "plane"
 point = [{0.5 * (X_LO + X_HI)}, 0.0, 0.0]
 normal = [0.0, 0.0, 1.0]
@@ -378,6 +402,8 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
         return float(np.polyfit(np.log(t[ok]), np.log(f[ok]), 1)[0])
     late_expo = np.array([expo(f) for f in st["x_front"]])
     late_expo_y = np.array([expo(f) for f in st["y_half"]])
+    data_expo_y = float(np.log(d[3, 3] / d[2, 3]) / np.log(d[3, 0] / d[2, 0])) if len(d) >= 4 else float("nan")
+    us_outer = st["x_back_outer"][:, at] / L_S
     early = (tt >= EARLY[0] - 1e-9) & (tt <= EARLY[1] + 1e-9)
     y_axi = axisymmetric_half_width(t)
     early_ratio = np.nanmean(st["y_half"][:, early] / y_axi[early], axis=1)
@@ -385,28 +411,37 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     vol_err = st["volume"] / (Q * t) - 1.0
     layer = np.array([len(disc_template(VENT_RADIUS, lv["r0"], (0.0, 0.0, 1.0))) * lv["r0"] ** 3 for lv in lvs])
     vol_err_max = np.nanmax(np.abs(vol_err[:, win]), axis=1)
-    vol_tol = np.maximum(0.01, (1 + OWED_MAX) * layer / (Q * t[win][0]))
+    vol_tol_t = np.maximum(0.01, (1 + OWED_MAX) * layer[:, None] / (Q * t[None, :]))  # per sample
+    vol_margin = np.nanmax(np.abs(vol_err[:, win]) / vol_tol_t[:, win], axis=1)  # <= 1 asked
     re = np.nanmax(st["reynolds"][:, win], axis=1)
     aspect_t = st["h_mean"] / st["y_half"]
     aspect = np.nanmax(aspect_t[:, win], axis=1)
+    aspect_at = aspect_t[:, at]
+    reduced_re = np.nanmax((aspect_t * st["reynolds"])[:, win], axis=1)
+    across_thick = np.nanmin(st["h_max"][:, win], axis=1) / np.array([lv["r0"] for lv in lvs])
     across = np.nanmin(st["h_mean"][:, win], axis=1) / np.array([lv["r0"] for lv in lvs])
     clamped = np.array([r["clamped"] for r in results])
     splash = np.array([np.nanmax(st["speed_max"][i, win]) / vent_speed(lv["r0"]) for i, lv in enumerate(lvs)])
     finest = len(_res(quick)) - 1
     if quick:
-        dt_change = float("nan")
+        dt_change = dt_bias = dt_change_fit = float("nan")
     else:
         both = np.isfinite(st["x_front"][-1]) & win
         rel_dt = (st["x_front"][-1, both] - st["x_front"][0, both]) / st["x_front"][0, both]
         dt_change = float(np.sqrt(np.mean(rel_dt ** 2)))
-    regime = bool(np.all(clamped == 0) and np.all(re < RE_MAX))
-    vol_ok = bool(np.all(vol_err_max <= vol_tol))
+        dt_bias = float(np.mean(rel_dt))
+        fit = [np.exp(np.polyval(np.polyfit(np.log(t[both]), np.log(f[both]), 1), np.log(t[both])))
+               for f in (st["x_front"][0], st["x_front"][-1])]
+        dt_change_fit = float(np.sqrt(np.mean(((fit[1] - fit[0]) / fit[0]) ** 2)))
+    regime = bool(np.all(clamped == 0) and np.all(re < RE_MAX) and np.all(reduced_re < 0.05))
+    vol_ok = bool(np.all(vol_margin <= 1.0))
     if quick:
         ok = bool(rx[finest] < QUICK_X and ry[finest] < QUICK_Y and vol_ok and regime)
     else:
         ok = bool(nx[finest] < NRMSE_GOOD and ny[finest] < NRMSE_GOOD and nx[LONG] < NRMSE_GOOD
                   and ny[LONG] < NRMSE_GOOD and abs(late_expo[LONG] - data_expo) <= 0.05
-                  and abs(early_ratio[finest] - 1.0) < 0.1 and dt_change < 0.01 and vol_ok and regime)
+                  and abs(early_ratio[finest] - 1.0) < 0.1 and across_thick[finest] >= 6 and dt_change < 0.01
+                  and vol_ok and regime)
     u = {"units": "m"}
     ds = xr.Dataset(
         {"x_front": (("run", "time"), st["x_front"], {**u, "long_name": f"downslope front x_N: outline at h = {H_STAR} H"}),
@@ -442,8 +477,16 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "data_late_exponent": ((), data_expo, {"units": "1", "long_name": "Lister's x_N exponent between the third and fourth outlines"}),
          "early_half_width_ratio": ("run", early_ratio, {"units": "1", "long_name": f"mean y_max / axisymmetric law over t / T in [{EARLY[0]}, {EARLY[1]}]"}),
          "volume_error_max": ("run", vol_err_max, {"units": "1", "long_name": "largest |volume / (Q t) - 1| from 0.4 T"}),
-         "volume_tolerance": ("run", vol_tol, {"units": "1", "long_name": "1 % or 1 + OWED_MAX vent layers, whichever is larger"}),
+         "volume_tolerance": (("run", "time"), vol_tol_t, {"units": "1", "long_name": "1 % or 1 + OWED_MAX vent layers / (Q t), whichever is larger"}),
+         "volume_margin": ("run", vol_margin, {"units": "1", "long_name": "largest |volume error| / its tolerance from 0.4 T (<= 1 asked)"}),
          "reynolds": ("run", re, {"units": "1", "long_name": "largest Re from 0.4 T"}),
+         "aspect_at_outlines": (("run", "outline"), aspect_at, {"units": "1", "long_name": "mean thickness inside the outline / y_max at the outline times"}),
+         "reduced_reynolds": ("run", reduced_re, {"units": "1", "long_name": "largest aspect x Re from 0.4 T (thin-film inertia)"}),
+         "particles_across_thickest": ("run", across_thick, {"units": "1", "long_name": "fewest particles across the thickest column from 0.4 T"}),
+         "model_x_back_outer": (("run", "outline"), us_outer, {"units": "1", "long_name": "outermost particle upslope / L at the outline times"}),
+         "data_late_exponent_y": ((), data_expo_y, {"units": "1", "long_name": "Lister's y_max exponent between the third and fourth outlines"}),
+         "dt_halving_bias": ((), dt_bias, {"units": "1", "long_name": "mean of (x_N(dt/2) - x_N(dt)) / x_N(dt) over the same samples"}),
+         "dt_halving_change_fit": ((), dt_change_fit, {"units": "1", "long_name": "RMS change of the power law fitted to x_N from 0.4 T at dt / 2"}),
          "aspect_ratio": ("run", aspect, {"units": "1", "long_name": "largest mean thickness inside the outline / y_max from 0.4 T"}),
          "particles_across": ("run", across, {"units": "1", "long_name": "fewest particles across the mean thickness inside the outline, from 0.4 T"}),
          "thickness_mean": (("run", "time"), st["h_mean"], {**u, "long_name": "mean thickness of the columns inside the outline"}),
@@ -477,8 +520,10 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
                              "NRMSE of x_N and of y_max against the outlines each run reaches < 10 % (Dietterich "
                              "et al. 2017 good fit) at the finest resolution (three outlines) and the long run "
                              "(four), the long run's late x_N exponent within 0.05 of the data's, early half-width "
-                             "at the finest within 10 % of the axisymmetric law; x_N changes < 1 % at dt / 2")
-                            + "; volume within 1 % (or 3 vent layers) of Q t; every run: no particle clamped, Re < 0.3",
+                             "at the finest within 10 % of the axisymmetric law and >= 6 particles across its thickest "
+                             "column; x_N changes < 1 % at dt / 2")
+                            + "; volume within 1 % (or 3 vent layers) of Q t; every run: no particle clamped, Re < 0.3, "
+                            "aspect x Re < 0.05",
                "setup": f"scaled BM-C: theta {math.degrees(THETA):g} degrees (experiment 2.5, compared in Lister's "
                         f"variables), rho {RHO} kg/m^3, nu {NU} m^2/s, Q {Q:.4g} m^3/s (Lister 1.48e-6), L {L_S:.4g} m, "
                         f"T {T_S:.4g} s, to {_t_end(quick) / T_S:g} T; vent radius l/2 in a no-slip plane, tilted "
@@ -545,11 +590,17 @@ def summary(ds):
     long_run = str(ds.run.values[int(np.nanargmax(ds.late_exponent.values))]) if np.isfinite(ds.late_exponent.values).any() else f
     return (f"x_N / y_max NRMSE against Lister's outlines {cells} vs Dietterich's 10 % good fit / 3.69 % best; "
             f"late x_N exponent {float(ds.late_exponent.sel(run=long_run)):.3f} (data {float(ds.data_late_exponent):.3f}, "
-            f"7/9 in the limit); early half-width {float(ds.early_half_width_ratio.sel(run=f)):.3f} x the "
-            f"axisymmetric law; upslope extent {100 * float(ds.relative_rms_x_back.sel(run=f)):.0f} % (RMS) from the data; "
+            f"7/9 in the limit), y_max {float(ds.late_exponent_y.sel(run=long_run)):.3f} (data "
+            f"{float(ds.data_late_exponent_y):.3f}); early half-width {float(ds.early_half_width_ratio.sel(run=f)):.3f} x "
+            f"the axisymmetric law; upslope extent {100 * float(ds.relative_rms_x_back.sel(run=f)):.0f} % (RMS) short "
+            f"of the data at h = 0.3 H, the outermost particle "
+            f"{100 * float(np.sqrt(np.nanmean((ds.model_x_back_outer.sel(run=f).values / ds.data_x_back.values - 1) ** 2))):.0f} %; "
             + ("" if np.isnan(float(ds.dt_halving_change)) else
-               f"dt/2 changes x_N by {100 * float(ds.dt_halving_change):.2f} %; ")
+               f"dt/2 changes x_N by {100 * float(ds.dt_halving_change):.2f} % (RMS; mean "
+               f"{100 * float(ds.dt_halving_bias):+.2f} %, fitted law {100 * float(ds.dt_halving_change_fit):.2f} %; "
+               "1 % asked); ")
             + f"volume within {100 * float(ds.volume_error_max.max()):.2f} % of Q t; Re <= {float(ds.reynolds.max()):.3f}, "
-            f"aspect <= {float(ds.aspect_ratio.max()):.2f} (slope {float(ds.slope):g} degrees: lubrication "
-            f"corrections ~tan^2 = {100 * math.tan(math.radians(float(ds.slope))) ** 2:.0f} %), particles across "
-            f"{float(ds.particles_across.sel(run=f)):.1f}")
+            f"aspect {' / '.join(f'{v:.2f}' for v in ds.aspect_at_outlines.sel(run=long_run).values)} at the "
+            f"outlines (slope {float(ds.slope):g} degrees, the experiment 2.5), aspect x Re <= "
+            f"{float(ds.reduced_reynolds.max()):.3f}; particles across the thickest column / the mean thickness >= "
+            f"{float(ds.particles_across_thickest.sel(run=f)):.1f} / {float(ds.particles_across.sel(run=f)):.1f} (6 asked)")
