@@ -411,7 +411,7 @@ def test_bm_a_criterion_fails_on_each_part(what):
           "thickness_grows": dict(h_power=0.15), "inertia": dict(re=1.0), "too_few_across": dict(centre=0.9),
           "clamped": dict(clamped=2)}.get(what, {})
     ds = c.assemble(_bm_a_runs(False, scale, **kw))
-    assert int(ds.attrs["passed"]) == (1 if what == "exact" else 0), (what, float(ds.nrmse.isel(run=n - 2)),
+    assert int(ds.attrs["passed"]) == (1 if what in ("exact", "dt_reported") else 0), (what, float(ds.nrmse.isel(run=n - 2)),
                                                                       float(ds.exponent.isel(run=n - 2)))
     if what == "exponent_off":
         assert float(ds.nrmse.isel(run=n - 2)) < 0.1 and abs(float(ds.exponent.isel(run=n - 2)) - 0.54) < 0.005
@@ -528,13 +528,15 @@ def _bm_c_runs(quick, x_scale=None, y_scale=None, late=None, early=None, vol=1.0
     return out
 
 
-@pytest.mark.parametrize("what", ["exact", "finest_x", "finest_y", "long_x", "long_y", "late", "early", "dt",
-                                  "volume", "clamped", "inertia", "thin_film_inertia", "too_few_across"])
+@pytest.mark.parametrize("what", ["exact", "dt_reported", "finest_x", "finest_y", "long_x", "long_y", "late",
+                                  "early", "dt", "volume", "clamped", "inertia", "thin_film_inertia",
+                                  "too_few_across"])
 def test_bm_c_criterion_fails_on_each_part(what):
     """validation/lister_bm_c.py fed runs that follow Lister's outlines passes; each part alone fails it:
     the finest run's x_N 12 % or its y_max 10 % off (NRMSE over three outlines > 10 %), the long run's x_N
     15 % or y_max 20 % off (over four), a late x_N exponent 0.07 above the data's (its NRMSE still < 10 %),
-    the early half-width 15 % narrow, the dt / 2 run 1.5 % off, a volume 3 % short (over 1 % once 3 vent
+    the early half-width 15 % narrow, the coarsest's dt / 2 run 1.5 % off (l / 4's, reported only, 1.5 % off
+    passes, with its change in the report), a volume 3 % short (over 1 % once 3 vent
     layers are less than 1 % of Q t), a particle held at the box, Re 0.5, Re 0.25 (below 0.3, but aspect x Re
     above 0.05 in the early window), a thickest column of 1 H (5 particles at l / 5)."""
     from validation import lister_bm_c as c
@@ -545,15 +547,22 @@ def test_bm_c_criterion_fails_on_each_part(what):
           "finest_y": dict(y_scale=[1.10 if i == fin else 1.0 for i in range(n)]),
           "long_x": dict(x_scale=[1.15 if i == c.LONG else 1.0 for i in range(n)]),
           "long_y": dict(y_scale=[1.20 if i == c.LONG else 1.0 for i in range(n)]),
-          "late": dict(late=0.07), "early": dict(early=0.85), "dt": dict(x_scale=one[:-1] + [1.015]),
+          "late": dict(late=0.07), "early": dict(early=0.85), "dt": dict(x_scale=[1.015 if i == len(c._res(False)) else 1.0 for i in range(n)]),
+          "dt_reported": dict(x_scale=one[:-1] + [1.015]),
           "volume": dict(vol=0.97), "clamped": dict(clamped=[0] * (n - 1) + [1]), "inertia": dict(re=0.5),
           "thin_film_inertia": dict(re=0.25), "too_few_across": dict(h_max=1.0)}.get(what, {})
     ds = c.assemble(_bm_c_runs(False, **kw))
-    assert int(ds.attrs["passed"]) == (1 if what == "exact" else 0), (
+    assert int(ds.attrs["passed"]) == (1 if what in ("exact", "dt_reported") else 0), (
         what, ds.nrmse_x_front.values, ds.nrmse_y_half.values, ds.late_exponent.values, ds.early_half_width_ratio.values)
     if what == "exact":
         assert np.all(ds.nrmse_x_front.values < 1e-9) and np.all(ds.nrmse_y_half.values < 1e-9)
         assert abs(float(ds.early_half_width_ratio.isel(run=fin)) - 1) < 0.01
+    if what.startswith("dt"):
+        assert list(ds.dt_pair.values) == ["r0=l/3", "r0=l/4"]
+        k = 0 if what == "dt" else 1
+        assert abs(float(ds.dt_halving_change.isel(dt_pair=k)) - 0.015) < 1e-9
+        assert abs(float(ds.dt_halving_bias.isel(dt_pair=k)) - 0.015) < 1e-9
+        assert float(ds.dt_halving_change.isel(dt_pair=1 - k)) < 1e-12
     if what == "late":
         assert float(ds.nrmse_x_front.isel(run=c.LONG)) < 0.1
     assert c.summary(ds)

@@ -59,9 +59,9 @@ the edge (0.5 % of x_N at the fourth outline, ~2 % at the first). Across the slo
 diffusion only and the threshold lies further inside it: in the axisymmetric profile at xi* = 0.965
 of r_N (3.5 %). The NRMSE compares the threshold outline with Lister's edge uncorrected, so y_max's
 carries that bias (the early ratio corrects it: it compares with xi* r_N). Upslope the current is
-thinnest and its edge most diffusive: the threshold's upslope extent is 16-25 % short of the data,
-while the outermost particle is within ~10 % at the first two outlines (``model_x_back_outer``; later
-it marks splashes). The outermost-particle values are reported beside every threshold value.
+thinnest and its edge most diffusive: the threshold's upslope extent is 16-25 % short of the data;
+the outermost particle is closer (l / 4: 2 % and 8 % short at the first two outlines), but it also
+marks splashes (l / 5: 24 % beyond the data at the second; ``model_x_back_outer``). The outermost-particle values are reported beside every threshold value.
 
 Early downslope front. At the first outline x_N is ahead of the data by 4-12 % (l / 5: 3.7 %; not
 monotone in r0), falling to 0-3 % by the third. The start is a dome over the vent (aspect ~1, not a
@@ -77,21 +77,25 @@ fit over t / T in [3.2, 7.1], the long run) against the data's over the same spa
 half-width against the axisymmetric law (the mean of the outline's y_max / (xi* 0.715 (t / T)^(1/2)
 L) over t / T in [0.4, 0.6], BM-A's xi* = 0.965 for the threshold), the delivered volume against Q t,
 Re, the aspect ratio (mean thickness of the columns inside the outline / y_max), the particles across
-that mean thickness (fewest from 0.4 T), steps and wall time; dt convergence: l / 3 again at dt / 2.
+that mean thickness (fewest from 0.4 T), steps and wall time; dt convergence: below.
 The upslope extent is given for two outlines only, whose range (0.11 L) makes an NRMSE meaningless:
 its RMS relative error is reported, not judged.
 Particles across: the current is about H = l thick at its centre and thinner towards its rim: the mean
 thickness inside the outline is ~0.6 l (``particles_across``: 1.8 / 2.4 / 3.2 at l / 3, 4, 5), fewer than the 6
 LAVA_BENCHMARKS.md asks; l / 10 would give 6 at ~(10 / 4)^4 = 40x the cost of the l / 4 run (hours on
 2 cores; the case's share of the 40 min budget is ~13 min): the resolutions show the trend instead.
-dt / 2 (l / 3 to 3.3 T). Measured: x_N at dt / 2 is behind by 1.7 % on average from 0.4 T (RMS 2.1
-%, the fitted power laws 1.4-1.9 % apart), above the 1 % asked, so the case misses on this part.
-The delivered volumes agree within a vent layer, so the vent's rate is not the cause; the cause is
-not established here. BM-A's dt / 2 changed its front by 0.84 % at l / 4 (3 particles across its
-mid-radius); l / 3 here has 1.8 across the mean thickness and the start-up dome, whose height depends
-on dt (BM-A), sends the current downslope; a dt / 2 run at l / 4 to 3.3 T (~8 min more) would tell
-the resolution's share, beyond the case's budget. Reported: ``dt_halving_change`` (RMS),
-``dt_halving_bias`` (mean signed), ``dt_halving_change_fit`` (power laws fitted from 0.4 T).
+dt / 2: l / 3 again at dt / 2 to 3.3 T (judged, the coarsest as in BM1 and BM-A), and l / 4 at dt / 2
+to 1.6 T (reported, not judged: the resolution's share). Measured at l / 3: x_N at dt / 2 is behind by
+1.7 % on average from 0.4 T (RMS 2.1 %, the fitted power laws 1.7 % apart), above the 1 % asked, so
+the case misses on this part. The delivered volumes agree within a vent layer, so the vent's rate is
+not the cause. At l / 4 over 0.4-1.6 T (a first look, before this level was added: RMS 2.4 %, mean
+-0.05 %; l / 3 over the same window: RMS 2.5 %, mean -1.8 %) the offset is gone and what is left is
+the sample-to-sample noise of the outline (the particle columns quantise it by up to 0.6 r0, 2-4 % of
+x_N before 1.6 T), which the raw RMS of the criterion does not filter: the dt dependence is a
+coarse-resolution one (l / 3: 1.8 particles across the mean thickness), not established further
+here. Reported per pair (``dt_pair``: l / 3, l / 4): ``dt_halving_change`` (RMS of the relative
+change from 0.4 T), ``dt_halving_bias`` (its mean), ``dt_halving_change_fit`` (power laws fitted from
+0.4 T).
 Criterion (full): NRMSE of x_N and of y_max < 10 % (Dietterich's good fit) at the finest resolution
 (three outlines) and in the long run (four), the long run's late exponent within 0.05 of the data's,
 the finest's early half-width within 10 % of the axisymmetric law and >= 6 particles across its
@@ -234,6 +238,8 @@ def _res(quick):
 
 #: the resolution (in _res) that runs to T_END in full mode; the others stop at SHORT_END
 LONG = 1
+#: full mode's dt / 2 runs: (index in _res, end in T); the first is judged, the others reported
+DT_PAIRS = ((0, SHORT_END), (LONG, 1.6))
 
 
 def _t_end(quick):
@@ -254,8 +260,9 @@ def levels(quick):
         return lv
     for i, x in enumerate(lv):
         x["t_end"] = (T_END if i == LONG else SHORT_END) * T_S
-    c = lv[0]  # the coarsest again at dt / 2
-    lv.append({"name": c["name"] + " dt/2", "r0": c["r0"], "dt": 0.5 * c["dt"], "t_end": SHORT_END * T_S})
+    for i, end in DT_PAIRS:  # the coarsest (judged) and the long run (reported) again at dt / 2
+        c = lv[i]
+        lv.append({"name": c["name"] + " dt/2", "r0": c["r0"], "dt": 0.5 * c["dt"], "t_end": end * T_S})
     return lv
 
 
@@ -423,16 +430,16 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     clamped = np.array([r["clamped"] for r in results])
     splash = np.array([np.nanmax(st["speed_max"][i, win]) / vent_speed(lv["r0"]) for i, lv in enumerate(lvs)])
     finest = len(_res(quick)) - 1
-    if quick:
-        dt_change = dt_bias = dt_change_fit = float("nan")
-    else:
-        both = np.isfinite(st["x_front"][-1]) & win
-        rel_dt = (st["x_front"][-1, both] - st["x_front"][0, both]) / st["x_front"][0, both]
-        dt_change = float(np.sqrt(np.mean(rel_dt ** 2)))
-        dt_bias = float(np.mean(rel_dt))
+    pairs = [] if quick else [(i, len(_res(quick)) + k) for k, (i, _) in enumerate(DT_PAIRS)]
+    dt_change, dt_bias, dt_change_fit = (np.full(len(pairs), np.nan) for _ in range(3))
+    for k, (i, j) in enumerate(pairs):
+        both = np.isfinite(st["x_front"][j]) & np.isfinite(st["x_front"][i]) & win
+        rel_dt = (st["x_front"][j, both] - st["x_front"][i, both]) / st["x_front"][i, both]
+        dt_change[k] = np.sqrt(np.mean(rel_dt ** 2))
+        dt_bias[k] = np.mean(rel_dt)
         fit = [np.exp(np.polyval(np.polyfit(np.log(t[both]), np.log(f[both]), 1), np.log(t[both])))
-               for f in (st["x_front"][0], st["x_front"][-1])]
-        dt_change_fit = float(np.sqrt(np.mean(((fit[1] - fit[0]) / fit[0]) ** 2)))
+               for f in (st["x_front"][i], st["x_front"][j])]
+        dt_change_fit[k] = np.sqrt(np.mean(((fit[1] - fit[0]) / fit[0]) ** 2))
     regime = bool(np.all(clamped == 0) and np.all(re < RE_MAX) and np.all(reduced_re < 0.05))
     vol_ok = bool(np.all(vol_margin <= 1.0))
     if quick:
@@ -440,7 +447,7 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     else:
         ok = bool(nx[finest] < NRMSE_GOOD and ny[finest] < NRMSE_GOOD and nx[LONG] < NRMSE_GOOD
                   and ny[LONG] < NRMSE_GOOD and abs(late_expo[LONG] - data_expo) <= 0.05
-                  and abs(early_ratio[finest] - 1.0) < 0.1 and across_thick[finest] >= 6 and dt_change < 0.01
+                  and abs(early_ratio[finest] - 1.0) < 0.1 and across_thick[finest] >= 6 and dt_change[0] < 0.01
                   and vol_ok and regime)
     u = {"units": "m"}
     ds = xr.Dataset(
@@ -485,12 +492,12 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "particles_across_thickest": ("run", across_thick, {"units": "1", "long_name": "fewest particles across the thickest column from 0.4 T"}),
          "model_x_back_outer": (("run", "outline"), us_outer, {"units": "1", "long_name": "outermost particle upslope / L at the outline times"}),
          "data_late_exponent_y": ((), data_expo_y, {"units": "1", "long_name": "Lister's y_max exponent between the third and fourth outlines"}),
-         "dt_halving_bias": ((), dt_bias, {"units": "1", "long_name": "mean of (x_N(dt/2) - x_N(dt)) / x_N(dt) over the same samples"}),
-         "dt_halving_change_fit": ((), dt_change_fit, {"units": "1", "long_name": "RMS change of the power law fitted to x_N from 0.4 T at dt / 2"}),
+         "dt_halving_bias": ("dt_pair", dt_bias, {"units": "1", "long_name": "mean of (x_N(dt/2) - x_N(dt)) / x_N(dt) over the same samples"}),
+         "dt_halving_change_fit": ("dt_pair", dt_change_fit, {"units": "1", "long_name": "RMS change of the power law fitted to x_N from 0.4 T at dt / 2"}),
          "aspect_ratio": ("run", aspect, {"units": "1", "long_name": "largest mean thickness inside the outline / y_max from 0.4 T"}),
          "particles_across": ("run", across, {"units": "1", "long_name": "fewest particles across the mean thickness inside the outline, from 0.4 T"}),
          "thickness_mean": (("run", "time"), st["h_mean"], {**u, "long_name": "mean thickness of the columns inside the outline"}),
-         "dt_halving_change": ((), dt_change, {"units": "1", "long_name": "RMS of (x_N(dt/2) - x_N(dt)) / x_N(dt), coarsest r0, 0.4 T to the dt/2 run's end"}),
+         "dt_halving_change": ("dt_pair", dt_change, {"units": "1", "long_name": "RMS of (x_N(dt/2) - x_N(dt)) / x_N(dt) from 0.4 T to the dt/2 run's end (the first pair judged)"}),
          "r0": ("run", [lv["r0"] for lv in lvs], {"units": "m"}),
          "dt_max": ("run", [lv["dt"] for lv in lvs], {"units": "s"}),
          "dt_mean": ("run", [r["dt_mean"] for r in results], {"units": "s"}),
@@ -511,7 +518,8 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "time_scale": ((), TAU, {"units": "s", "long_name": "tau = l^3 / Q"}),
          "nu": ((), NU, {"units": "m2 s-1"}), "gravity": ((), G, {"units": "m s-2"}),
          "vent_radius": ((), VENT_RADIUS, u)},
-        coords={"run": runs, "time": ("time", t, {"units": "s"})},
+        coords={"run": runs, "time": ("time", t, {"units": "s"}),
+                "dt_pair": ("dt_pair", [runs[i] for i, _ in pairs], {"long_name": "the run repeated at dt / 2"})},
         attrs={"case": CASE,
                "reference": "Lister 1992 (JFM 242) silicone oil on a 2.5 degree slope, six outlines (as in "
                             "../shared/LAVA_BENCHMARKS.md), in Lister's similarity variables; early limit: the "
@@ -521,7 +529,7 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
                              "et al. 2017 good fit) at the finest resolution (three outlines) and the long run "
                              "(four), the long run's late x_N exponent within 0.05 of the data's, early half-width "
                              "at the finest within 10 % of the axisymmetric law and >= 6 particles across its thickest "
-                             "column; x_N changes < 1 % at dt / 2")
+                             "column; x_N changes < 1 % at dt / 2 (the coarsest; l / 4 at dt / 2 reported)")
                             + "; volume within 1 % (or 3 vent layers) of Q t; every run: no particle clamped, Re < 0.3, "
                             "aspect x Re < 0.05",
                "setup": f"scaled BM-C: theta {math.degrees(THETA):g} degrees (experiment 2.5, compared in Lister's "
@@ -595,10 +603,13 @@ def summary(ds):
             f"the axisymmetric law; upslope extent {100 * float(ds.relative_rms_x_back.sel(run=f)):.0f} % (RMS) short "
             f"of the data at h = 0.3 H, the outermost particle "
             f"{100 * float(np.sqrt(np.nanmean((ds.model_x_back_outer.sel(run=f).values / ds.data_x_back.values - 1) ** 2))):.0f} %; "
-            + ("" if np.isnan(float(ds.dt_halving_change)) else
-               f"dt/2 changes x_N by {100 * float(ds.dt_halving_change):.2f} % (RMS; mean "
-               f"{100 * float(ds.dt_halving_bias):+.2f} %, fitted law {100 * float(ds.dt_halving_change_fit):.2f} %; "
-               "1 % asked); ")
+            + ("" if ds.sizes.get("dt_pair", 0) == 0 else
+               "dt/2 changes x_N by " + ", ".join(
+                   f"{100 * float(ds.dt_halving_change.isel(dt_pair=k)):.2f} % (RMS; mean "
+                   f"{100 * float(ds.dt_halving_bias.isel(dt_pair=k)):+.2f} %, fitted law "
+                   f"{100 * float(ds.dt_halving_change_fit.isel(dt_pair=k)):.2f} %) at {str(p)[3:]}"
+                   + (" (judged, 1 % asked)" if k == 0 else " (reported)")
+                   for k, p in enumerate(ds.dt_pair.values)) + "; ")
             + f"volume within {100 * float(ds.volume_error_max.max()):.2f} % of Q t; Re <= {float(ds.reynolds.max()):.3f}, "
             f"aspect {' / '.join(f'{v:.2f}' for v in ds.aspect_at_outlines.sel(run=long_run).values)} at the "
             f"outlines (slope {float(ds.slope):g} degrees, the experiment 2.5), aspect x Re <= "
