@@ -565,6 +565,11 @@ def test_bm_c_criterion_fails_on_each_part(what):
         assert float(ds.dt_halving_change.isel(dt_pair=1 - k)) < 1e-12
     if what == "late":
         assert float(ds.nrmse_x_front.isel(run=c.LONG)) < 0.1
+    if what == "long_x":  # *_common: over the three outlines every resolution reaches (not cut by a dt / 2 run)
+        x3 = c.data_scaled()[:3, 1]
+        assert abs(float(ds.nrmse_x_front_common.isel(run=c.LONG)) - 0.15 * np.sqrt(np.mean(x3 ** 2)) / np.ptp(x3)) < 1e-9
+        assert abs(float(ds.nrmse_x_front.isel(run=c.LONG)) - 0.15 * np.sqrt(np.mean(c.data_scaled()[:4, 1] ** 2))
+                   / np.ptp(c.data_scaled()[:4, 1])) < 1e-9
     assert c.summary(ds)
 
 

@@ -42,7 +42,8 @@ sqrt(r0 / g). The plane is the floor z = 0 and gravity is tilted, (g sin(theta),
 same problem in the plane's frame. The domain (-2.5 L .. 5.6 L downslope, +-2.8 L across, 12 l high)
 holds the current to the end (particles_clamped, 0 asked). Splashes: now and then the vent (lifting
 the column above it while submerged, volcano_sph/emitter.py) throws a pair of particles off the top
-of the dome at 3-4x its jet speed (measured at l / 5 and 1.2 T: 0.66 m/s, against 0.18 m/s); they
+of the dome at several times its jet speed (a step-by-step trace at l / 5 saw 0.66 m/s at 1.2 T,
+against a 0.18 m/s jet; ``speed_max_ratio``, the largest at the samples, is 1.4-3.5x); they
 fly up to 4 l high and land up to 1.5 L upslope, where they stick to the no-slip plane (with the
 domain first tried, -1.5 L upslope, one was held at its box). The outline ignores them (a single
 particle is below the threshold thickness); ``speed_max_ratio`` reports the fastest particle against
@@ -64,7 +65,7 @@ the outermost particle is closer (l / 4: 2 % and 8 % short at the first two outl
 marks splashes (l / 5: 24 % beyond the data at the second; ``model_x_back_outer``). The outermost-particle values are reported beside every threshold value.
 
 Early downslope front. At the first outline x_N is ahead of the data by 4-12 % (l / 5: 3.7 %; not
-monotone in r0), falling to 0-3 % by the third. The start is a dome over the vent (aspect ~1, not a
+monotone in r0), -1 to +3 % by the third. The start is a dome over the vent (aspect ~1, not a
 thin current), whose collapse BM-A excludes with its 50 tau window; here it collapses downslope. With
 the range normalisation an early error weighs little in the NRMSE: compare relative_rms_x_front.
 tests/test_validation.py checks the outline on a lattice filled to a known shape.
@@ -72,7 +73,8 @@ tests/test_validation.py checks the outline on a lattice filled to a known shape
 Measured per resolution r0 = l / 3, l / 4, l / 5 (quick: l / 3 to 1.6 T), every 0.1 T and at each
 outline's t / T: x_N, y_max and the upslope extent (threshold and outermost particle), their NRMSE
 against the outlines each run reaches (RMSE / (max - min of the data), LAVA_BENCHMARKS.md's
-normalisation; also over the three every run reaches, ``*_common``), the late exponent of x_N (log-log
+normalisation; also over the three every resolution reaches, ``*_common``, the dt / 2 runs over those
+of the three they reach), the late exponent of x_N (log-log
 fit over t / T in [3.2, 7.1], the long run) against the data's over the same span, the early
 half-width against the axisymmetric law (the mean of the outline's y_max / (xi* 0.715 (t / T)^(1/2)
 L) over t / T in [0.4, 0.6], BM-A's xi* = 0.965 for the threshold), the delivered volume against Q t,
@@ -88,12 +90,12 @@ dt / 2: l / 3 again at dt / 2 to 3.3 T (judged, the coarsest as in BM1 and BM-A)
 to 1.6 T (reported, not judged: the resolution's share). Measured at l / 3: x_N at dt / 2 is behind by
 1.7 % on average from 0.4 T (RMS 2.1 %, the fitted power laws 1.7 % apart), above the 1 % asked, so
 the case misses on this part. The delivered volumes agree within a vent layer, so the vent's rate is
-not the cause. At l / 4 over 0.4-1.6 T (a first look, before this level was added: RMS 2.4 %, mean
--0.05 %; l / 3 over the same window: RMS 2.5 %, mean -1.8 %) the offset is gone and what is left is
-the sample-to-sample noise of the outline (the particle columns quantise it by up to 0.6 r0, 2-4 % of
-x_N before 1.6 T), which the raw RMS of the criterion does not filter: the dt dependence is a
-coarse-resolution one (l / 3: 1.8 particles across the mean thickness), not established further
-here. Reported per pair (``dt_pair``: l / 3, l / 4): ``dt_halving_change`` (RMS of the relative
+not the cause. At l / 4 over 0.4-1.6 T (measured: RMS 2.35 %, mean +0.01 %, power laws fitted over
+that short window 1.2 % apart; l / 3 over the same window: RMS 2.5 %, mean -1.8 %) the mean offset
+is gone; most of what is left is the sample-to-sample noise of the outline (the particle columns
+quantise it by up to 0.6 r0, 2-4 % of x_N before 1.6 T), which the raw RMS of the criterion does not
+filter. So the systematic dt dependence shrinks from l / 3 (1.8 particles across the mean thickness)
+to l / 4, but whether l / 4 holds 1 % is not established here. Reported per pair (``dt_pair``: l / 3, l / 4): ``dt_halving_change`` (RMS of the relative
 change from 0.4 T), ``dt_halving_bias`` (its mean), ``dt_halving_change_fit`` (power laws fitted from
 0.4 T).
 Criterion (full): NRMSE of x_N and of y_max < 10 % (Dietterich's good fit) at the finest resolution
@@ -395,7 +397,7 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     fu = [_nrmse(u, up) if np.isfinite(up).sum() >= 2 else (np.nan, np.nan) for u in us]
     nx, rx = np.array(fx).T
     ny, ry = np.array(fy).T
-    common = np.all(np.isfinite(xs), axis=0)  # the outlines every run reaches
+    common = np.all(np.isfinite(xs[:len(_res(quick))]), axis=0)  # the outlines every resolution reaches
     nx3 = np.array([_nrmse(x[common], d[common, 1])[0] for x in xs])
     ny3 = np.array([_nrmse(y[common], d[common, 3])[0] for y in ys])
     nu_, ru = np.array(fu).T
@@ -471,8 +473,8 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "model_x_back": (("run", "outline"), us, {"units": "1", "long_name": "upslope extent / L at the outline times"}),
          "nrmse_x_front": ("run", nx, {"units": "1", "long_name": "NRMSE of x_N against the outlines (RMSE / data range)"}),
          "nrmse_y_half": ("run", ny, {"units": "1", "long_name": "NRMSE of y_max against the outlines"}),
-         "nrmse_x_front_common": ("run", nx3, {"units": "1", "long_name": "NRMSE of x_N over the outlines every run reaches"}),
-         "nrmse_y_half_common": ("run", ny3, {"units": "1", "long_name": "NRMSE of y_max over the outlines every run reaches"}),
+         "nrmse_x_front_common": ("run", nx3, {"units": "1", "long_name": "NRMSE of x_N over the outlines every resolution reaches (a dt/2 run: those of them it reaches)"}),
+         "nrmse_y_half_common": ("run", ny3, {"units": "1", "long_name": "NRMSE of y_max over the outlines every resolution reaches (a dt/2 run: those of them it reaches)"}),
          "speed_max_ratio": ("run", splash, {"units": "1", "long_name": "largest particle speed from 0.4 T / the vent's jet speed (splashes)"}),
          "t_end": ("run", [lv.get("t_end", _t_end(quick)) for lv in lvs], {"units": "s"}),
          "nrmse_x_back": ("run", nu_, {"units": "1", "long_name": "NRMSE of the upslope extent (two outlines)"}),
