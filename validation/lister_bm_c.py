@@ -283,26 +283,15 @@ def column_thickness(x, r0, cells=False):
     return res + ((ix - x0, iy - y0),) if cells else res
 
 
-def _edge_hi(c, h, level):
-    """Largest coordinate along the centres c where h (non-negative) falls to level (linear between
-    the last centre at or above level and the next one; nan where none reaches it)."""
-    above = np.nonzero(h >= level)[0]
-    if above.size == 0:
-        return float("nan")
-    i = above[-1]
-    if i + 1 >= h.size:
-        return float(c[i])
-    return float(c[i] + (h[i] - level) / (h[i] - h[i + 1]) * (c[i + 1] - c[i]))
-
-
 def outline(x, r0, level):
     """(x_N, upslope extent, y_max) [m]: the outline where the column thickness falls to ``level`` [m]
     (module docstring)."""
     xe, ye, th = column_thickness(x, r0)
     xc, yc = 0.5 * (xe[1:] + xe[:-1]), 0.5 * (ye[1:] + ye[:-1])
-    down = [_edge_hi(xc, th[:, j], level) for j in range(th.shape[1])]
-    up = [-_edge_hi(-xc[::-1], th[::-1, j], level) for j in range(th.shape[1])]
-    half = [max(_edge_hi(yc, th[i], level), _edge_hi(-yc[::-1], th[i, ::-1], level)) for i in range(th.shape[0])]
+    edge = bma.threshold_front  # the largest coordinate where h falls to level (BM-A's front)
+    down = [edge(xc, th[:, j], level) for j in range(th.shape[1])]
+    up = [-edge(-xc[::-1], th[::-1, j], level) for j in range(th.shape[1])]
+    half = [max(edge(yc, th[i], level), edge(-yc[::-1], th[i, ::-1], level)) for i in range(th.shape[0])]
     return (float(np.nanmax(down)) if np.isfinite(down).any() else float("nan"),
             float(np.nanmin(up)) if np.isfinite(up).any() else float("nan"),
             float(np.nanmax(half)) if np.isfinite(half).any() else float("nan"))
