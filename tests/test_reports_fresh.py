@@ -32,9 +32,10 @@ def test_shipped_report_is_fresh(name):
                              + f"): rerun python -m validation {name}")
 
 
-#: community benchmarks scored against external theory or data (issue 16: "where the solver misses, the
-#: report says so"): their shipped report may record a miss, which the README row must then show as FAIL
-MAY_MISS = {"huppert_bm1", "huppert_bm_a", "lister_bm_c"}
+#: community benchmarks and verification cases scored against external theory or data (issue 16: "where
+#: the solver misses, the report says so"): their shipped report may record a miss, which the README row
+#: must then show as FAIL
+MAY_MISS = {"huppert_bm1", "huppert_bm_a", "lister_bm_c", "nusselt_film"}
 
 
 @pytest.mark.reports

@@ -190,9 +190,9 @@ def test_the_multi_run_cases_declare_their_levels():
 
     from validation.runner import case_levels
     multi = {"heat_vs_fipy", "pcisph_density_error", "surface_accuracy", "poiseuille_morris1997", "damping_settle",
-             "huppert_bm1", "huppert_bm_a", "garel_bm3", "lister_bm_c"}
+             "huppert_bm1", "huppert_bm_a", "garel_bm3", "lister_bm_c", "nusselt_film"}
     # quick: huppert_bm1 one resolution and its dt / 2, the other benchmarks one resolution (full: 3)
-    fewest = {"huppert_bm1": 2, "huppert_bm_a": 1, "garel_bm3": 1, "lister_bm_c": 1}
+    fewest = {"huppert_bm1": 2, "huppert_bm_a": 1, "garel_bm3": 1, "lister_bm_c": 1, "nusselt_film": 4}
     for name in CASES:
         mod = importlib.import_module(f"validation.{name}")
         for quick in (True, False):
@@ -646,3 +646,75 @@ def test_bm3_criterion_fails_on_each_part(part):
         assert float(ds.budget_closure_of_losses_max.max()) < 1e-9
     if part is None:
         assert float(ds.budget_closure_max.max()) < 1e-12 and np.all(ds.surface_theta_slope.values < 0)
+
+
+# ----------------------------------------------------------------------------- nusselt_film
+def test_nusselt_mean_is_the_profile_averaged_over_the_film():
+    """validation/nusselt_film.py's reference: u_bar = g sin(theta) h^2 / (3 nu) is the thickness average
+    of u(z) (scipy quad), u(h) = 1.5 u_bar is the free-surface speed, and du/dz vanishes there."""
+    from scipy.integrate import quad
+
+    from validation import nusselt_film as c
+    for nu, h in ((1.0, 0.5), (1e4, 0.2)):
+        avg = quad(lambda z: float(c.nusselt_u(z, nu, h)), 0.0, h)[0] / h
+        assert avg == pytest.approx(c.nusselt_mean(nu, h), rel=1e-12)
+        assert float(c.nusselt_u(h, nu, h)) == pytest.approx(1.5 * c.nusselt_mean(nu, h), rel=1e-12)
+        eps = 1e-6 * h
+        assert abs(float(c.nusselt_u(h, nu, h) - c.nusselt_u(h - eps, nu, h))) / eps < 1e-5 * c.nusselt_mean(nu, h) / h
+
+
+def _film_results(quick, err=None, dt_change=0.0):
+    """Synthetic runs of validation/nusselt_film.py: layers at (k + 1/2) r0 moving as Nusselt's profile
+    times (1 + err(level)), the mean speed the exact layer average times the same factor."""
+    from validation import nusselt_film as c
+    out = []
+    for lv in c.levels(quick):
+        if lv["series"] == "dt":  # as its dt = 8 ms partner, plus dt_change
+            base = {**lv, "series": "res" if lv["nu"] == c.NU_RES else "nu", "dt": c.DT}
+            e = (err(base) if err else 0.0) + dt_change
+        else:
+            e = err(lv) if err else 0.0
+        r0 = c.H / lv["n"]
+        z = (np.arange(lv["n"]) + 0.5) * r0
+        u = c.nusselt_u(z, lv["nu"]) * (1 + e)
+        out.append({"u_bar": c.nusselt_mean(lv["nu"]) * (1 + e), "h_vol": c.H, "z_layer": z.tolist(),
+                    "u_layer": u.tolist(), "top": c.H, "wall": 1.0, "steps": 250, "dt_mean": lv["dt"],
+                    "iterations": 3.0, "cg_iterations": 10.0, "n_fluid": 100})
+    return out
+
+
+def test_nusselt_film_criterion_fails_on_each_part():
+    """validation/nusselt_film.py: runs that follow Nusselt's profile with a first-order error
+    (0.04 / (h / r0)) pass; each part alone fails: the finest 0.6 % off (h / 4 2 %, so it still falls),
+    an error that does not fall with r0 (0.4 % at every resolution, within the finest bound), one
+    viscosity 2.5 % off, dt / 2 moving the flux 0.1 %, a fast flow (Re 0.5).
+    Quick mode: its own bounds (h / 8 within 3 %, nu = 1e4 within 2 %, dt / 2)."""
+    from validation import nusselt_film as c
+    first = lambda lv: 0.04 / lv["n"]  # noqa: E731
+    ds = c.assemble(_film_results(False, first), quick=False)
+    assert int(ds.attrs["passed"]) == 1, ds.attrs["criterion_parts_passed"]
+    assert float(ds.flux_error.sel(run="h/32 nu=1")) == pytest.approx(0.04 / 32, rel=1e-9)
+    assert ds.attrs["order_flux_error"] == pytest.approx(1.0, abs=1e-9)
+    assert float(ds.profile_rms.max()) < 0.01 and float(ds.dt_half_change.max()) < 1e-12
+    fails = {"h/32 within": lambda lv: 0.006 if lv["n"] == 32 else (0.02 if lv["n"] == 4 else first(lv)),
+             "error at h/32": lambda lv: 0.004 if lv["series"] == "res" else first(lv),
+             "nu = 1e1": lambda lv: 0.025 if lv["series"] == "nu" and lv["nu"] == 100.0 else first(lv)}
+    for what, fn in fails.items():
+        parts = c.assemble(_film_results(False, fn), quick=False).attrs["criterion_parts_passed"].split("; ")
+        assert [p for p in parts if p.endswith(": 0")] == [p for p in parts if p.startswith(what)], (what, parts)
+        assert parts[[p.startswith(what) for p in parts].index(True)].endswith(": 0"), (what, parts)
+    ds_dt = c.assemble(_film_results(False, first, dt_change=0.001), quick=False)
+    assert ds_dt.attrs["criterion_parts_passed"].count(": 0") == 1 and "dt/2 < 0.05 %: 0" in ds_dt.attrs["criterion_parts_passed"]
+    res = _film_results(False, first)
+    res[0]["u_bar"] = 0.5 * 1.0 / c.H  # Re = u_bar h / nu = 0.5 at nu = 1 m^2/s (h / 4)
+    ds_re = c.assemble(res, quick=False)
+    assert int(ds_re.attrs["passed"]) == 0 and "Re < 0.1: 0" in ds_re.attrs["criterion_parts_passed"]
+    # quick: passes at the measured state (h / 8 2.6 % high), fails at 3.5 %
+    q = lambda lv: 0.034 if lv["n"] == 4 else (0.026 if lv["nu"] == 1.0 else 0.015)  # noqa: E731
+    assert int(c.assemble(_film_results(True, q), quick=True).attrs["passed"]) == 1
+    q2 = lambda lv: 0.035 if lv["n"] == 8 and lv["nu"] == 1.0 else q(lv)  # noqa: E731
+    assert int(c.assemble(_film_results(True, q2), quick=True).attrs["passed"]) == 0
+    q3 = lambda lv: 0.025 if lv["nu"] == 1e4 else q(lv)  # noqa: E731
+    assert int(c.assemble(_film_results(True, q3), quick=True).attrs["passed"]) == 0
+    assert int(c.assemble(_film_results(True, q, dt_change=0.001), quick=True).attrs["passed"]) == 0
+    assert c.summary(ds) and not c.summary(ds).startswith("**FAIL**")

@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 CASES = ["pcisph_density_error", "heat_vs_fipy", "seeton_curves", "slope_viscosity", "surface_accuracy",
          "poiseuille_morris1997", "friction_slowdown", "casa_friction", "xsph_tank_rest", "damping_settle",
-         "stress_hydrostatic_long", "eruption_table2", "huppert_bm1", "huppert_bm_a", "garel_bm3", "lister_bm_c"]
+         "stress_hydrostatic_long", "eruption_table2", "huppert_bm1", "huppert_bm_a", "garel_bm3", "lister_bm_c",
+         "nusselt_film"]
 
 
 class CaseListError(ValueError):
