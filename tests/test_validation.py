@@ -664,57 +664,79 @@ def test_nusselt_mean_is_the_profile_averaged_over_the_film():
 
 
 def _film_results(quick, err=None, dt_change=0.0):
-    """Synthetic runs of validation/nusselt_film.py: layers at (k + 1/2) r0 moving as Nusselt's profile
-    times (1 + err(level)), the mean speed the exact layer average times the same factor."""
+    """Synthetic runs of validation/nusselt_film.py: a time-mean flux error err(level), layers at
+    (k + 1/2) r0 moving as Nusselt's profile times (1 + err), a start-up that follows the series exactly
+    (times 1 + dt_change for the dt / 2 runs)."""
     from validation import nusselt_film as c
     out = []
     for lv in c.levels(quick):
-        if lv["series"] == "dt":  # as its dt = 8 ms partner, plus dt_change
+        if lv["series"] == "dt":  # as its dt = 8 ms partner
             base = {**lv, "series": "res" if lv["nu"] == c.NU_RES else "nu", "dt": c.DT}
-            e = (err(base) if err else 0.0) + dt_change
+            e, f = (err(base) if err else 0.0), 1.0 + dt_change
         else:
-            e = err(lv) if err else 0.0
+            e, f = (err(lv) if err else 0.0), 1.0
         r0 = c.H / lv["n"]
         z = (np.arange(lv["n"]) + 0.5) * r0
         u = c.nusselt_u(z, lv["nu"]) * (1 + e)
-        out.append({"u_bar": c.nusselt_mean(lv["nu"]) * (1 + e), "h_vol": c.H, "z_layer": z.tolist(),
-                    "u_layer": u.tolist(), "top": c.H, "wall": 1.0, "steps": 250, "dt_mean": lv["dt"],
-                    "iterations": 3.0, "cg_iterations": 10.0, "n_fluid": 100})
+        ref = [float(np.mean(c.nusselt_transient(z, t, lv["nu"]))) for t in c.T_TRANS]
+        out.append({"flux_error": e, "flux_error_min": e - 0.01, "flux_error_max": e + 0.01,
+                    "t_trans": list(c.T_TRANS), "u_trans": [f * v for v in ref], "u_trans_ref": ref,
+                    "z_layer": z.tolist(), "u_layer": u.tolist(), "top": c.H, "wall": 1.0, "steps": 250,
+                    "dt_mean": lv["dt"], "iterations": 3.0, "cg_iterations": 10.0, "n_fluid": 100})
     return out
 
 
 def test_nusselt_film_criterion_fails_on_each_part():
     """validation/nusselt_film.py: runs that follow Nusselt's profile with a first-order error
-    (0.04 / (h / r0)) pass; each part alone fails: the finest 0.6 % off (h / 4 2 %, so it still falls),
-    an error that does not fall with r0 (0.4 % at every resolution, within the finest bound), one
-    viscosity 2.5 % off, dt / 2 moving the flux 0.1 %, a fast flow (Re 0.5).
+    (0.04 / (h / r0)) pass; each part alone fails, and only that part: the finest 0.6 % off (h / 4 2 %,
+    so it still falls), an error that does not fall with r0 (0.4 % at every resolution, within the finest
+    bound), one viscosity 2.5 % off, dt / 2 moving the start-up 2 % (its RMS / u_N ~1.6 %).
     Quick mode: its own bounds (h / 8 within 3 %, nu = 1e4 within 2 %, dt / 2)."""
     from validation import nusselt_film as c
     first = lambda lv: 0.04 / lv["n"]  # noqa: E731
     ds = c.assemble(_film_results(False, first), quick=False)
     assert int(ds.attrs["passed"]) == 1, ds.attrs["criterion_parts_passed"]
-    assert float(ds.flux_error.sel(run="h/32 nu=1")) == pytest.approx(0.04 / 32, rel=1e-9)
+    assert float(ds.flux_error.sel(run="h/16 nu=1")) == pytest.approx(0.04 / 16, rel=1e-9)
     assert ds.attrs["order_flux_error"] == pytest.approx(1.0, abs=1e-9)
-    assert float(ds.profile_rms.max()) < 0.01 and float(ds.dt_half_change.max()) < 1e-12
-    fails = {"h/32 within": lambda lv: 0.006 if lv["n"] == 32 else (0.02 if lv["n"] == 4 else first(lv)),
-             "error at h/32": lambda lv: 0.004 if lv["series"] == "res" else first(lv),
+    assert float(ds.profile_rms.max()) < 0.01 and float(ds.dt_half_change_startup.max()) < 1e-12
+    assert float(ds.startup_rms.max()) < 1e-12
+    fails = {"h/16 within": lambda lv: 0.006 if lv["n"] == 16 else (0.02 if lv["n"] == 4 else first(lv)),
+             "error at h/16": lambda lv: 0.004 if lv["series"] == "res" else first(lv),
              "nu = 1e1": lambda lv: 0.025 if lv["series"] == "nu" and lv["nu"] == 100.0 else first(lv)}
     for what, fn in fails.items():
         parts = c.assemble(_film_results(False, fn), quick=False).attrs["criterion_parts_passed"].split("; ")
         assert [p for p in parts if p.endswith(": 0")] == [p for p in parts if p.startswith(what)], (what, parts)
         assert parts[[p.startswith(what) for p in parts].index(True)].endswith(": 0"), (what, parts)
-    ds_dt = c.assemble(_film_results(False, first, dt_change=0.001), quick=False)
-    assert ds_dt.attrs["criterion_parts_passed"].count(": 0") == 1 and "dt/2 < 0.05 %: 0" in ds_dt.attrs["criterion_parts_passed"]
-    res = _film_results(False, first)
-    res[0]["u_bar"] = 0.5 * 1.0 / c.H  # Re = u_bar h / nu = 0.5 at nu = 1 m^2/s (h / 4)
-    ds_re = c.assemble(res, quick=False)
-    assert int(ds_re.attrs["passed"]) == 0 and "Re < 0.1: 0" in ds_re.attrs["criterion_parts_passed"]
-    # quick: passes at the measured state (h / 8 2.6 % high), fails at 3.5 %
-    q = lambda lv: 0.034 if lv["n"] == 4 else (0.026 if lv["nu"] == 1.0 else 0.015)  # noqa: E731
+    ds_dt = c.assemble(_film_results(False, first, dt_change=0.02), quick=False)  # the start-up moved 2 %
+    assert ds_dt.attrs["criterion_parts_passed"].count(": 0") == 1, ds_dt.attrs["criterion_parts_passed"]
+    assert "dt/2 moves the start-up < 1 %: 0" in ds_dt.attrs["criterion_parts_passed"]
+    # quick: passes at the measured state (h / 8 2.1 % high), fails at 3.5 %
+    q = lambda lv: 0.032 if lv["n"] == 4 else (0.021 if lv["nu"] == 1.0 else 0.013)  # noqa: E731
     assert int(c.assemble(_film_results(True, q), quick=True).attrs["passed"]) == 1
     q2 = lambda lv: 0.035 if lv["n"] == 8 and lv["nu"] == 1.0 else q(lv)  # noqa: E731
     assert int(c.assemble(_film_results(True, q2), quick=True).attrs["passed"]) == 0
     q3 = lambda lv: 0.025 if lv["nu"] == 1e4 else q(lv)  # noqa: E731
     assert int(c.assemble(_film_results(True, q3), quick=True).attrs["passed"]) == 0
-    assert int(c.assemble(_film_results(True, q, dt_change=0.001), quick=True).attrs["passed"]) == 0
+    assert int(c.assemble(_film_results(True, q, dt_change=0.02), quick=True).attrs["passed"]) == 0
     assert c.summary(ds) and not c.summary(ds).startswith("**FAIL**")
+
+
+def test_morris_laplacian_lattice_sums_quoted_by_nusselt_film():
+    """The numbers validation/nusselt_film.py quotes for the Morris operator at h = 2 r0 (its 0.01 h^2
+    regulariser): applied to u = z^2 / 2 (Laplacian 1) at a particle of a cubic lattice it gives 0.9916,
+    and 0.9830 / 0.9769 when the layers above and below are shifted by 0.25 / 0.5 r0 along x (the
+    arrangement a shear flow makes), from kernels.cubic_f; the lattice's own density sum is 1 within 3e-5."""
+    from volcano_sph.kernels import cubic_f, cubic_w
+    h = 2.0
+    g = np.arange(-3, 4)
+    pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3).astype(float)
+    assert sum(cubic_w(float(r), h) for r in np.linalg.norm(pts, axis=1)) == pytest.approx(1.0, abs=3e-5)
+    for shift, want in ((0.0, 0.9916), (0.25, 0.9830), (0.5, 0.9769)):
+        q = pts.copy()
+        q[:, 0] += shift * np.sign(q[:, 2])
+        r = np.linalg.norm(q, axis=1)
+        m = r > 0
+        F = np.array([cubic_f(float(a), h) for a in r[m]])
+        # Morris: sum_j 2 V_j F_ij r^2 / (r^2 + 0.01 h^2) (u_i - u_j), u_i = 0 at the origin, V_j = 1
+        lap = np.sum(2.0 * F * r[m] ** 2 / (r[m] ** 2 + 0.01 * h * h) * (-q[m, 2] ** 2 / 2.0))
+        assert lap == pytest.approx(want, abs=1e-4), shift
