@@ -680,7 +680,7 @@ def _film_results(quick, err=None, dt_change=0.0):
         u = c.nusselt_u(z, lv["nu"]) * (1 + e)
         ref = [float(np.mean(c.nusselt_transient(z, t, lv["nu"]))) for t in c.T_TRANS]
         out.append({"flux_error": e, "flux_error_min": e - 0.01, "flux_error_max": e + 0.01,
-                    "t_trans": list(c.T_TRANS), "u_trans": [f * v for v in ref], "u_trans_ref": ref,
+                    "history": [e] * len(c.T_HIST), "t_trans": list(c.T_TRANS), "u_trans": [f * v for v in ref], "u_trans_ref": ref,
                     "z_layer": z.tolist(), "u_layer": u.tolist(), "top": c.H, "wall": 1.0, "steps": 250,
                     "dt_mean": lv["dt"], "iterations": 3.0, "cg_iterations": 10.0, "n_fluid": 100})
     return out
@@ -710,15 +710,57 @@ def test_nusselt_film_criterion_fails_on_each_part():
     ds_dt = c.assemble(_film_results(False, first, dt_change=0.02), quick=False)  # the start-up moved 2 %
     assert ds_dt.attrs["criterion_parts_passed"].count(": 0") == 1, ds_dt.attrs["criterion_parts_passed"]
     assert "dt/2 moves the start-up < 1 %: 0" in ds_dt.attrs["criterion_parts_passed"]
-    # quick: passes at the measured state (h / 8 2.1 % high), fails at 3.5 %
+    # quick: passes at the measured state (h / 8 2.3 % high), fails at 3.5 %
     q = lambda lv: 0.032 if lv["n"] == 4 else (0.021 if lv["nu"] == 1.0 else 0.013)  # noqa: E731
     assert int(c.assemble(_film_results(True, q), quick=True).attrs["passed"]) == 1
     q2 = lambda lv: 0.035 if lv["n"] == 8 and lv["nu"] == 1.0 else q(lv)  # noqa: E731
-    assert int(c.assemble(_film_results(True, q2), quick=True).attrs["passed"]) == 0
     q3 = lambda lv: 0.025 if lv["nu"] == 1e4 else q(lv)  # noqa: E731
-    assert int(c.assemble(_film_results(True, q3), quick=True).attrs["passed"]) == 0
-    assert int(c.assemble(_film_results(True, q, dt_change=0.02), quick=True).attrs["passed"]) == 0
-    assert c.summary(ds) and not c.summary(ds).startswith("**FAIL**")
+    for what, fn, dc in (("h/8 within 3 %", q2, 0.0), ("nu = 1e4", q3, 0.0), ("dt/2 moves", q, 0.02)):
+        parts = c.assemble(_film_results(True, fn, dt_change=dc), quick=True).attrs["criterion_parts_passed"].split("; ")
+        assert [p for p in parts if p.endswith(": 0")] == [p for p in parts if p.startswith(what)], (what, parts)
+        assert any(p.startswith(what) for p in parts), (what, parts)
+    assert "h/16" in c.summary(ds) and "+0.25 %" in c.summary(ds) and "{" not in c.summary(ds)
+
+
+def test_nusselt_start_up_series_solves_the_film_equation():
+    """validation/nusselt_film.py ``nusselt_transient``, checked against its problem rather than its
+    formula: u = 0 at t = 0 (to 1e-5 u_N, the k^-3 series' truncation), u -> Nusselt's u for t >> h^2 /
+    nu, u(0, t) = 0 and u_z(h, t) = 0, and u_t = nu u_zz + g sin(theta) by finite differences (residual
+    < 1e-4 g sin(theta)) at two times; and an independent Crank-Nicolson solve of that equation (400
+    cells) agrees to 2e-4 u_N at t = 0.064 s."""
+    import math
+
+    from validation import nusselt_film as c
+    nu, h = 1.0, c.H
+    gs = c.G * math.sin(c.THETA)
+    un = c.nusselt_mean(nu)
+    z = np.linspace(0.0, h, 201)
+    assert np.abs(c.nusselt_transient(z, 0.0, nu)).max() < 1e-5 * un
+    assert np.abs(c.nusselt_transient(z, 50 * h * h / nu, nu) - c.nusselt_u(z, nu)).max() < 1e-9 * un
+    for t in (0.02, 0.2):
+        assert abs(float(c.nusselt_transient(0.0, t, nu))) < 1e-12
+        dz, dt = 1e-4, 1e-6
+        assert abs(float(c.nusselt_transient(h, t, nu) - c.nusselt_transient(h - dz, t, nu))) / dz < 1e-3 * un / h
+        zi = np.linspace(0.1, 0.4, 7)
+        ut = (c.nusselt_transient(zi, t + dt, nu) - c.nusselt_transient(zi, t - dt, nu)) / (2 * dt)
+        uzz = (c.nusselt_transient(zi + dz, t, nu) - 2 * c.nusselt_transient(zi, t, nu)
+               + c.nusselt_transient(zi - dz, t, nu)) / dz ** 2
+        assert np.abs(ut - nu * uzz - gs).max() < 1e-4 * gs
+    # Crank-Nicolson on cell centres, u = 0 below z = 0 (ghost -u), zero gradient at z = h (ghost u)
+    n = 400
+    dzc = h / n
+    zc = (np.arange(n) + 0.5) * dzc
+    lap = (np.diag(-2.0 * np.ones(n)) + np.diag(np.ones(n - 1), 1) + np.diag(np.ones(n - 1), -1))
+    lap[0, 0], lap[-1, -1] = -3.0, -1.0
+    lap *= nu / dzc ** 2
+    steps, tend = 640, 0.064
+    k = tend / steps
+    a_m = np.eye(n) - 0.5 * k * lap
+    b_m = np.eye(n) + 0.5 * k * lap
+    u = np.zeros(n)
+    for _ in range(steps):
+        u = np.linalg.solve(a_m, b_m @ u + k * gs)
+    assert np.abs(u - c.nusselt_transient(zc, tend, nu)).max() < 2e-4 * un
 
 
 def test_morris_laplacian_lattice_sums_quoted_by_nusselt_film():

@@ -30,10 +30,12 @@ Runs, each from rest to 6 s: (a) nu = 1 m^2/s at h / r0 = 4, 8, 16; (b) h / r0 =
 (c) dt / 2 at h / r0 = 8 for nu = 1 and 1e4 m^2/s. Quick mode (CI): (a) at 4 and 8, (b) at 1e4,
 (c) at nu = 1.
 Measured per run:
-- the flux error: the time mean over 1-6 s of u_bar / (Nusselt's u averaged over the particles'
-  own heights) - 1 (not over the thickness: the particle mean of the quadratic profile on layers at
-  (k + 1/2) r0 is 1 / (8 (h / r0)^2) above u_N, +0.8 % at h / 4), and its smallest and largest value
-  over the window: the flux oscillates with the particle arrangement (below);
+- the flux error: the dt-weighted time mean of u_bar / (Nusselt's u averaged over the particles'
+  own heights) - 1 over the last 2 / u'(0) = 4.68 s before 6 s (u'(0) = g sin(theta) h / nu, the rate
+  at which the layers next to the wall slide one r0 past each other at nu = 1 m^2/s), not over the
+  thickness (the particle mean of the quadratic profile on layers at (k + 1/2) r0 is 1 / (8 (h /
+  r0)^2) above u_N, +0.8 % at h / 4); its smallest and largest value over the window, and its history
+  every 0.1 s from 0.5 s (``flux_error_history``): the flux oscillates with the particle arrangement;
 - the start-up: mean u at t = 0.064 k s (k = 1..8, multiples of both steps) against the series at
   the particles' heights, RMS / u_N; dt / 2 against dt the same way (issue 16 item 5's "halving dt
   changes the front by < 1 %": this flow has no front, its transient is what dt can change - in the
@@ -41,28 +43,32 @@ Measured per run:
   construction and is only reported);
 - at 6 s: the RMS over the layers of (layer-mean u - u(layer-mean z)) / u_s, the top layer's u /
   u(z) - 1, the film's top (highest particle + r0 / 2) against h; Re; nu dt / r0^2 at the mean dt;
-  steps; PCISPH and CG iterations; the wall time of the stepping (the JIT compile outside it).
+  steps; PCISPH and CG iterations; the wall time (the JIT compile outside it, the host copies of the
+  samples inside).
 Criterion (full): the flux error at h / r0 = 16 within 0.5 % of Nusselt and at most half that at
 h / r0 = 4 (it falls with r0); every viscosity of (b) within 2 % at h / r0 = 8; dt / 2 moves the
-start-up at nu = 1 m^2/s by < 1 % of u_N (RMS). At nu = 1e4 the start-up is over in the first step
-(its slowest mode decays in 2.5e-5 s), so only the steady flux is compared there.
+start-up at nu = 1 m^2/s by < 1 % of u_N (RMS of the difference of the two runs' residuals against
+the series, each at its own sample times: a redone, halved step puts h / 16's samples 7 ms late).
+At nu = 1e4 the start-up is over in the first step (the slowest mode's e-folding time is 1e-5 s), so
+only the steady flux is compared there, and its start-up RMS is just the steady offset.
 Quick mode (CI) cannot judge convergence from two coarse resolutions. It checks h / r0 = 8 within 3 %
-of Nusselt, a regression bound just above the +2.1 % the full runs measure there (the full report
+of Nusselt, a regression bound just above the +2.3 % the full runs measure there (the full report
 FAILS; quick passing says only that nothing got worse), nu = 1e4 within 2 %, and the dt / 2 start-up.
-Result (reports/nusselt_film.nc): FAIL. The time-mean flux is +3.2 / +2.1 / +1.8 % above Nusselt's
-at h / r0 = 4 / 8 / 16 (+1.7 % at h / 32, measured once in 385 s and left out of the report for its
-cost): it falls with a fitted order of 0.41 (h / 4-16), towards a floor of ~1.7 %, not to zero. Not dt: dt / 2 moves the mean
-flux by < 5e-5, the start-up by 0.4 % of u_N (backward Euler's first-order error on the slowest mode;
-the start-up is within 0.7 % of the series at h / 8). Not compression (the top within 0.12 % of h).
-The flux oscillates over the window, within -1.3..+4.0 % at h / 8 and -1.5..+3.7 % at h / 16 with
-nearly the same history at both (h / 4: -0.5..+5.3 %; printed every 10 steps while building the
-case): in units of r0 the layers next to
-the wall slide past each other at u'(0) t, independent of r0, so the arrangement - and its error -
-evolves identically. At nu >= 1e2 the lattice barely moves in 6 s and the flux is steady at +1.0 to
-+1.3 %; at nu = 10 (layers shifted ~0.25 r0 by the end) -0.8 %, within -1.7..+0.6 %. The size is that
+Result (reports/nusselt_film.nc): FAIL. The time-mean flux is +3.4 / +2.3 / +2.0 % above Nusselt's
+at h / r0 = 4 / 8 / 16 (h / 32: +1.7 % over 1-6 s, unweighted, measured once in 385 s and left out of
+the report for its cost): it falls with a fitted order of 0.40 (h / 4-16) towards a floor of ~2 %,
+not to zero. Not dt: dt / 2 moves the mean flux by < 5e-5 and the start-up by 0.41 % of u_N
+(backward Euler's first-order error on the slowest mode); the start-up is within 0.55 / 0.67 / 0.98
+% of the series (RMS / u_N) at h / 4 / 8 / 16, growing as r0 falls (not understood). Not
+compression: the top stays within 0.12 % of h. The flux oscillates over the window within +0.3..+5.3
+/ -0.1..+4.0 / -0.1..+3.7 % (h / 4 / 8 / 16), and the histories at h / 8 and 16 differ by at most
+1.0 point from 0.5 s to 6 s (figure): in units of r0 the layers next to the wall slide past each
+other at u'(0) t, independent of r0, so the arrangement - and its error - evolves alike. At nu >= 1e2 the lattice barely moves in 6 s and the flux is steady at +1.0 to
++1.3 %; at nu = 10 (layers shifted ~0.26 r0 by the end) -0.8 %, within -1.7..+0.4 %. The size is that
 of the Morris operator's lattice-sum error at h = 2 r0 with its 0.01 h^2 regulariser: for u = z^2 /
 2 on a cubic lattice its Laplacian is 0.84 % low, and 1.7 / 2.3 % low with the layers above and
-below shifted by 0.25 / 0.5 r0 (tests/test_validation.py checks these sums), so shear is
+below shifted by 0.25 / 0.5 r0 (every layer by the same amount; tests/test_validation.py checks
+these sums), so shear is
 under-resisted by about that much, by an amount set by the arrangement, not by r0 (the SPH truncation
 error term set by r0 / h at fixed h / r0: Quinlan, Basa & Lastiwka 2006, Int. J. Numer. Meth. Eng.
 66). The sums do not account for the numbers in detail (the frozen lattice's +1.3 % against 0.84 %),
@@ -95,14 +101,17 @@ THETA = math.radians(5.0)  # rad, inclination of the plane
 H = 0.5  # m, film thickness (at rest density)
 DT = 0.008  # s, dt_max (huppert_bm1's step)
 T_END = 6.0  # s
-T_AVG = 1.0  # s: the flux is averaged over the steps from T_AVG to T_END (at nu = 1 m^2/s the slowest
-# mode exp(-nu (pi / 2h)^2 t) is 5e-5 at T_AVG; the 5 s span more than two of the ~2.3 s in which the
-# layers next to the wall slide one r0 past each other, the time scale of the flux's oscillation)
+NU_RES = 1.0  # m^2/s, the resolution series
+# 1 / u'(0) = nu / (g sin(theta) h) [s]: the time in which the layers next to the wall slide one r0 past
+# each other at NU_RES, the period of the flux's oscillation with the particle arrangement (2.34 s)
+PERIOD = NU_RES / (G * math.sin(THETA) * H)
+T_AVG = T_END - 2.0 * PERIOD  # s: the flux is averaged (dt-weighted) over two such periods before T_END
+# (1.32 s; at nu = 1 m^2/s the slowest viscous mode exp(-nu (pi / 2h)^2 t) is 5e-6 of its start there)
+T_HIST = tuple(0.5 + 0.1 * k for k in range(56))  # s, the flux error's history is sampled here
 T_TRANS = tuple(0.064 * k for k in range(1, 9))  # s, the start-up is compared with the series here
-# (multiples of 8 and 4 ms; at nu = 1 m^2/s the slowest mode is 0.53 of its start at the first, 0.007
+# (multiples of 8 and 4 ms; at nu = 1 m^2/s the slowest mode is 0.53 of its start at the first, 0.0064
 # at the last)
 NX, NY = 12, 6  # particles along x and y in the periodic box
-NU_RES = 1.0  # m^2/s, the resolution series
 RES = (4, 8, 16)  # h / r0 (h / 32: +1.72 %, within -1.5..+3.7 %, 385 s; measured once, not in the report)
 NU_SERIES = (10.0, 1e2, 1e3, 1e4)  # m^2/s at h / r0 = 8
 TOL_FINE, TOL_NU, TOL_DT = 0.005, 0.02, 0.01
@@ -205,19 +214,29 @@ def run_level(level, quick=False, backend="cpu"):
     Solver(scene).step()  # compile (JIT, cached) outside the timer, then from rest again
     s = Solver(scene)
     t0 = time.perf_counter()
-    err_t, trans = [], []  # (t, u_bar / Nusselt at the particles' heights - 1); (u_bar, series) at T_TRANS
-    k = 0
+    err_t, w_t, trans, hist = [], [], [], []
+    k = kh = 0
+    t_prev = 0.0
     while s.t < T_END - 1e-9:
         s.step()
-        if k < len(T_TRANS) and s.t >= T_TRANS[k] - 1e-9:
-            f = s.fluid_host(["x", "v"])  # the series at the particles' own heights (no sampling bias)
-            trans.append((s.t, float(np.mean(f["v"][:, 0])), float(np.mean(nusselt_transient(f["x"][:, 2], s.t, nu)))))
-            k += 1
-        if s.t >= T_AVG - 1e-9:
+        due_t = k < len(T_TRANS) and s.t >= T_TRANS[k] - 1e-9
+        due_h = kh < len(T_HIST) and s.t >= T_HIST[kh] - 1e-9
+        if due_t or due_h or s.t >= T_AVG - 1e-9:
             f = s.fluid_host(["x", "v"])
+            u = float(np.mean(f["v"][:, 0]))
+            if due_t:  # the series at the particles' own heights and the step's own time
+                trans.append((s.t, u, float(np.mean(nusselt_transient(f["x"][:, 2], s.t, nu)))))
+                k += 1
             # Nusselt at the particles' heights: the particle mean of a quadratic profile on layers at
             # (k + 1/2) r0 exceeds its thickness mean by 1 / (8 (h / r0)^2) (+0.8 % at h / 4)
-            err_t.append(float(np.mean(f["v"][:, 0]) / np.mean(nusselt_u(f["x"][:, 2], nu)) - 1.0))
+            e = u / float(np.mean(nusselt_u(f["x"][:, 2], nu))) - 1.0
+            if due_h:
+                hist.append(e)
+                kh += 1
+            if s.t >= T_AVG - 1e-9:
+                err_t.append(e)
+                w_t.append(s.t - max(t_prev, T_AVG))  # the step's share of the window
+        t_prev = s.t
     wall = time.perf_counter() - t0
     f = s.fluid_host(["x", "v"])
     x, v = f["x"], f["v"]
@@ -226,7 +245,8 @@ def run_level(level, quick=False, backend="cpu"):
     ul = np.array([v[layer == k, 0].mean() for k in range(layer.max() + 1) if (layer == k).any()])
     d = s.diag
     e = np.array(err_t)
-    return {"flux_error": float(e.mean()), "flux_error_min": float(e.min()), "flux_error_max": float(e.max()),
+    return {"flux_error": float(np.average(e, weights=np.maximum(w_t, 0.0))), "flux_error_min": float(e.min()),
+            "flux_error_max": float(e.max()), "history": hist,
             "t_trans": [t for t, _, _ in trans], "u_trans": [u for _, u, _ in trans],
             "u_trans_ref": [u for _, _, u in trans],
             "z_layer": zl.tolist(), "u_layer": ul.tolist(),
@@ -265,7 +285,10 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     for lv, r in zip(lvs, results):
         if lv["series"] == "dt":
             base = next(rr for l2, rr in zip(lvs, results) if l2["n"] == 8 and l2["nu"] == lv["nu"] and l2["dt"] == DT)
-            du = (np.asarray(r["u_trans"]) - np.asarray(base["u_trans"])) / nusselt_mean(lv["nu"])
+            # residuals against the series at each run's own sample times (a redone, halved step can put a
+            # sample one 4 ms step late, where u rises by ~1.7 % of u_N per 4 ms at t = 0.064 s)
+            du = ((np.asarray(r["u_trans"]) - np.asarray(r["u_trans_ref"]))
+                  - (np.asarray(base["u_trans"]) - np.asarray(base["u_trans_ref"]))) / nusselt_mean(lv["nu"])
             pairs.append((lv["nu"], float(np.sqrt(np.mean(du ** 2))), abs(r["flux_error"] - base["flux_error"])))
     err_res = [abs(mm["flux_error"]) for _, mm in res]
     fine = res[-1][1]
@@ -297,7 +320,7 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     if len(res) > 2 and all(e > 0 for e in err_res):
         order = float(-np.polyfit(np.log([lv["n"] for lv, _ in res]), np.log(err_res), 1)[0])
     ds = xr.Dataset(
-        {"flux_error": (run_, col("flux_error"), {"units": "1", "long_name": f"time mean over {T_AVG}-{T_END} s of u_bar / "
+        {"flux_error": (run_, col("flux_error"), {"units": "1", "long_name": f"dt-weighted mean over {T_AVG:.2f}-{T_END} s of u_bar / "
                                                   "(Nusselt's u averaged over the particles' heights) - 1"}),
          "flux_error_min": (run_, col("flux_error_min"), {"units": "1", "long_name": "its smallest value over the window"}),
          "flux_error_max": (run_, col("flux_error_max"), {"units": "1", "long_name": "its largest value over the window"}),
@@ -306,6 +329,11 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
                        {"units": "m/s", "long_name": "mean u_x during the start-up from rest"}),
          "startup_reference": (("run", "t_start"), np.array([r["u_trans_ref"] for r in results]),
                                {"units": "m/s", "long_name": "the start-up series at the particles' heights, averaged"}),
+         "startup_time": (("run", "t_start"), np.array([r["t_trans"] for r in results]),
+                          {"units": "s", "long_name": "the time of the step each start-up sample was taken at"}),
+         "flux_error_history": (("run", "t_hist"), np.array([r["history"] for r in results]),
+                                {"units": "1", "long_name": "u_bar / (Nusselt at the particles' heights) - 1, at the "
+                                                            "first step at or after t_hist"}),
          "profile_rms": (run_, col("profile_rms"), {"units": "1", "long_name": "RMS over layers of (u - u_Nusselt) / u_s at t_end"}),
          "top_layer_error": (run_, col("top_layer_error"), {"units": "1", "long_name": "top layer u / u_Nusselt(z) - 1 at t_end"}),
          "top_error": (run_, col("top_error"), {"units": "1", "long_name": "(highest particle + r0/2) / h - 1 at t_end"}),
@@ -315,7 +343,7 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "nu": (run_, np.array([lv["nu"] for lv in lvs]), {"units": "m^2/s", "long_name": "kinematic viscosity"}),
          "dt_max": (run_, np.array([lv["dt"] for lv in lvs]), {"units": "s", "long_name": "dt_max of the run"}),
          "dt_mean": (run_, rcol("dt_mean"), {"units": "s", "long_name": "mean time step"}),
-         "wall_time": (run_, rcol("wall"), {"units": "s", "long_name": f"wall time of the run's stepping to {T_END} s (JIT outside)"}),
+         "wall_time": (run_, rcol("wall"), {"units": "s", "long_name": f"wall time of the run to {T_END} s (JIT outside; with the host copies of its samples)"}),
          "steps": (run_, rcol("steps"), {"units": "1", "long_name": "steps"}),
          "iterations": (run_, rcol("iterations"), {"units": "1", "long_name": "mean PCISPH iterations per step"}),
          "cg_iterations": (run_, rcol("cg_iterations"), {"units": "1", "long_name": "mean CG iterations per step"}),
@@ -326,13 +354,14 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "dt_half_change": (("dt_pair",), np.array([p for _, _, p in pairs]),
                             {"units": "1", "long_name": "change of the time-mean flux error at dt/2, h / r0 = 8"})},
         coords={"run": names, "layer": np.arange(nmax), "t_start": ("t_start", list(T_TRANS), {"units": "s"}),
+                "t_hist": ("t_hist", list(T_HIST), {"units": "s"}),
                 "dt_pair": ("dt_pair", [nu for nu, _, _ in pairs], {"units": "m^2/s"})},
         attrs={"case": CASE, "reference": "Nusselt 1916: u = g sin(theta) (h z - z^2/2) / nu, u_bar = g sin(theta) h^2 / (3 nu); "
                                           "start-up from rest by its eigenfunction series",
                "criterion": "; ".join(parts), "criterion_parts_passed": "; ".join(f"{k}: {int(v)}" for k, v in parts.items()),
                "setup": f"rho {RHO} kg/m^3, theta 5 degrees, h {H} m, periodic {NX} x {NY} particles, no-slip plane, "
                         f"implicit viscosity (incremental coupling), eta {ETA}, dt_max {DT} s, {T_END} s from rest, "
-                        f"flux averaged over {T_AVG}-{T_END} s",
+                        f"flux averaged over {T_AVG:.2f}-{T_END} s",
                "order_flux_error": order, "passed": int(ok), "backend": backend, "quick": int(quick)})
     return ds
 
@@ -343,7 +372,8 @@ def plot(ds, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from validation.figures import title
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
+    fig, axs = plt.subplots(2, 3, figsize=(13, 7.2))
+    ax = axs.ravel()
     zz = np.linspace(0, 1, 50)
     ax[0].plot(2 * zz - zz * zz, zz, "k-", lw=1, label="Nusselt")  # u / u_s = 2 z/h - (z/h)^2
     for i, r in enumerate(ds.run.values):
@@ -359,7 +389,7 @@ def plot(ds, path):
     e = 100 * ds.flux_error.sel(run=res).values
     lo, hi = 100 * ds.flux_error_min.sel(run=res).values, 100 * ds.flux_error_max.sel(run=res).values
     ax[1].errorbar(n, e, yerr=[e - lo, hi - e], fmt="o-", capsize=3,
-                   label=f"flux error, time mean (bar: range over {T_AVG:g}-{T_END:g} s), nu = 1 m^2/s")
+                   label=f"flux error, time mean (bar: range over {T_AVG:.2f}-{T_END:g} s), nu = 1 m^2/s")
     for nn, ee, w in zip(n, e, ds.wall_time.sel(run=res).values):
         ax[1].annotate(f"{w:.0f} s", (nn, ee), fontsize=7, xytext=(3, 3), textcoords="offset points")
     ax[1].axhspan(-100 * TOL_FINE, 100 * TOL_FINE, color="0.9", label="criterion at the finest")
@@ -379,6 +409,22 @@ def plot(ds, path):
     ax[2].axhline(0.0, color="k", lw=0.8)
     ax[2].set_xscale("log")
     ax[2].set_xlabel("nu dt / r0^2 [-] (dt = 8 ms)"); ax[2].set_ylabel("u_bar / Nusselt - 1 [%]"); ax[2].legend(fontsize=7)
+    ax[0].set_title("profile at t_end", fontsize=9); ax[1].set_title("time-mean flux over resolution", fontsize=9)
+    ax[2].set_title("viscosity at the 8 ms step", fontsize=9); ax[3].set_title("flux history", fontsize=9)
+    ax[4].set_title("start-up from rest vs the series", fontsize=9)
+    for i, r in enumerate(res):  # the flux's history: the same oscillation at every r0
+        ax[3].plot(ds.t_hist, 100 * ds.flux_error_history.sel(run=r), "-", color=f"C{i}", label=str(r))
+    ax[3].axvspan(T_AVG, T_END, color="0.93", label="averaging window (2 / u'(0))")
+    ax[3].axhline(0.0, color="k", lw=0.8)
+    ax[3].set_xlabel("t [s]"); ax[3].set_ylabel("u_bar / Nusselt - 1 [%]"); ax[3].legend(fontsize=7)
+    pair = [r for r in ds.run.values if int(ds.h_over_r0.sel(run=r)) == 8 and float(ds.nu.sel(run=r)) == NU_RES]
+    for i, r in enumerate(pair):  # the start-up against the series, dt and dt / 2
+        tt = ds.startup_time.sel(run=r).values
+        ax[4].plot(tt, 100 * (ds.startup_u.sel(run=r) - ds.startup_reference.sel(run=r)) / nusselt_mean(NU_RES), "o-",
+                   ms=3, color=f"C{i}", label=f"{r} (dt_max {1e3 * float(ds.dt_max.sel(run=r)):g} ms)")
+    ax[4].axhline(0.0, color="k", lw=0.8)
+    ax[4].set_xlabel("t [s]"); ax[4].set_ylabel("(u_bar - series) / u_N [%], start-up"); ax[4].legend(fontsize=7)
+    ax[5].axis("off")
     title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 
@@ -395,7 +441,6 @@ def summary(ds):
     worst = max(nus, key=lambda r: abs(float(ds.flux_error.sel(run=r))))
     big = max(nus, key=lambda r: float(ds.nu.sel(run=r)))
     i1 = [float(k) for k in ds.dt_pair.values].index(NU_RES)
-    tr = next(r for r in res if int(ds.h_over_r0.sel(run=r)) == 8)
     steady = ", ".join(f"{100 * float(v):.2g} % (nu {float(k):g})" for k, v in zip(ds.dt_pair.values, ds.dt_half_change.values))
     osc = ", ".join(f"{100 * float(ds.flux_error_min.sel(run=r)):+.1f}..{100 * float(ds.flux_error_max.sel(run=r)):+.1f}"
                     for r in res)
@@ -405,8 +450,9 @@ def summary(ds):
          + (f"{float(ds.nu.sel(run=small)):g}-" if small != big else "") + f"{float(ds.nu.sel(run=big)):g} m^2/s at the "
          f"8 ms step (nu dt / r0^2 up to {float(ds.nu_dt_r02.sel(run=big)):.2g}): within "
          f"{100 * abs(float(ds.flux_error.sel(run=worst))):.2f} % at h/8; start-up from rest vs the series "
-         f"(RMS / u_N over {float(ds.t_start[0]):.3f}-{float(ds.t_start[-1]):.3f} s) {100 * float(ds.startup_rms.sel(run=tr)):.2f} % "
-         f"at h/8, dt/2 moves it by {100 * float(ds.dt_half_change_startup[i1]):.2f} % and the mean flux by "
+         f"(RMS / u_N over {float(ds.t_start[0]):.3f}-{float(ds.t_start[-1]):.3f} s) "
+         + " / ".join(f"{100 * float(ds.startup_rms.sel(run=r)):.2f}" for r in res)
+         + " % at h/" + " / ".join(f"{int(ds.h_over_r0.sel(run=r))}" for r in res) + f", dt/2 moves it by {100 * float(ds.dt_half_change_startup[i1]):.2f} % of u_N and the mean flux by "
          f"{steady}; Re <= {float(ds.reynolds.max()):.2g}"
          + ("" if int(ds.attrs["quick"]) else f"; fitted order of the flux error {float(ds.attrs['order_flux_error']):.2f}"))
     return s  # validation/readme.py prefixes a failed report's row with **FAIL**

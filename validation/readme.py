@@ -63,9 +63,10 @@ WHAT = {
                    "outlines of silicone oil on 2.5 degrees, in Lister's similarity variables (scaled: slope 10 "
                    "degrees, Q / (l nu) = 1, to 7.2 T); downslope front and half-width NRMSE at 3 resolutions, "
                    "late exponent, early half-width vs the axisymmetric law, dt halved",
-    "nusselt_film": "film down a 5 degree no-slip plane (periodic) vs Nusselt 1916's flux and profile and its "
-                    "start-up series: the lubrication benchmarks' shear operator, wall and free surface at 3 "
-                    "resolutions, nu = 1e1-1e4 m^2/s at the 8 ms step, the start-up at dt and dt/2",
+    "nusselt_film": "film down a 5 degree no-slip plane (periodic) vs Nusselt 1916: the lubrication "
+                    "benchmarks' shear operator, wall and free surface; time-mean flux (judged) at 3 resolutions "
+                    "and nu = 1e1-1e4 m^2/s at the 8 ms step, the start-up from rest at dt and dt/2 (judged) vs "
+                    "its series and the profile (reported)",
 }
 
 #: SPlisHSPlasH 2.19 reference timings (external, measured once by hand; not ours): fluid count -> cell
