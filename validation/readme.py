@@ -65,8 +65,8 @@ WHAT = {
                    "late exponent, early half-width vs the axisymmetric law, dt halved",
     "nusselt_film": "film down a 5 degree no-slip plane (periodic) vs Nusselt 1916: the lubrication "
                     "benchmarks' shear operator, wall and free surface; time-mean flux (judged) at 3 resolutions "
-                    "and nu = 1e1-1e4 m^2/s at the 8 ms step, the start-up from rest at dt and dt/2 (judged) vs "
-                    "its series and the profile (reported)",
+                    "and nu = 1e1-1e4 m^2/s at the 8 ms step, dt/2 on the start-up from rest (judged); the "
+                    "start-up vs its series and the profile (reported)",
 }
 
 #: SPlisHSPlasH 2.19 reference timings (external, measured once by hand; not ours): fluid count -> cell
