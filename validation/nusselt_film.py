@@ -89,11 +89,12 @@ import time
 import numpy as np
 import xarray as xr
 
+from validation import huppert_bm_a as bma
 from volcano_sph import scene as sc
 from volcano_sph.solver import Solver
 
 CASE = "nusselt_film"
-SOURCES = ["validation/figures.py"]  # files besides volcano_sph/ this report depends on (provenance)
+SOURCES = ["validation/figures.py", "validation/huppert_bm_a.py"]  # besides volcano_sph/ (provenance)
 
 RHO = 2700.0  # kg/m^3
 G = 9.81  # m/s^2
@@ -145,11 +146,6 @@ def nusselt_transient(z, t, nu, h=H, kmax=400):
     return u
 
 
-def _q_of_nu(nu):
-    """q of eq 3 with y = 0 for a kinematic viscosity nu [m^2/s] (gamma = 0.7; huppert_bm1)."""
-    return math.log10(math.log10(nu * 1e6 + 0.7))
-
-
 def scene_text(r0, nu, dt):
     hs = 2.0 * r0  # support radius
     lx, ly = NX * r0, NY * r0
@@ -178,7 +174,7 @@ boundary_conductivity = 0.0
 [effects.viscosity]
 model = "seeton2006"
 wall = "no_slip"
-q = {_q_of_nu(nu)!r}
+q = {bma._q_of_nu(nu)!r}
 y = 0.0
 mu_min = 1e-3
 mu_max = 1e9
