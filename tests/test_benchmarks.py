@@ -105,3 +105,42 @@ def test_bench_peer_refuses_a_min_iterations_below_one(capsys):
     assert bench_peer.main(["--our-min-iterations", "0"]) == 2
     assert "each >= 1" in capsys.readouterr().err
     assert bench_peer.main(["--peer-min-iterations", "2", "0"]) == 2
+
+
+def test_bench_weak_widens_the_dam_break_at_one_spacing():
+    """Weak scaling keeps r0 and the flow per unit width: k times the fluid (to a lattice row), the same
+    column length and height, the tank widened with it."""
+    from benchmarks.bench_weak import COLUMN, widened
+    from volcano_sph.solver import Solver
+    a, b = Solver(widened(1000, 1000)), Solver(widened(4000, 1000))
+    r0 = a.scene.solver.particle_spacing
+    assert b.scene.solver.particle_spacing == r0 == pytest.approx((COLUMN[0] * COLUMN[1] * COLUMN[2] / 1000) ** (1 / 3))
+    xa, xb = a.fluid_host(["x"])["x"], b.fluid_host(["x"])["x"]
+    ny_a, ny_b = round(np.ptp(xa[:, 1]) / r0) + 1, round(np.ptp(xb[:, 1]) / r0) + 1
+    assert b.n_fluid == a.n_fluid // ny_a * ny_b and abs(ny_b / ny_a - 4) <= 1.5 / ny_a
+    for d in (0, 2):  # x and z: the base column, to the lattice
+        assert np.ptp(xb[:, d]) == pytest.approx(np.ptp(xa[:, d]))
+    ya, yb = (np.ptp(s.backend.to_host(s.bnd["x"])[:, 1]) for s in (a, b))  # the tank is widened with it
+    assert yb - ya == pytest.approx(np.ptp(xb[:, 1]) - np.ptp(xa[:, 1]), abs=0.5 * r0)
+
+
+def test_bench_weak_runs_each_count_whole_and_fits_the_exponent(tmp_path):
+    from benchmarks import bench_weak
+    out = tmp_path / "w.nc"
+    assert bench_weak.main(["--counts", "500", "1000", "--base", "500", "--repeats", "2", "1", "--end-time", "0.01",
+                            "--out", str(out)]) == 0
+    d = xr.open_dataset(out)
+    assert list(d.repeats.values) == [2, 1]
+    for r, rec in zip(__import__("json").loads(d.attrs["rows"]), d.n.values):
+        assert all(0.01 - 1e-12 <= q["t_sim"] < 0.01 + 0.002 for q in r["runs"])  # from rest to the end time
+        assert r["us_min"] <= r["us"] <= r["us_max"] and r["n_fluid"] == rec
+    n, w, st = d.n.values.astype(float), d.wall_s.values, d.steps.values
+    assert d.attrs["alpha_wall"] == pytest.approx(np.log(w[1] / w[0]) / np.log(n[1] / n[0]))
+    assert d.attrs["alpha_step"] == pytest.approx(np.log(w[1] / st[1] / (w[0] / st[0])) / np.log(n[1] / n[0]))
+
+
+def test_bench_weak_refuses_counts_below_the_base(capsys):
+    from benchmarks import bench_weak
+    assert bench_weak.main(["--counts", "5000", "--base", "10000"]) == 2
+    assert "--counts" in capsys.readouterr().err
+    assert bench_weak.main(["--end-time", "0"]) == 2

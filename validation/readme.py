@@ -217,6 +217,42 @@ def _peer_block(results):
     return out
 
 
+def _weak_block(results):
+    """The paragraph of benchmarks/bench_weak.py's result (10k to 1M at one spacing, whole runs)."""
+    f = results / "bench_weak.nc"
+    if not f.exists():
+        return []
+    d = _open(f).sortby("n")
+    a = d.attrs
+    n = d.n.values
+    lab = " / ".join(_k(int(k)) for k in n)
+    us = " / ".join(f"{float(v):.2f} ({float(lo):.2f}-{float(hi):.2f})" for v, lo, hi in zip(
+        d.us_per_particle_step.values, d.us_per_particle_step_min.values, d.us_per_particle_step_max.values))
+    al, al_w = float(a["alpha_step"]), float(a["alpha_wall"])
+    big = d.isel(n=-1)
+    st = sorted(((float(v), str(k)) for k, v in zip(d.stage.values, big.stage_us_per_particle_step.values)
+                 if float(v) >= 0.005), reverse=True)
+    s = (f"From {_k(int(n[0]))} to {_k(int(n[-1]))} fluid particles at one spacing (`python -m benchmarks.bench_weak`, "
+         f"`benchmarks/results/bench_weak.nc`, made at {a.get('git_rev', '?')}: the dam break at the spacing of "
+         f"{_k(int(a['base']))} fluid particles, column and tank widened in y, so every run does the same flow per "
+         f"unit width; whole runs from rest to {float(a['end_time_s']):.2f} s, stepping loop "
+         f"only; repeats " + " / ".join(str(int(v)) for v in d.repeats.values) + f") with {lab} fluid particles "
+         f"(+ " + " / ".join(_k(int(v)) for v in d.n_boundary.values) + " boundary) a whole run costs "
+         f"{us} µs per fluid particle-step (median (min-max)) in " + " / ".join(str(int(v)) for v in d.steps.values)
+         + " steps of " + " / ".join(f"{float(v):.2f}" for v in d.iterations.values) + " PCISPH corrections each: "
+         f"the time per step grows as N^{al:.3f} (least squares over the counts; issue 15 asks at most N^1.05 "
+         "for the whole-run cost per particle-step: " + ("met" if al <= 1.05 else "not met")
+         + f"), the whole-run time, with the wider runs' extra steps, as N^{al_w:.3f}. At {_k(int(n[-1]))}: "
+         + ", ".join(f"{k} {v:.2f}" for v, k in st) + " µs per particle-step; peak memory "
+         + " / ".join(f"{float(v) / 1e9:.2f}" for v in d.rss_peak_bytes.values) + " GB, "
+         + " / ".join(f"{float(v):.0f}" for v in d.bytes_per_particle.values)
+         + " B per fluid or boundary particle (the growth over the process before the run's solver was built; "
+         "fixed allocations weigh on the small counts).")
+    if a.get("started_utc"):
+        s += f" Measured {a['started_utc']} to {a['finished_utc']}."
+    return ["", s]
+
+
 def performance_block(reports="reports", results=None) -> str:
     import tomllib
 
@@ -386,6 +422,7 @@ def performance_block(reports="reports", results=None) -> str:
                       + " / ".join(f"{float(b.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB (now "
                       + " / ".join(f"{float(d.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB).")
         out += ["", s]
+    out += _weak_block(results)
     pf = results / "paper_frames.nc"
     if pf.exists():
         d = _open(pf)
