@@ -528,7 +528,7 @@ def _bm_c_runs(quick, x_scale=None, y_scale=None, late=None, early=None, vol=1.0
     return out
 
 
-@pytest.mark.parametrize("what", ["exact", "dt_reported", "finest_x", "finest_y", "long_x", "long_y", "late",
+@pytest.mark.parametrize("what", ["exact", "dt_reported", "control", "finest_x", "finest_y", "long_x", "long_y", "late",
                                   "early", "dt", "volume", "clamped", "inertia", "thin_film_inertia",
                                   "too_few_across"])
 def test_bm_c_criterion_fails_on_each_part(what):
@@ -548,11 +548,12 @@ def test_bm_c_criterion_fails_on_each_part(what):
           "long_x": dict(x_scale=[1.15 if i == c.LONG else 1.0 for i in range(n)]),
           "long_y": dict(y_scale=[1.20 if i == c.LONG else 1.0 for i in range(n)]),
           "late": dict(late=0.07), "early": dict(early=0.85), "dt": dict(x_scale=[1.015 if i == len(c._res(False)) else 1.0 for i in range(n)]),
-          "dt_reported": dict(x_scale=one[:-1] + [1.015]),
+          "dt_reported": dict(x_scale=[1.015 if i == len(c._res(False)) + 1 else 1.0 for i in range(n)]),
+          "control": dict(x_scale=one[:-1] + [1.015]),
           "volume": dict(vol=0.97), "clamped": dict(clamped=[0] * (n - 1) + [1]), "inertia": dict(re=0.5),
           "thin_film_inertia": dict(re=0.25), "too_few_across": dict(h_max=1.0)}.get(what, {})
     ds = c.assemble(_bm_c_runs(False, **kw))
-    assert int(ds.attrs["passed"]) == (1 if what in ("exact", "dt_reported") else 0), (
+    assert int(ds.attrs["passed"]) == (1 if what in ("exact", "dt_reported", "control") else 0), (
         what, ds.nrmse_x_front.values, ds.nrmse_y_half.values, ds.late_exponent.values, ds.early_half_width_ratio.values)
     if what == "exact":
         assert np.all(ds.nrmse_x_front.values < 1e-9) and np.all(ds.nrmse_y_half.values < 1e-9)
@@ -563,6 +564,9 @@ def test_bm_c_criterion_fails_on_each_part(what):
         assert abs(float(ds.dt_halving_change.isel(dt_pair=k)) - 0.015) < 1e-9
         assert abs(float(ds.dt_halving_bias.isel(dt_pair=k)) - 0.015) < 1e-9
         assert float(ds.dt_halving_change.isel(dt_pair=1 - k)) < 1e-12
+    assert list(ds.run.values[-1:]) == [f"r0=l/3 dt*{c.CONTROL:g}"]
+    ctrl = 0.015 if what == "control" else 0.0  # the control run is reported (the floor), never judged
+    assert abs(float(ds.dt_control_change) - ctrl) < 1e-9 and abs(float(ds.dt_control_bias) - ctrl) < 1e-9
     if what == "late":
         assert float(ds.nrmse_x_front.isel(run=c.LONG)) < 0.1
     if what == "long_x":  # *_common: over the three outlines every resolution reaches (not cut by a dt / 2 run)

@@ -97,7 +97,12 @@ quantise it by up to 0.6 r0, 2-4 % of x_N before 1.6 T), which the raw RMS of th
 filter. So the systematic dt dependence shrinks from l / 3 (1.8 particles across the mean thickness)
 to l / 4, but whether l / 4 holds 1 % is not established here. Reported per pair (``dt_pair``: l / 3, l / 4): ``dt_halving_change`` (RMS of the relative
 change from 0.4 T), ``dt_halving_bias`` (its mean), ``dt_halving_change_fit`` (power laws fitted from
-0.4 T).
+0.4 T). The floor of this measure (full mode): l / 3 once more at 0.99 dt to 3.3 T (``dt_control_change``,
+``dt_control_bias``, the same samples). A 1 % smaller step cannot change the time-stepping error by
+more than ~1 % of itself, so what it moves x_N by is the current's sensitivity to any perturbation
+(the particles' rearrangement, the vent's splashes, the outline's quantisation), not dt. Measured
+once before it was added: RMS 1.7 %, mean -0.9 % (dt / 2: 2.1 %, -1.7 %). So at l / 3 the 1 % asked
+lies below what this measure resolves; the dt / 2 part stays judged as asked, and fails.
 Criterion (full): NRMSE of x_N and of y_max < 10 % (Dietterich's good fit) at the finest resolution
 (three outlines) and in the long run (four), the long run's late exponent within 0.05 of the data's,
 the finest's early half-width within 10 % of the axisymmetric law and >= 6 particles across its
@@ -242,6 +247,10 @@ def _res(quick):
 LONG = 1
 #: full mode's dt / 2 runs: (index in _res, end in T); the first is judged, the others reported
 DT_PAIRS = ((0, SHORT_END), (LONG, 1.6))
+#: full mode's control run: the coarsest again at CONTROL dt to SHORT_END, the floor of the dt / 2 measure
+#: (a particle current's outline is sensitive to any perturbation; a 1 % change of dt is far too small to
+#: change the time-stepping error itself, so what it moves x_N by is that sensitivity, not the step)
+CONTROL = 0.99
 
 
 def _t_end(quick):
@@ -265,6 +274,9 @@ def levels(quick):
     for i, end in DT_PAIRS:  # the coarsest (judged) and the long run (reported) again at dt / 2
         c = lv[i]
         lv.append({"name": c["name"] + " dt/2", "r0": c["r0"], "dt": 0.5 * c["dt"], "t_end": end * T_S})
+    c = lv[DT_PAIRS[0][0]]
+    lv.append({"name": c["name"] + f" dt*{CONTROL:g}", "r0": c["r0"], "dt": CONTROL * c["dt"],
+               "t_end": DT_PAIRS[0][1] * T_S})
     return lv
 
 
@@ -431,6 +443,12 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
         fit = [np.exp(np.polyval(np.polyfit(np.log(t[both]), np.log(f[both]), 1), np.log(t[both])))
                for f in (st["x_front"][i], st["x_front"][j])]
         dt_change_fit[k] = np.sqrt(np.mean(((fit[1] - fit[0]) / fit[0]) ** 2))
+    ctrl_change = ctrl_bias = float("nan")
+    if not quick:  # the control: the judged pair's first run against itself at CONTROL dt, same samples
+        i, j = DT_PAIRS[0][0], len(lvs) - 1
+        both = np.isfinite(st["x_front"][j]) & np.isfinite(st["x_front"][i]) & win
+        rel_c = (st["x_front"][j, both] - st["x_front"][i, both]) / st["x_front"][i, both]
+        ctrl_change, ctrl_bias = float(np.sqrt(np.mean(rel_c ** 2))), float(np.mean(rel_c))
     regime = bool(np.all(clamped == 0) and np.all(re < RE_MAX) and np.all(reduced_re < 0.05))
     vol_ok = bool(np.all(vol_margin <= 1.0))
     if quick:
@@ -488,6 +506,8 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "aspect_ratio": ("run", aspect, {"units": "1", "long_name": "largest mean thickness inside the outline / y_max from 0.4 T"}),
          "particles_across": ("run", across, {"units": "1", "long_name": "fewest particles across the mean thickness inside the outline, from 0.4 T"}),
          "thickness_mean": (("run", "time"), st["h_mean"], {**u, "long_name": "mean thickness of the columns inside the outline"}),
+         "dt_control_change": ((), ctrl_change, {"units": "1", "long_name": f"RMS of (x_N({CONTROL:g} dt) - x_N(dt)) / x_N(dt) at the judged pair's resolution, same samples: the floor of the dt / 2 measure (nan in quick mode)"}),
+         "dt_control_bias": ((), ctrl_bias, {"units": "1", "long_name": f"mean of (x_N({CONTROL:g} dt) - x_N(dt)) / x_N(dt), same samples"}),
          "dt_halving_change": ("dt_pair", dt_change, {"units": "1", "long_name": "RMS of (x_N(dt/2) - x_N(dt)) / x_N(dt) from 0.4 T to the dt/2 run's end (the first pair judged)"}),
          "r0": ("run", [lv["r0"] for lv in lvs], {"units": "m"}),
          "dt_max": ("run", [lv["dt"] for lv in lvs], {"units": "s"}),
@@ -547,7 +567,7 @@ def plot(ds, path):
         ax[0].loglog(t, ds.x_front.sel(run=r).values / L, "-", lw=1, color=f"C{i}", label=f"{r}: x_N")
         ax[0].loglog(t, ds.y_half.sel(run=r).values / L, "--", lw=1, color=f"C{i}")
     ax[0].set_xlabel("t / T"); ax[0].set_ylabel("x_N / L (solid), y_max / L (dashed)"); ax[0].legend(fontsize=6)
-    res = [r for r in ds.run.values if "dt/2" not in str(r)]
+    res = [r for r in ds.run.values if " dt" not in str(r)]
     r0 = ds.r0.sel(run=res).values
     ax[1].loglog(r0, ds.nrmse_x_front_common.sel(run=res).values * 100, "o-", color="C0", label="x_N (outlines 1-3)")
     ax[1].loglog(r0, ds.nrmse_y_half_common.sel(run=res).values * 100, "s-", color="C1", label="y_max (outlines 1-3)")
@@ -581,7 +601,7 @@ def plot(ds, path):
 
 def summary(ds):
     """README result cell (validation/readme.py)."""
-    res = [r for r in ds.run.values if "dt/2" not in str(r)]
+    res = [r for r in ds.run.values if " dt" not in str(r)]
     cells = ", ".join(f"{100 * float(ds.nrmse_x_front.sel(run=r)):.1f} / {100 * float(ds.nrmse_y_half.sel(run=r)):.1f} % "
                       f"({str(r)[3:]}, {int(np.isfinite(ds.model_x_front.sel(run=r).values).sum())} outlines, "
                       f"{float(ds.wall_time.sel(run=r)):.0f} s)" for r in res)
@@ -600,7 +620,11 @@ def summary(ds):
                    f"{100 * float(ds.dt_halving_bias.isel(dt_pair=k)):+.2f} %, fitted law "
                    f"{100 * float(ds.dt_halving_change_fit.isel(dt_pair=k)):.2f} %) at {str(p)[3:]}"
                    + (" (judged, 1 % asked)" if k == 0 else " (reported)")
-                   for k, p in enumerate(ds.dt_pair.values)) + "; ")
+                   for k, p in enumerate(ds.dt_pair.values))
+               + ("" if not np.isfinite(float(ds.get("dt_control_change", np.nan))) else
+                  f"; a {100 * (1 - CONTROL):.0f} % smaller dt alone changes it by {100 * float(ds.dt_control_change):.2f} % "
+                  f"(RMS; mean {100 * float(ds.dt_control_bias):+.2f} %) at {str(ds.dt_pair.values[0])[3:]}, the floor of "
+                  "this measure") + "; ")
             + f"volume within {100 * float(ds.volume_error_max.max()):.2f} % of Q t; Re <= {float(ds.reynolds.max()):.3f}, "
             f"aspect {' / '.join(f'{v:.2f}' for v in ds.aspect_at_outlines.sel(run=long_run).values)} at the "
             f"outlines (slope {float(ds.slope):g} degrees, the experiment 2.5), aspect x Re <= "
