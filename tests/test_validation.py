@@ -529,7 +529,7 @@ def _bm_c_runs(quick, x_scale=None, y_scale=None, late=None, early=None, vol=1.0
 
 
 @pytest.mark.parametrize("what", ["exact", "dt_reported", "control", "finest_x", "finest_y", "long_x", "long_y", "late",
-                                  "early", "dt", "volume", "clamped", "inertia", "thin_film_inertia",
+                                  "early", "dt", "volume", "clamped", "clamped_control", "inertia", "thin_film_inertia",
                                   "too_few_across"])
 def test_bm_c_criterion_fails_on_each_part(what):
     """validation/lister_bm_c.py fed runs that follow Lister's outlines passes; each part alone fails it:
@@ -537,7 +537,7 @@ def test_bm_c_criterion_fails_on_each_part(what):
     15 % or y_max 20 % off (over four), a late x_N exponent 0.07 above the data's (its NRMSE still < 10 %),
     the early half-width 15 % narrow, the coarsest's dt / 2 run 1.5 % off (l / 4's, reported only, 1.5 % off
     passes, with its change in the report), a volume 3 % short (over 1 % once 3 vent
-    layers are less than 1 % of Q t), a particle held at the box, Re 0.5, Re 0.25 (below 0.3, but aspect x Re
+    layers are less than 1 % of Q t), a particle held at the box (in a dt / 2 run, or in the control: every run must hold the regime), Re 0.5, Re 0.25 (below 0.3, but aspect x Re
     above 0.05 in the early window), a thickest column of 1 H (5 particles at l / 5)."""
     from validation import lister_bm_c as c
     n = len(c.levels(False))
@@ -550,7 +550,8 @@ def test_bm_c_criterion_fails_on_each_part(what):
           "late": dict(late=0.07), "early": dict(early=0.85), "dt": dict(x_scale=[1.015 if i == len(c._res(False)) else 1.0 for i in range(n)]),
           "dt_reported": dict(x_scale=[1.015 if i == len(c._res(False)) + 1 else 1.0 for i in range(n)]),
           "control": dict(x_scale=one[:-1] + [1.015]),
-          "volume": dict(vol=0.97), "clamped": dict(clamped=[0] * (n - 1) + [1]), "inertia": dict(re=0.5),
+          "volume": dict(vol=0.97), "clamped": dict(clamped=[1 if i == len(c._res(False)) else 0 for i in range(n)]),
+          "clamped_control": dict(clamped=[0] * (n - 1) + [1]), "inertia": dict(re=0.5),
           "thin_film_inertia": dict(re=0.25), "too_few_across": dict(h_max=1.0)}.get(what, {})
     ds = c.assemble(_bm_c_runs(False, **kw))
     assert int(ds.attrs["passed"]) == (1 if what in ("exact", "dt_reported", "control") else 0), (
@@ -565,8 +566,9 @@ def test_bm_c_criterion_fails_on_each_part(what):
         assert abs(float(ds.dt_halving_bias.isel(dt_pair=k)) - 0.015) < 1e-9
         assert float(ds.dt_halving_change.isel(dt_pair=1 - k)) < 1e-12
     assert list(ds.run.values[-1:]) == [f"r0=l/3 dt*{c.CONTROL:g}"]
-    ctrl = 0.015 if what == "control" else 0.0  # the control run is reported (the floor), never judged
+    ctrl = 0.015 if what == "control" else 0.0  # the control's change is reported, not judged (its regime is)
     assert abs(float(ds.dt_control_change) - ctrl) < 1e-9 and abs(float(ds.dt_control_bias) - ctrl) < 1e-9
+    assert abs(float(ds.dt_control_change_fit) - ctrl) < 1e-9
     if what == "late":
         assert float(ds.nrmse_x_front.isel(run=c.LONG)) < 0.1
     if what == "long_x":  # *_common: over the three outlines every resolution reaches (not cut by a dt / 2 run)

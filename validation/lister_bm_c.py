@@ -97,12 +97,15 @@ quantise it by up to 0.6 r0, 2-4 % of x_N before 1.6 T), which the raw RMS of th
 filter. So the systematic dt dependence shrinks from l / 3 (1.8 particles across the mean thickness)
 to l / 4, but whether l / 4 holds 1 % is not established here. Reported per pair (``dt_pair``: l / 3, l / 4): ``dt_halving_change`` (RMS of the relative
 change from 0.4 T), ``dt_halving_bias`` (its mean), ``dt_halving_change_fit`` (power laws fitted from
-0.4 T). The floor of this measure (full mode): l / 3 once more at 0.99 dt to 3.3 T (``dt_control_change``,
-``dt_control_bias``, the same samples). A 1 % smaller step cannot change the time-stepping error by
-more than ~1 % of itself, so what it moves x_N by is the current's sensitivity to any perturbation
-(the particles' rearrangement, the vent's splashes, the outline's quantisation), not dt. Measured
-once before it was added: RMS 1.7 %, mean -0.9 % (dt / 2: 2.1 %, -1.7 %). So at l / 3 the 1 % asked
-lies below what this measure resolves; the dt / 2 part stays judged as asked, and fails.
+0.4 T). A control (full mode): l / 3 once more at 0.99 dt to 3.3 T (``dt_control_change``,
+``dt_control_bias``, ``dt_control_change_fit``, the same samples). A 1 % smaller step cannot change the
+time-stepping error by more than ~1 % of itself, so what it moves x_N by is the current's sensitivity
+to any perturbation (the particles' rearrangement, the vent's splashes, the outline's quantisation by
+the 2 r0 columns: a run crossing a column boundary at a sample moves x_N by several % there), not
+dt. Measured: RMS 1.8 %, mean -1.0 % (dt / 2: 2.1 %, -1.7 %). One control is one draw of that
+sensitivity, not its distribution, but it says that at l / 3 the 1 % asked lies below what this
+measure resolves. The dt / 2 part stays judged as asked, and fails. Like every run, the control must
+hold the regime (no particle clamped, Re, aspect x Re) and the volume.
 Criterion (full): NRMSE of x_N and of y_max < 10 % (Dietterich's good fit) at the finest resolution
 (three outlines) and in the long run (four), the long run's late exponent within 0.05 of the data's,
 the finest's early half-width within 10 % of the axisymmetric law and >= 6 particles across its
@@ -443,12 +446,15 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
         fit = [np.exp(np.polyval(np.polyfit(np.log(t[both]), np.log(f[both]), 1), np.log(t[both])))
                for f in (st["x_front"][i], st["x_front"][j])]
         dt_change_fit[k] = np.sqrt(np.mean(((fit[1] - fit[0]) / fit[0]) ** 2))
-    ctrl_change = ctrl_bias = float("nan")
+    ctrl_change = ctrl_bias = ctrl_fit = float("nan")
     if not quick:  # the control: the judged pair's first run against itself at CONTROL dt, same samples
         i, j = DT_PAIRS[0][0], len(lvs) - 1
         both = np.isfinite(st["x_front"][j]) & np.isfinite(st["x_front"][i]) & win
         rel_c = (st["x_front"][j, both] - st["x_front"][i, both]) / st["x_front"][i, both]
         ctrl_change, ctrl_bias = float(np.sqrt(np.mean(rel_c ** 2))), float(np.mean(rel_c))
+        fit = [np.exp(np.polyval(np.polyfit(np.log(t[both]), np.log(f[both]), 1), np.log(t[both])))
+               for f in (st["x_front"][i], st["x_front"][j])]
+        ctrl_fit = float(np.sqrt(np.mean(((fit[1] - fit[0]) / fit[0]) ** 2)))
     regime = bool(np.all(clamped == 0) and np.all(re < RE_MAX) and np.all(reduced_re < 0.05))
     vol_ok = bool(np.all(vol_margin <= 1.0))
     if quick:
@@ -508,6 +514,7 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "thickness_mean": (("run", "time"), st["h_mean"], {**u, "long_name": "mean thickness of the columns inside the outline"}),
          "dt_control_change": ((), ctrl_change, {"units": "1", "long_name": f"RMS of (x_N({CONTROL:g} dt) - x_N(dt)) / x_N(dt) at the judged pair's resolution, same samples: the floor of the dt / 2 measure (nan in quick mode)"}),
          "dt_control_bias": ((), ctrl_bias, {"units": "1", "long_name": f"mean of (x_N({CONTROL:g} dt) - x_N(dt)) / x_N(dt), same samples"}),
+         "dt_control_change_fit": ((), ctrl_fit, {"units": "1", "long_name": f"RMS change of the power law fitted to x_N from 0.4 T at {CONTROL:g} dt"}),
          "dt_halving_change": ("dt_pair", dt_change, {"units": "1", "long_name": "RMS of (x_N(dt/2) - x_N(dt)) / x_N(dt) from 0.4 T to the dt/2 run's end (the first pair judged)"}),
          "r0": ("run", [lv["r0"] for lv in lvs], {"units": "m"}),
          "dt_max": ("run", [lv["dt"] for lv in lvs], {"units": "s"}),
@@ -623,8 +630,9 @@ def summary(ds):
                    for k, p in enumerate(ds.dt_pair.values))
                + ("" if not np.isfinite(float(ds.get("dt_control_change", np.nan))) else
                   f"; a {100 * (1 - CONTROL):.0f} % smaller dt alone changes it by {100 * float(ds.dt_control_change):.2f} % "
-                  f"(RMS; mean {100 * float(ds.dt_control_bias):+.2f} %) at {str(ds.dt_pair.values[0])[3:]}, the floor of "
-                  "this measure") + "; ")
+                  f"(RMS; mean {100 * float(ds.dt_control_bias):+.2f} %, fitted law "
+                  f"{100 * float(ds.get('dt_control_change_fit', np.nan)):.2f} %) at {str(ds.dt_pair.values[0])[3:]} "
+                  "(one control run: how much this measure moves when nearly nothing changes)") + "; ")
             + f"volume within {100 * float(ds.volume_error_max.max()):.2f} % of Q t; Re <= {float(ds.reynolds.max()):.3f}, "
             f"aspect {' / '.join(f'{v:.2f}' for v in ds.aspect_at_outlines.sel(run=long_run).values)} at the "
             f"outlines (slope {float(ds.slope):g} degrees, the experiment 2.5), aspect x Re <= "
