@@ -226,8 +226,9 @@ def _weak_block(results):
     a = d.attrs
     n = d.n.values
     lab = " / ".join(_k(int(k)) for k in n)
-    us = " / ".join(f"{float(v):.2f} ({float(lo):.2f}-{float(hi):.2f})" for v, lo, hi in zip(
-        d.us_per_particle_step.values, d.us_per_particle_step_min.values, d.us_per_particle_step_max.values))
+    us = " / ".join(f"{float(v):.2f}" + (f" ({float(lo):.2f}-{float(hi):.2f})" if int(k) > 1 else "")
+                    for v, lo, hi, k in zip(d.us_per_particle_step.values, d.us_per_particle_step_min.values,
+                                            d.us_per_particle_step_max.values, d.repeats.values))
     al, al_w = float(a["alpha_step"]), float(a["alpha_wall"])
     big = d.isel(n=-1)
     st = sorted(((float(v), str(k)) for k, v in zip(d.stage.values, big.stage_us_per_particle_step.values)
@@ -238,16 +239,21 @@ def _weak_block(results):
          f"unit width; whole runs from rest to {float(a['end_time_s']):.2f} s, stepping loop "
          f"only; repeats " + " / ".join(str(int(v)) for v in d.repeats.values) + f") with {lab} fluid particles "
          f"(+ " + " / ".join(_k(int(v)) for v in d.n_boundary.values) + " boundary) a whole run costs "
-         f"{us} µs per fluid particle-step (median (min-max)) in " + " / ".join(str(int(v)) for v in d.steps.values)
+         f"{us} µs per fluid particle-step (median (min-max) where repeated) in " + " / ".join(str(int(v)) for v in d.steps.values)
          + " steps of " + " / ".join(f"{float(v):.2f}" for v in d.iterations.values) + " PCISPH corrections each: "
-         f"the time per step grows as N^{al:.3f} (least squares over the counts; issue 15 asks at most N^1.05 "
-         "for the whole-run cost per particle-step: " + ("met" if al <= 1.05 else "not met")
-         + f"), the whole-run time, with the wider runs' extra steps, as N^{al_w:.3f}. At {_k(int(n[-1]))}: "
+         f"the time per step grows as N^{al:.3f}"
+         + (f" (standard error {float(a['alpha_step_se']):.3f}, {len(n) - 2} degree(s) of freedom; least squares "
+            f"over the counts; the fastest run of each: N^{float(a['alpha_step_fastest']):.3f}; against the "
+            f"neighbour-list entries per step, " + " / ".join(_k(int(v)) for v in (d.pairs_fluid + d.pairs_boundary).values)
+            + f", instead of N: ^{float(a['alpha_pairs']):.3f})" if "alpha_step_se" in a else " (least squares over the counts)")
+         + "; issue 15 asks at most N^1.05 for the whole-run cost per particle-step: "
+         + ("met" if al <= 1.05 else "not met")
+         + f". The whole-run time, with the wider runs' extra steps, grows as N^{al_w:.3f}. At {_k(int(n[-1]))}: "
          + ", ".join(f"{k} {v:.2f}" for v, k in st) + " µs per particle-step; peak memory "
          + " / ".join(f"{float(v) / 1e9:.2f}" for v in d.rss_peak_bytes.values) + " GB, "
          + " / ".join(f"{float(v):.0f}" for v in d.bytes_per_particle.values)
-         + " B per fluid or boundary particle (the growth over the process before the run's solver was built; "
-         "fixed allocations weigh on the small counts).")
+         + " B per fluid or boundary particle (the first run's high-water mark over the resident memory just "
+         "before its solver was built).")
     if a.get("started_utc"):
         s += f" Measured {a['started_utc']} to {a['finished_utc']}."
     return ["", s]
