@@ -21,12 +21,16 @@ N-particle solver (set-up timed apart) and times its whole run from rest to ``--
 only; the stage timers of the solver are kept. Repeats: median with min and max.
 
 Reported: per count, us per fluid particle-step (median, min, max), steps, PCISPH iterations per
-step, mean dt, stage costs, set-up, peak memory and bytes per particle (the peak minus the
-process's resident memory before the N solver was built, per fluid and per fluid + boundary
-particle); over the counts, the least-squares exponent alpha of the time per step (whole-run
+step, mean dt, neighbour-list entries per step (fluid-fluid, fluid-boundary), stage costs, set-up,
+peak memory and bytes per particle (the first run's high-water mark minus the process's resident
+memory just before the N solver was built, per fluid and per fluid + boundary particle; at small N
+the warm-up solver's own peak can exceed the run's); over the counts, the least-squares exponent alpha of the time per step (whole-run
 stepping time / steps) against N: alpha = 1 is a whole-run cost per particle-step independent of N,
-and issue 15 asks alpha <= 1.05 from 10k to 1M; the exponent of the whole-run time itself (which
-also counts the extra steps of the wider runs) is reported next to it.
+and issue 15 asks alpha <= 1.05 from 10k to 1M; with its standard error, the same fit on the
+fastest run of each count, the exponent against the neighbour-list entries per step instead of N
+(the narrow base slab has a larger share of fluid near its side walls, so less pair work per fluid
+particle is not ruled out by N alone), and the exponent of the whole-run time itself (which also
+counts the extra steps of the wider runs).
 Writes benchmarks/results/bench_weak.nc (xarray) and prints a table; the README's paragraph is
 generated from it (validation/readme.py).
 """
@@ -48,38 +52,44 @@ COLUMN = (0.5, 0.2, 1.0)  # m: the base column (x, y, z) of cases/dam_break.toml
 TANK = (1.6, 0.2, 1.2)  # m: the base tank
 
 CHILD = r"""
-import json, resource, sys, time
+import json, os, resource, sys, time
 import numpy as np
 sys.path.insert(0, %(root)r)
 from benchmarks.bench_weak import widened
 from volcano_sph.solver import Solver
 n, base, end, repeats = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4])
+def rss_now():  # resident memory now [bytes] (not the high-water mark)
+    return int(open("/proc/self/statm").read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 w = Solver(widened(base, base))
 t0 = time.perf_counter()
 w.step()  # JIT compile or cache load, first touch
 jit = time.perf_counter() - t0
-del w
-rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-runs = []
+# w stays alive (and nothing is collected by hand): freeing the warm-up's compiled dispatchers and then
+# compiling a new specialisation makes numba's cache writer fail ("underlying object has vanished")
+rss0 = rss_now()
+runs, peak = [], None
 for _ in range(repeats):
     t0 = time.perf_counter()
     s = Solver(widened(n, base))
     setup = time.perf_counter() - t0
     for k in s.timers:
         s.timers[k] = 0.0
-    its, dts = [], []
+    its, dts, pf, pb = [], [], 0, 0
     t0 = time.perf_counter()
     while s.t < end - 1e-12:
         r = s.step()
         its.append(int(r["iterations"]))
         dts.append(float(r["dt"]))
+        pf += int(s.nb_start[s.n_fluid])  # this step's neighbour pairs (CSR totals; read, not timed apart)
+        pb += int(s.bnb_start[s.n_fluid]) if s.n_boundary else 0
     wall = time.perf_counter() - t0
     runs.append(dict(wall_s=wall, setup_s=setup, steps=len(its), t_sim=float(s.t), iterations=float(np.mean(its)),
                      dt_mean=float(np.mean(dts)), stages_s=dict(s.timers), n_fluid=int(s.n_fluid),
-                     n_boundary=int(s.n_boundary)))
+                     n_boundary=int(s.n_boundary), pairs_fluid=pf / len(its), pairs_boundary=pb / len(its)))
+    if peak is None:  # the first run's high-water mark: a later repeat's solver is built while the last may linger
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     del s
-print("RESULT " + json.dumps(dict(runs=runs, jit_s=jit, rss_before_bytes=rss0,
-      rss_peak_bytes=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)))
+print("RESULT " + json.dumps(dict(runs=runs, jit_s=jit, rss_before_bytes=rss0, rss_peak_bytes=peak)))
 """
 
 
@@ -107,10 +117,14 @@ def run_count(n, base, end, repeats):
 
 
 def exponent(n, t):
-    """Least-squares alpha, c of log t = log c + alpha log n."""
-    A = np.vstack([np.ones(len(n)), np.log(n)]).T
-    (lc, al), *_ = np.linalg.lstsq(A, np.log(t), rcond=None)
-    return float(al), float(np.exp(lc))
+    """Least-squares (alpha, c, standard error of alpha) of log t = log c + alpha log n (the error nan
+    for two points)."""
+    x, y = np.log(np.asarray(n, float)), np.log(np.asarray(t, float))
+    A = np.vstack([np.ones(len(x)), x]).T
+    (lc, al), *_ = np.linalg.lstsq(A, y, rcond=None)
+    dof = len(x) - 2
+    se = float(np.sqrt(np.sum((y - lc - al * x) ** 2) / dof / np.sum((x - x.mean()) ** 2))) if dof > 0 else float("nan")
+    return float(al), float(np.exp(lc)), se
 
 
 def main(argv=None):
@@ -142,12 +156,13 @@ def main(argv=None):
         us = np.array([q["wall_s"] / q["steps"] / q["n_fluid"] * 1e6 for q in r["runs"]])
         med = r["runs"][int(np.argsort(us, kind="stable")[(len(us) - 1) // 2])]
         nf, nb = med["n_fluid"], med["n_boundary"]
-        grown = r["rss_peak_bytes"] - r["rss_before_bytes"]
+        grown = max(r["rss_peak_bytes"] - r["rss_before_bytes"], 0)
         row = dict(n_fluid=nf, n_boundary=nb, us=float(med["wall_s"] / med["steps"] / nf * 1e6), us_min=float(us.min()),
                    us_max=float(us.max()), wall_s=med["wall_s"], steps=med["steps"], t_sim=med["t_sim"],
                    iterations=med["iterations"], dt_mean=med["dt_mean"], setup_s=med["setup_s"], jit_s=r["jit_s"],
                    stages_us={k: v / med["steps"] / nf * 1e6 for k, v in med["stages_s"].items()},
                    rss_peak_bytes=r["rss_peak_bytes"], bytes_per_fluid=grown / nf, bytes_per_particle=grown / (nf + nb),
+                   pairs_fluid=med["pairs_fluid"], pairs_boundary=med["pairs_boundary"],
                    repeats=nr, runs=r["runs"])
         rows.append(row)
         st = " ".join(f"{k}={v:.2f}" for k, v in row["stages_us"].items() if v > 0.005)
@@ -158,9 +173,14 @@ def main(argv=None):
     n = np.array([r["n_fluid"] for r in rows], float)
     wall = np.array([r["wall_s"] for r in rows])
     steps = np.array([r["steps"] for r in rows], float)
-    alpha, _ = exponent(n, wall) if len(rows) > 1 else (float("nan"), 0.0)
-    alpha_step, _ = exponent(n, wall / steps) if len(rows) > 1 else (float("nan"), 0.0)
-    print(f"time per step ~ N^{alpha_step:.3f} (issue 15 asks <= 1.05 over 10k-1M); whole-run time ~ N^{alpha:.3f}")
+    pairs = np.array([r["pairs_fluid"] + r["pairs_boundary"] for r in rows])
+    tmin = np.array([r["us_min"] for r in rows]) * n * steps * 1e-6  # the fastest run's stepping time
+    alpha, _, _ = exponent(n, wall) if len(rows) > 1 else (float("nan"), 0.0, float("nan"))
+    alpha_step, _, se_step = exponent(n, wall / steps) if len(rows) > 1 else (float("nan"), 0.0, float("nan"))
+    alpha_min, _, _ = exponent(n, tmin / steps) if len(rows) > 1 else (float("nan"), 0.0, float("nan"))
+    alpha_pairs, _, _ = exponent(pairs, wall / steps) if len(rows) > 1 else (float("nan"), 0.0, float("nan"))
+    print(f"time per step ~ N^{alpha_step:.3f} (standard error {se_step:.3f}; fastest runs N^{alpha_min:.3f}; against "
+          f"neighbour pairs per step ^{alpha_pairs:.3f}); issue 15 asks <= 1.05 over 10k-1M; whole-run time ~ N^{alpha:.3f}")
 
     import numba
     import xarray as xr
@@ -184,11 +204,14 @@ def main(argv=None):
          "bytes_per_particle": ("n", [r["bytes_per_particle"] for r in rows],
                                 {"units": "bytes", "long_name": "peak memory growth from building and running the N solver, per fluid + boundary particle"}),
          "bytes_per_fluid_particle": ("n", [r["bytes_per_fluid"] for r in rows], {"units": "bytes"}),
+         "pairs_fluid": ("n", [r["pairs_fluid"] for r in rows], {"units": "1", "long_name": "fluid-fluid neighbour list entries per step, mean"}),
+         "pairs_boundary": ("n", [r["pairs_boundary"] for r in rows], {"units": "1", "long_name": "fluid-boundary neighbour list entries per step, mean"}),
          "stage_us_per_particle_step": (("n", "stage"), [[r["stages_us"].get(k, 0.0) for k in stages] for r in rows],
                                         {"units": "us"})},
         coords={"n": ("n", n.astype(np.int64), {"units": "1", "long_name": "fluid particles"}), "stage": stages},
         attrs={"scene": "cases/dam_break.toml at the spacing of --base fluid particles, column and tank widened in y",
                "base": a.base, "end_time_s": a.end_time, "alpha_wall": alpha, "alpha_step": alpha_step,
+               "alpha_step_se": se_step, "alpha_step_fastest": alpha_min, "alpha_pairs": alpha_pairs,
                "timed": "whole runs from rest to the end time, stepping loop only (set-up and JIT apart)",
                "started_utc": started, "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                "wall_time_s": time.perf_counter() - t_all, "threads": os.environ.get("NUMBA_NUM_THREADS", "default"),

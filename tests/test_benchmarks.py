@@ -134,6 +134,10 @@ def test_bench_weak_runs_each_count_whole_and_fits_the_exponent(tmp_path):
     for r, rec in zip(__import__("json").loads(d.attrs["rows"]), d.n.values):
         assert all(0.01 - 1e-12 <= q["t_sim"] < 0.01 + 0.002 for q in r["runs"])  # from rest to the end time
         assert r["us_min"] <= r["us"] <= r["us_max"] and r["n_fluid"] == rec
+        st = sum(r["stages_us"].values())  # the stage timers cover the timed loop, not the JIT or the set-up
+        assert 0.5 * r["us"] <= st <= r["us"]
+        assert r["pairs_fluid"] > 10 * r["n_fluid"] and r["pairs_boundary"] > 0  # ~30 neighbours within 2 r0
+        assert r["bytes_per_particle"] > 0
     n, w, st = d.n.values.astype(float), d.wall_s.values, d.steps.values
     assert d.attrs["alpha_wall"] == pytest.approx(np.log(w[1] / w[0]) / np.log(n[1] / n[0]))
     assert d.attrs["alpha_step"] == pytest.approx(np.log(w[1] / st[1] / (w[0] / st[0])) / np.log(n[1] / n[0]))
