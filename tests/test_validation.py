@@ -788,3 +788,33 @@ def test_morris_laplacian_lattice_sums_quoted_by_nusselt_film():
         # Morris: sum_j 2 V_j F_ij r^2 / (r^2 + 0.01 h^2) (u_i - u_j), u_i = 0 at the origin, V_j = 1
         lap = np.sum(2.0 * F * r[m] ** 2 / (r[m] ** 2 + 0.01 * h * h) * (-q[m, 2] ** 2 / 2.0))
         assert lap == pytest.approx(want, abs=1e-4), shift
+
+
+@pytest.mark.parametrize("k", [1.0, 0.8])
+def test_huppert_bulk_speed_against_continuity(k):
+    """``bulk_speed`` against the similarity solution's kinematics, not its own formula: a fixed-area
+    current that keeps its shape while x_N grows as t^(1/5) stretches uniformly, so mass conservation
+    alone gives the depth-mean velocity u_bar = (x / x_N) dx_N/dt = x / (5 t); with the lubrication
+    profile in z (3 u_bar (h z - z^2 / 2) / h^2) and speeds scaled by k, the ratio is k and the
+    particles' top follows the similarity shape."""
+    from validation import huppert_bm1 as c
+    r0, t = 0.02, 20.0
+    xn = float(c.huppert_front(t))
+    from scipy.integrate import quad
+    quad_shape = quad(lambda y: (1.0 - y * y) ** (1.0 / 3.0), 0.0, 1.0)[0]
+    i_shape = c.I_SHAPE
+    hc = c.A / (i_shape * xn)
+    pts, vel = [], []
+    for xc in np.arange(-xn + 0.5 * r0, xn, r0):
+        hh = hc * (1.0 - (xc / xn) ** 2) ** (1.0 / 3.0)
+        ub = xc / (5.0 * t)
+        for zc in np.arange(0.5 * r0, hh, r0):
+            for yc in np.arange(0.5 * r0, 6 * r0, r0):
+                pts.append((xc, yc, zc))
+                vel.append((k * 3.0 * ub * (hh * zc - 0.5 * zc * zc) / hh ** 2, 0.0, 0.0))
+    x, v = np.array(pts), np.array(vel)
+    m = np.full(len(x), c.RHO * r0 ** 3)
+    ratio, shape = c.bulk_speed(x, v, m, r0)
+    assert abs(ratio - k) < 0.02 * k, ratio
+    assert abs(shape - 1.0) < 0.03, shape
+    assert abs(quad_shape - 0.841309) < 1e-6

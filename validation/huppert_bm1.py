@@ -56,6 +56,20 @@ Quick mode (CI) has one coarse resolution (H/6, ~3 particles across the thicknes
 benchmark means; it checks the relative RMS error < 3 % (measured 1.5 %), the exponent within 0.03
 (measured 0.185), the dt / 2 change < 1 % (0.2 %) and the same flow regime. The README row sets NRMSE
 next to Dietterich's 10 % threshold and the best code's 3.69 % (OpenFOAM, isoviscous spreading mean).
+Where the front lag comes from (diagnostic, not judged; ``bulk_speed``): at every output time the
+particles' mean speed between 0.2 and 0.6 x_N is set against lubrication theory's velocity on the
+run's own similarity profile (its own x_N and cross-section), and the top of the particles there
+against that profile. The law's x_N grows as (g / nu)^(1/5), so a realised mobility k (that ratio)
+shifts the front by k^(1/5); the report sets this implied front ratio beside the measured one over
+the last third of the window. Controls measured while building it (H/8 unless said, front / law at
+12 s against the run's 0.980; the scripts are not kept): PCISPH eta = 1e-3 0.980, H/14 at dt = 4 ms
+0.972 (8 ms: 0.975), explicit viscosity at 3.5 ms 0.986: neither compression, nor dt, nor the
+implicit solve is the lag. The net horizontal pressure force on one half (sum of m a_p,x) was 0.7-0.9
+of rho g h_c^2 / 2 at H/8 and 0.95-1.0 at H/14 (the top ~r0/2 carries no pressure: the summation
+density is deficient there and negative pressure is clamped), but the lag does not shrink with r0,
+so that is not all of it either. The Morris operator's zz moment (sum V_j (-F) z_ij^2 r^2 / (r^2 +
+0.01 h^2), 1 for exact shear) is 0.99 on the initial lattice and 0.93-0.97 in the disordered
+current's interior at 12 s: disorder weakens the viscous coupling there, which would speed the flow.
 """
 import math
 import time
@@ -155,6 +169,42 @@ def levels(quick):
     return lv
 
 
+I_SHAPE = 0.841309  # int_0^1 (1 - y^2)^(1/3) dy: the similarity profile's mean over its peak
+BAND = (0.2, 0.6)  # x / x_N band of the bulk-speed diagnostic (away from the centre and the nose)
+
+
+def bulk_speed(x, v, m, r0):
+    """The current's bulk speed against lubrication theory on its own profile, from one snapshot
+    (x, v [m, m/s] of the fluid particles, m [kg], r0 [m]). The run's own front x_N (as ``front``)
+    and cross-section A' = sum m / (2 rho0 w) give the similarity profile h(x) = h_c (1 -
+    (x/x_N)^2)^(1/3), h_c = A' / (I x_N), and with it the lubrication velocity u(x, z) = (g (-h_x) /
+    nu) (h z - z^2 / 2) at every particle (Huppert 1982: no slip at z = 0, no stress at h). Returns
+    (mean u / mean u_lub over the particles with BAND[0] < |x| / x_N < BAND[1], the mean over three
+    columns in that band of (highest particle + r0/2) / h): the first is the mobility the solver
+    realises for the drive of its own shape (1 for the law), the second checks that the shape is the
+    similarity shape. The law's x_N grows as (mobility)^(1/5), so a bulk ratio k moves the front by
+    k^(1/5) once the current has forgotten its start."""
+    w = 6.0 * r0
+    xn = 0.5 * (x[:, 0].max() - x[:, 0].min()) + 0.5 * r0
+    area = float(np.sum(m)) / (2.0 * RHO * w)
+    hc = area / (I_SHAPE * xn)
+    eta = np.abs(x[:, 0]) / xn
+    sel = (eta > BAND[0]) & (eta < BAND[1])
+    if not sel.any():
+        return float("nan"), float("nan")
+    e, z = eta[sel], x[sel, 2]
+    hl = hc * (1.0 - e * e) ** (1.0 / 3.0)
+    hx = -hc * 2.0 * e / (3.0 * xn) * (1.0 - e * e) ** (-2.0 / 3.0)
+    u_lub = G * (-hx) / NU * (hl * z - 0.5 * z * z)
+    ratio = float(np.mean(np.sign(x[sel, 0]) * v[sel, 0]) / np.mean(u_lub))
+    tops = []
+    for ec in np.linspace(BAND[0] + 0.05, BAND[1] - 0.05, 3):
+        col = sel & (np.abs(eta - ec) < 0.5 * r0 / xn)
+        if col.any():
+            tops.append((x[col, 2].max() + 0.5 * r0) / (hc * (1.0 - ec * ec) ** (1.0 / 3.0)))
+    return ratio, float(np.mean(tops)) if tops else float("nan")
+
+
 def run_level(level, quick=False, backend="cpu"):
     r0, dt = level["r0"], level["dt"]
     t_end = _t_end(quick)
@@ -163,6 +213,8 @@ def run_level(level, quick=False, backend="cpu"):
     front = np.full(times.size, np.nan)
     height = np.full(times.size, np.nan)
     speed = np.full(times.size, np.nan)
+    bulk = np.full(times.size, np.nan)
+    shape = np.full(times.size, np.nan)
     t0 = time.perf_counter()
     k = 0
     while k < times.size:
@@ -171,13 +223,16 @@ def run_level(level, quick=False, backend="cpu"):
             front[k] = 0.5 * (x[:, 0].max() - x[:, 0].min()) + 0.5 * r0
             core = np.abs(x[:, 0]) < 2.0 * r0
             height[k] = x[core, 2].max() + 0.5 * r0 if core.any() else np.nan
-            speed[k] = float(np.abs(s.fluid_host(["v"])["v"]).max())
+            fv = s.fluid_host(["v", "m"])
+            speed[k] = float(np.abs(fv["v"]).max())
+            if k > 0:
+                bulk[k], shape[k] = bulk_speed(x, fv["v"], fv["m"], r0)
             k += 1
             continue
         s.step()
     wall = time.perf_counter() - t0
     d = s.diag
-    return {"front": front, "height": height, "speed": speed, "wall": wall, "steps": s.step_count, "n_fluid": s.n_fluid,
+    return {"front": front, "height": height, "speed": speed, "bulk": bulk, "shape": shape, "wall": wall, "steps": s.step_count, "n_fluid": s.n_fluid,
             "n_boundary": s.n_boundary, "iterations": float(np.mean(d["iterations"])),
             "cg_iterations": float(np.mean(d["cg_iterations"])), "dt_mean": float(np.mean(d["dt"]))}
 
@@ -228,6 +283,16 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     rel_dt = (fronts[-1, win] - fronts[0, win]) / fronts[0, win]
     dt_change = float(np.sqrt(np.mean(rel_dt ** 2)))
     dt_change_max = float(np.max(np.abs(rel_dt)))
+    # bulk speed against lubrication on the run's own profile (diagnostic, not judged): its window mean,
+    # the front ratio it implies (k^(1/5)) and the measured late front ratio (the last third of the window)
+    nan_t = np.full(t.size, np.nan)
+    bulk_t = np.stack([r.get("bulk", nan_t) for r in results])
+    shape_t = np.stack([r.get("shape", nan_t) for r in results])
+    with np.errstate(invalid="ignore"):
+        bulk = np.array([np.nanmean(b[win]) if np.isfinite(b[win]).any() else np.nan for b in bulk_t])
+        shape = np.array([np.nanmean(b[win]) if np.isfinite(b[win]).any() else np.nan for b in shape_t])
+    late = win & (t >= t[win][0] + 2.0 * (t[win][-1] - t[win][0]) / 3.0)
+    late_ratio = np.array([float(np.mean(f[late] / ref[late])) for f in fronts])
     finest = len(res) - 1
     regime = bool(np.all(reduced_re < 0.05) and np.all(aspect < 0.15))
     if quick:  # one coarse resolution over a short window: see the module docstring
@@ -263,6 +328,11 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "reynolds": ("run", re, {"units": "1", "long_name": "largest Re over the window"}),
          "aspect_ratio": ("run", aspect, {"units": "1", "long_name": "largest aspect ratio over the window"}),
          "reduced_reynolds": ("run", reduced_re, {"units": "1", "long_name": "largest aspect x Re over the window (thin-film inertia)"}),
+         "bulk_speed_ratio_t": (("run", "time"), bulk_t, {"units": "1", "long_name": f"mean u / mean lubrication u on the run's own similarity profile, {BAND[0]} < |x| / x_N < {BAND[1]}"}),
+         "bulk_speed_ratio": ("run", bulk, {"units": "1", "long_name": "its mean over the window (the mobility realised; 1 for the law)"}),
+         "front_ratio_implied": ("run", bulk ** 0.2, {"units": "1", "long_name": "x_N / x_ref that mobility implies: bulk_speed_ratio^(1/5)"}),
+         "front_ratio_late": ("run", late_ratio, {"units": "1", "long_name": "measured mean x_N / x_ref over the last third of the window"}),
+         "profile_ratio": ("run", shape, {"units": "1", "long_name": "(highest particle + r0/2) / similarity h in the band, window mean (1: the similarity shape)"}),
          "nu": ((), NU, {"units": "m2 s-1", "long_name": "kinematic viscosity"}),
          "area": ((), A, {"units": "m2", "long_name": "cross-section of the one-sided current (H x L)"}),
          "gravity": ((), G, {"units": "m s-2"}),
@@ -287,7 +357,7 @@ def plot(ds, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from validation.figures import log_ticks, title
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
+    fig, ax = plt.subplots(1, 4, figsize=(17, 3.8))
     t = ds.time.values
     m = t > 0
     ax[0].loglog(t[m], ds.front_reference.values[m], "k-", lw=2, label="Huppert 1982")
@@ -305,8 +375,13 @@ def plot(ds, path):
     ax[1].set_xlabel("r0 [m]"); ax[1].set_ylabel("error [%]"); ax[1].legend(fontsize=7)
     ax[2].loglog(r0, ds.wall_time.sel(run=res).values, "o-")
     ax[2].set_xlabel("r0 [m]"); ax[2].set_ylabel(f"wall time to {float(t[-1]):g} s [s]")
-    for a in ax:
+    for a in ax[:3]:
         log_ticks(a)
+    for i, r in enumerate(ds.run.values):
+        ax[3].plot(t, ds.bulk_speed_ratio_t.sel(run=r).values, "o-", ms=3, color=f"C{i}", label=str(r))
+    ax[3].axhline(1.0, color="k", lw=1)
+    ax[3].axvspan(t[w].min(), t[w].max(), color="0.9", zorder=0)
+    ax[3].set_xlabel("t [s]"); ax[3].set_ylabel("bulk u / lubrication u (own profile)"); ax[3].legend(fontsize=7)
     title(fig, CASE, ds)
     fig.tight_layout(); fig.savefig(path, dpi=100); plt.close(fig)
 
@@ -321,4 +396,9 @@ def summary(ds):
             f"{100 * float(ds.dt_halving_change):.2f} % (RMS, {str(ds.run.values[-1])}); relative RMS error at the "
             f"finest {100 * float(ds.relative_rms_error.sel(run=res[-1])):.1f} %, fitted eta_N "
             f"{float(ds.eta_fit.sel(run=res[-1])):.3f} (1.411); Re <= {float(ds.reynolds.max()):.2f}, aspect <= "
-            f"{float(ds.aspect_ratio.max()):.2f}, particles across >= {float(ds.particles_across.sel(run=res[-1])):.1f}")
+            f"{float(ds.aspect_ratio.max()):.2f}, particles across >= {float(ds.particles_across.sel(run=res[-1])):.1f}"
+            + (f"; bulk speed / lubrication theory on its own profile "
+               + ", ".join(f"{float(ds.bulk_speed_ratio.sel(run=r)):.3f}" for r in res)
+               + f" (front ratio implied {float(ds.front_ratio_implied.sel(run=res[-1])):.3f}, measured "
+               f"{float(ds.front_ratio_late.sel(run=res[-1])):.3f} at the finest)"
+               if "bulk_speed_ratio" in ds and np.isfinite(ds.bulk_speed_ratio.values).all() else ""))
