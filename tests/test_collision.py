@@ -154,3 +154,29 @@ def test_friction_needs_collision():
 def test_friction_coefficient_range_is_checked():
     with pytest.raises(sc.SceneError, match=r"effects.friction.coefficient: must be >= 0"):
         sc.loads(INCLINE.format(lam=-0.1, nx=0.0, nz=1.0))
+
+
+def test_the_far_test_changes_no_bit():
+    """Particles with no boundary particle within h and a path shorter than h - r0 skip the boundary
+    grid in the collision stage (physics/collision_ihmsen2010.py). On a slow jet that has reached
+    the wall (some particles touching it, most of them farther than h) the stage with the test and
+    the stage without it (h = 0: every probe queries the grid) give the same positions and
+    velocities to the bit, and the test does skip most particles."""
+    s = _leaks(1.0, True, steps=40, speed=8.0)[1]
+    ctx, b = s.ctx, s.backend
+    f, sc_ = ctx.f, ctx.s
+    g = np.zeros(3)
+    outs = []
+    for h in (ctx.h, 0.0):
+        xp, vp = sc_["x_pred"].copy(), sc_["v_pred"].copy()
+        # a prediction 0.6 r0 towards the wall (shorter than h - r0), so that the nearest particles collide
+        xp[:, 0] += 0.012
+        contact = np.zeros(len(xp), np.int32)
+        b.collide(f["x"], xp, vp, f["v"], ctx.bnd, ctx.bcell_start, ctx.grid, ctx.nb, contact, 0, 0.02, 1.0, 0.0,
+                  g, 0.002, contact, h=h)
+        outs.append((xp, vp, contact))
+    assert np.array_equal(outs[0][0], outs[1][0]) and np.array_equal(outs[0][1], outs[1][1])
+    assert np.array_equal(outs[0][2], outs[1][2])
+    nb_start, bnb_start = ctx.nb[0], ctx.nb[2]
+    dry = np.diff(bnb_start[: len(f["x"]) + 1]) == 0
+    assert outs[0][2].sum() > 0 and dry.sum() > len(dry) // 2, (outs[0][2].sum(), dry.sum(), len(dry))

@@ -411,7 +411,8 @@ def performance_block(reports="reports", results=None) -> str:
              "15: 1.6 µs).")
         if a.get("started_utc"):
             s += f" Measured {a['started_utc']} to {a['finished_utc']}."
-        for label, what in (("prev", "the hashed cell table, the wall constraint over the whole mountain"),
+        for label, what in (("last", "the revision before the measured one"),
+                            ("prev", "the hashed cell table, the wall constraint over the whole mountain"),
                             ("before", "the dense grid")):
             other = results / f"bench_scale_{label}.nc"
             if not other.exists():

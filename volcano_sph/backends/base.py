@@ -181,10 +181,15 @@ class StageBackend:
         self.run("smoke_commit", xs, vs, x_pred, v_pred, age, float(dt), lo[0], lo[1], lo[2], hi[0], hi[1], hi[2])
 
     # -- collision and friction (physics/collision_ihmsen2010.py)
-    def collide(self, x, x_pred, v_pred, v, bnd, bcell_start, grid, nb, phase, use_phase, r0, eps, lam, g, dt, contact):
+    def collide(self, x, x_pred, v_pred, v, bnd, bcell_start, grid, nb, phase, use_phase, r0, eps, lam, g, dt,
+                contact, h=0.0):
+        """Collision and friction (physics/collision_ihmsen2010.py). ``nb``: the fluid lists (start, idx)
+        and, with h [m] > r0 the support they were built with, the boundary lists' start at nb[2]
+        (particles with none within h skip the boundary grid when their path is short); h = 0 (smoke,
+        no boundary lists): every probe queries the grid."""
         self.run("collide", x, x_pred, v_pred, v, bnd["xnd"], bcell_start, *grid.nargs(), phase, int(use_phase),
-                 nb[0], nb[1], float(r0), float(eps), float(lam), float(g[0]), float(g[1]), float(g[2]), float(dt),
-                 contact)
+                 nb[0], nb[1], nb[2] if h > 0.0 else nb[0], float(r0), float(h), float(eps), float(lam),
+                 float(g[0]), float(g[1]), float(g[2]), float(dt), contact)
 
     # -- state transition (physics/phase_solenthaler2007.py)
     def phase_update(self, T, phase, k, T_sol, T_melt, k_sol, k_liq, melted):
@@ -224,10 +229,10 @@ class StageBackend:
     def advance_T(self, T, q, rho, c, dt):
         self.run("advance_T", T, q, rho, float(c), float(dt))
 
-    def cool(self, T, rho, m, rho0, cone, thr, area, h_c, eps, T_air, c, dt, x, nb, bnd, Vb, h, G, contact, e_conv,
+    def cool(self, T, rho, m, rho0, cone, thr, area, h_c, eps, T_air, c, dt, x, nb, bnd, Vb, G, contact, e_conv,
              e_rad, e_ground):
         self.run("cool", T, rho, m, float(rho0), int(cone), float(thr), float(area), float(h_c), float(eps),
-                 float(T_air), float(c), float(dt), x, nb[0], nb[1], nb[2], nb[3], bnd["x"], float(Vb), float(h),
+                 float(T_air), float(c), float(dt), x, nb[0], nb[1], nb[2], nb[3], nb[4], nb[5], bnd["x"], float(Vb),
                  self.per, float(G), float(contact), e_conv, e_rad, e_ground)
 
     def total(self, a):

@@ -78,9 +78,9 @@ _pair_kernel_i = njit(cache=True)(m_neighbors.pair_kernel_i)
 
 
 @njit(parallel=True, cache=True)
-def collide(x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase, use_phase, nb_start, nb_idx, r0, eps, lam, g0, g1, g2, dt, contact):
+def collide(x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase, use_phase, nb_start, nb_idx, bnb_start, r0, h, eps, lam, g0, g1, g2, dt, contact):
     for i_ in prange(x.shape[0]):
-        _collide_i(i_, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase, use_phase, nb_start, nb_idx, r0, eps, lam, g0, g1, g2, dt, contact)
+        _collide_i(i_, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase, use_phase, nb_start, nb_idx, bnb_start, r0, h, eps, lam, g0, g1, g2, dt, contact)
 
 
 @njit(parallel=True, cache=True)
@@ -126,9 +126,9 @@ def advance_Tb(Tb, qb, rho_b, c_b, dt):
 
 
 @njit(parallel=True, cache=True)
-def cool(T, rho, m, rho0, cone, thr, area, h_c, eps, T_air, c, dt, x, nb_start, nb_idx, bnb_start, bnb_idx, xb, Vb, h, per, G, contact, e_conv, e_rad, e_ground, F):
+def cool(T, rho, m, rho0, cone, thr, area, h_c, eps, T_air, c, dt, x, nb_start, nb_idx, bnb_start, bnb_idx, nb_F, bnb_F, xb, Vb, per, G, contact, e_conv, e_rad, e_ground):
     for i_ in prange(T.shape[0]):
-        _cool_i(i_, T, rho, m, rho0, cone, thr, area, h_c, eps, T_air, c, dt, x, nb_start, nb_idx, bnb_start, bnb_idx, xb, Vb, h, per, F, G, contact, e_conv, e_rad, e_ground)
+        _cool_i(i_, T, rho, m, rho0, cone, thr, area, h_c, eps, T_air, c, dt, x, nb_start, nb_idx, bnb_start, bnb_idx, nb_F, bnb_F, xb, Vb, per, G, contact, e_conv, e_rad, e_ground)
 
 
 @njit(parallel=True, cache=True)
@@ -406,7 +406,7 @@ META = {
     'bb_weights': (0, 'F', ()),
     'advance_T': (0, None, ()),
     'advance_Tb': (0, None, ()),
-    'cool': (0, 'F', ()),
+    'cool': (0, None, ()),
     'damping': (0, None, ((1, 'float'),)),
     'density': (0, 'W', ()),
     'kernel_sums': (0, 'W', ()),

@@ -78,10 +78,10 @@ _pair_kernel_i = cuda.jit(device=True)(m_neighbors.pair_kernel_i)
 
 
 @cuda.jit
-def collide(x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase, use_phase, nb_start, nb_idx, r0, eps, lam, g0, g1, g2, dt, contact):
+def collide(x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase, use_phase, nb_start, nb_idx, bnb_start, r0, h, eps, lam, g0, g1, g2, dt, contact):
     i_ = cuda.grid(1)
     if i_ < x.shape[0]:
-        _collide_i(i_, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase, use_phase, nb_start, nb_idx, r0, eps, lam, g0, g1, g2, dt, contact)
+        _collide_i(i_, x, x_pred, v_pred, v, xnd, bcell_start, ox, oy, oz, inv_cs, nx, ny, nz, p0, p1, p2, phase, use_phase, nb_start, nb_idx, bnb_start, r0, h, eps, lam, g0, g1, g2, dt, contact)
 
 
 @cuda.jit
@@ -124,6 +124,13 @@ def advance_Tb(Tb, qb, rho_b, c_b, dt):
     i_ = cuda.grid(1)
     if i_ < Tb.shape[0]:
         _advance_Tb_i(i_, Tb, qb, rho_b, c_b, dt)
+
+
+@cuda.jit
+def cool(T, rho, m, rho0, cone, thr, area, h_c, eps, T_air, c, dt, x, nb_start, nb_idx, bnb_start, bnb_idx, nb_F, bnb_F, xb, Vb, per, G, contact, e_conv, e_rad, e_ground):
+    i_ = cuda.grid(1)
+    if i_ < T.shape[0]:
+        _cool_i(i_, T, rho, m, rho0, cone, thr, area, h_c, eps, T_air, c, dt, x, nb_start, nb_idx, bnb_start, bnb_idx, nb_F, bnb_F, xb, Vb, per, G, contact, e_conv, e_rad, e_ground)
 
 
 @cuda.jit
@@ -367,12 +374,6 @@ def make(W, F):
             _bb_weight_i(i_, xb, Vb, bb_start, bb_idx, h, per, F, w)
 
     @cuda.jit
-    def cool(T, rho, m, rho0, cone, thr, area, h_c, eps, T_air, c, dt, x, nb_start, nb_idx, bnb_start, bnb_idx, xb, Vb, h, per, G, contact, e_conv, e_rad, e_ground):
-        i_ = cuda.grid(1)
-        if i_ < T.shape[0]:
-            _cool_i(i_, T, rho, m, rho0, cone, thr, area, h_c, eps, T_air, c, dt, x, nb_start, nb_idx, bnb_start, bnb_idx, xb, Vb, h, per, F, G, contact, e_conv, e_rad, e_ground)
-
-    @cuda.jit
     def density(x, m, nb_start, nb_idx, xb, psi_b, bnb_start, bnb_idx, h, per, rho):
         i_ = cuda.grid(1)
         if i_ < x.shape[0]:
@@ -438,7 +439,7 @@ def make(W, F):
         if i_ < x.shape[0]:
             _pair_kernel_i(i_, x, nb_start, nb_idx, xb, bnb_start, bnb_idx, h, per, F, nb_F, bnb_F)
 
-    return {'bb_weights': bb_weights, 'cool': cool, 'density': density, 'kernel_sums': kernel_sums, 'wall_density': wall_density, 'wall_delta': wall_delta, 'smoke_density': smoke_density, 'smoke_vorticity': smoke_vorticity, 'smoke_accel': smoke_accel, 'visc_lap': visc_lap, 'xsph': xsph, 'surface_field': surface_field, 'pair_kernel': pair_kernel}
+    return {'bb_weights': bb_weights, 'density': density, 'kernel_sums': kernel_sums, 'wall_density': wall_density, 'wall_delta': wall_delta, 'smoke_density': smoke_density, 'smoke_vorticity': smoke_vorticity, 'smoke_accel': smoke_accel, 'visc_lap': visc_lap, 'xsph': xsph, 'surface_field': surface_field, 'pair_kernel': pair_kernel}
 
 
 #: launcher name -> (position of the loop-domain argument, kernel argument 'W' | 'F' | None,
@@ -452,7 +453,7 @@ META = {
     'bb_weights': (0, 'F', ()),
     'advance_T': (0, None, ()),
     'advance_Tb': (0, None, ()),
-    'cool': (0, 'F', ()),
+    'cool': (0, None, ()),
     'damping': (0, None, ((1, 'float'),)),
     'density': (0, 'W', ()),
     'kernel_sums': (0, 'W', ()),
@@ -499,4 +500,4 @@ META = {
     'pair_kernel': (0, 'F', ()),
 }
 
-PLAIN = {'collide': collide, 'heat_rate': heat_rate, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'damping': damping, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'local_delta': local_delta, 'compression': compression, 'pressure_accel': pressure_accel, 'integrate': integrate, 'wall_pressure_update': wall_pressure_update, 'wall_reset': wall_reset, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_commit': smoke_commit, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'viscosity_var': viscosity_var, 'seeton_mu': seeton_mu, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column}
+PLAIN = {'collide': collide, 'heat_rate': heat_rate, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'cool': cool, 'damping': damping, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'local_delta': local_delta, 'compression': compression, 'pressure_accel': pressure_accel, 'integrate': integrate, 'wall_pressure_update': wall_pressure_update, 'wall_reset': wall_reset, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_commit': smoke_commit, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'viscosity_var': viscosity_var, 'seeton_mu': seeton_mu, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column}

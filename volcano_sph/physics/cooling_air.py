@@ -60,13 +60,16 @@ CONE_COS = 0.7
 
 
 def cool_i(i, T, rho, m, rho0, cone, thr, area, h_c, eps, T_air, c, dt, x, nb_start, nb_idx, bnb_start, bnb_idx,
-           xb, Vb, h, per, F, G, contact, e_conv, e_rad, e_ground):
+           nb_F, bnb_F, xb, Vb, per, G, contact, e_conv, e_rad, e_ground):
     """Applies the heat loss to the air (free surface: the cone test when ``cone`` is 1, boundary cover
     within ``contact`` [m], else density below thr rho0) and to the ground (G > 0, a boundary particle
     within ``contact``) to particle i
     over dt [s] (writes T[i] [K]) and records the heat it gave by convection, radiation and to the ground
     (e_conv[i], e_rad[i], e_ground[i] [J]; 0 where none applies; e_ground only where G > 0, else it may
-    be a placeholder). Vb [m^3]: the volume of a boundary particle in the normal's sum."""
+    be a placeholder). Vb [m^3]: the volume of a boundary particle in the normal's sum. nb_F, bnb_F
+    [1/m^5]: the kernel's gradient factor of every listed pair (neighbors.pair_kernel_i, computed at
+    the positions the lists were built from, which the cooling stage still sees: the same values this
+    function computed itself before, so the result is unchanged to the bit)."""
     xi0 = x[i, 0]
     xi1 = x[i, 1]
     xi2 = x[i, 2]
@@ -96,7 +99,7 @@ def cool_i(i, T, rho, m, rho0, cone, thr, area, h_c, eps, T_air, c, dt, x, nb_st
             if r2 == 0.0:
                 continue
             r = math.sqrt(r2)
-            w = m[j] / rho[j] * F(r, h)
+            w = m[j] / rho[j] * nb_F[kk]
             n0 -= w * d0
             n1 -= w * d1
             n2 -= w * d2
@@ -108,7 +111,7 @@ def cool_i(i, T, rho, m, rho0, cone, thr, area, h_c, eps, T_air, c, dt, x, nb_st
             d2 = min_image(xi2 - xb[b, 2], per[2])
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             r = math.sqrt(r2)
-            w = Vb * F(r, h)
+            w = Vb * bnb_F[kk]
             n0 -= w * d0
             n1 -= w * d1
             n2 -= w * d2
@@ -220,7 +223,7 @@ class AirCooling:
     def transfer_heat(self, ctx):
         f, s = ctx.f, ctx.s
         ctx.backend.cool(f["T"], s["rho"], f["m"], self.rho0, self.cone, self.thr, self.area, self.h_c, self.eps,
-                         self.T_air, self.c, ctx.dt_next, f["x"], ctx.nb, ctx.bnd, self.Vb, self.h, self.G,
+                         self.T_air, self.c, ctx.dt_next, f["x"], ctx.nb, ctx.bnd, self.Vb, self.G,
                          self.contact, s["e_conv"], s["e_rad"], s["e_ground"] if self.G > 0.0 else s["e_rad"])
 
     def diagnostics(self, ctx):
