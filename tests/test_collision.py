@@ -159,24 +159,30 @@ def test_friction_coefficient_range_is_checked():
 def test_the_far_test_changes_no_bit():
     """Particles with no boundary particle within h and a path shorter than h - r0 skip the boundary
     grid in the collision stage (physics/collision_ihmsen2010.py). On a slow jet that has reached
-    the wall (some particles touching it, most of them farther than h) the stage with the test and
-    the stage without it (h = 0: every probe queries the grid) give the same positions and
-    velocities to the bit, and the test does skip most particles."""
+    the wall (some particles touching it, most of them farther than h), with the lists rebuilt at
+    the current positions (the stage's precondition) and predictions shifted towards the wall by
+    0.6 r0 (the test applies) and by 1.3 r0 (longer than h - r0: the path guard must query the
+    grid), the stage with the test and the stage without it (h = 0: every probe queries the grid)
+    give the same positions, velocities and contacts to the bit, and the test does skip particles."""
     s = _leaks(1.0, True, steps=40, speed=8.0)[1]
+    s._neighbour_search()  # lists at the current x, as at the start of a step
     ctx, b = s.ctx, s.backend
-    f, sc_ = ctx.f, ctx.s
-    g = np.zeros(3)
-    outs = []
-    for h in (ctx.h, 0.0):
-        xp, vp = sc_["x_pred"].copy(), sc_["v_pred"].copy()
-        # a prediction 0.6 r0 towards the wall (shorter than h - r0), so that the nearest particles collide
-        xp[:, 0] += 0.012
-        contact = np.zeros(len(xp), np.int32)
-        b.collide(f["x"], xp, vp, f["v"], ctx.bnd, ctx.bcell_start, ctx.grid, ctx.nb, contact, 0, 0.02, 1.0, 0.0,
-                  g, 0.002, contact, h=h)
-        outs.append((xp, vp, contact))
-    assert np.array_equal(outs[0][0], outs[1][0]) and np.array_equal(outs[0][1], outs[1][1])
-    assert np.array_equal(outs[0][2], outs[1][2])
-    nb_start, bnb_start = ctx.nb[0], ctx.nb[2]
-    dry = np.diff(bnb_start[: len(f["x"]) + 1]) == 0
-    assert outs[0][2].sum() > 0 and dry.sum() > len(dry) // 2, (outs[0][2].sum(), dry.sum(), len(dry))
+    f = ctx.f
+    x = f["x"]
+    dry = np.diff(ctx.nb[2][: len(x) + 1]) == 0
+    assert dry.sum() > len(dry) // 2, (dry.sum(), len(dry))
+    for shift in (0.012, 0.026):
+        outs = []
+        for h in (ctx.h, 0.0):
+            xp, vp = x.copy(), f["v"].copy()
+            xp[:, 0] += shift
+            contact = np.zeros(len(xp), np.int32)
+            b.collide(x, xp, vp, f["v"], ctx.bnd, ctx.bcell_start, ctx.grid, ctx.nb, contact, 0, 0.02, 1.0, 0.0,
+                      np.zeros(3), 0.002, contact, h=h)
+            outs.append((xp, vp, contact))
+        assert np.array_equal(outs[0][0], outs[1][0]) and np.array_equal(outs[0][1], outs[1][1]), shift
+        assert np.array_equal(outs[0][2], outs[1][2]), shift
+        # some particles collide; at the long shift some of them are dry ones (only the path guard finds them)
+        assert outs[0][2].sum() > 0, shift
+        if shift > 0.02:
+            assert (outs[0][2][dry] > 0).any()

@@ -60,11 +60,13 @@ Where the front lag comes from (diagnostic, not judged; ``bulk_speed``): at ever
 particles' mean speed between 0.2 and 0.6 x_N is set against lubrication theory's velocity on the
 run's own similarity profile (its own x_N and cross-section), and the top of the particles there
 against that profile. The law's x_N grows as (g / nu)^(1/5), so a realised mobility k (that ratio)
-shifts the front by k^(1/5); the report sets this implied front ratio beside the measured one over
-the last third of the window. Controls measured while building it (H/8 unless said, front / law at
-12 s against the run's 0.980; the scripts are not kept): PCISPH eta = 1e-3 0.980, H/14 at dt = 4 ms
-0.972 (8 ms: 0.975), explicit viscosity at 3.5 ms 0.986: neither compression, nor dt, nor the
-implicit solve is the lag. The net horizontal pressure force on one half (sum of m a_p,x) was 0.7-0.9
+multiplies the law's prefactor by k^(1/5); the report sets this implied ratio beside the fitted
+prefactor eta_fit / 1.411 (the law with its own time origin t0, which is what a mobility changes;
+the plain late ratio x_N / x_ref keeps the start's t0 and is reported too). Controls measured once
+while building it (H/8 unless said, front / law at 12 s against the run's 0.980; the scripts are not
+in the repository): PCISPH eta = 1e-3 0.980 (compression is not the lag); H/14 at dt = 4 ms 0.972
+(8 ms: 0.975; dt is not); explicit viscosity with the split coupling at 3.5 ms 0.986, about a third
+of the 2-point lag at that time: the implicit solve with incremental coupling carries part of it. The net horizontal pressure force on one half (sum of m a_p,x) was 0.7-0.9
 of rho g h_c^2 / 2 at H/8 and 0.95-1.0 at H/14 (the top ~r0/2 carries no pressure: the summation
 density is deficient there and negative pressure is clamped), but the lag does not shrink with r0,
 so that is not all of it either. The Morris operator's zz moment (sum V_j (-F) z_ij^2 r^2 / (r^2 +
@@ -175,14 +177,15 @@ BAND = (0.2, 0.6)  # x / x_N band of the bulk-speed diagnostic (away from the ce
 
 def bulk_speed(x, v, m, r0):
     """The current's bulk speed against lubrication theory on its own profile, from one snapshot
-    (x, v [m, m/s] of the fluid particles, m [kg], r0 [m]). The run's own front x_N (as ``front``)
+    (x, v [m, m/s] of the fluid particles, m [kg], r0 [m]; the slab's period w = 6 r0 as in
+    ``scene_text``). The run's own front x_N (as ``front``)
     and cross-section A' = sum m / (2 rho0 w) give the similarity profile h(x) = h_c (1 -
     (x/x_N)^2)^(1/3), h_c = A' / (I x_N), and with it the lubrication velocity u(x, z) = (g (-h_x) /
     nu) (h z - z^2 / 2) at every particle (Huppert 1982: no slip at z = 0, no stress at h). Returns
     (mean u / mean u_lub over the particles with BAND[0] < |x| / x_N < BAND[1], the mean over three
     columns in that band of (highest particle + r0/2) / h): the first is the mobility the solver
-    realises for the drive of its own shape (1 for the law), the second checks that the shape is the
-    similarity shape. The law's x_N grows as (mobility)^(1/5), so a bulk ratio k moves the front by
+    realises for the drive of the similarity profile fitted to its own x_N and cross-section (1 for
+    the law), the second checks the heights (not the slopes) against that profile. The law's x_N grows as (mobility)^(1/5), so a bulk ratio k moves the front by
     k^(1/5) once the current has forgotten its start."""
     w = 6.0 * r0
     xn = 0.5 * (x[:, 0].max() - x[:, 0].min()) + 0.5 * r0
@@ -283,8 +286,9 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     rel_dt = (fronts[-1, win] - fronts[0, win]) / fronts[0, win]
     dt_change = float(np.sqrt(np.mean(rel_dt ** 2)))
     dt_change_max = float(np.max(np.abs(rel_dt)))
-    # bulk speed against lubrication on the run's own profile (diagnostic, not judged): its window mean,
-    # the front ratio it implies (k^(1/5)) and the measured late front ratio (the last third of the window)
+    # bulk speed against lubrication on the run's own profile (diagnostic, not judged): its window mean and
+    # the front ratio it implies (k^(1/5)), to set beside the fitted prefactor eta_fit / eta_N (the law with
+    # its own time origin: what a mobility changes) and the plain late ratio (which keeps the start's t0)
     nan_t = np.full(t.size, np.nan)
     bulk_t = np.stack([r.get("bulk", nan_t) for r in results])
     shape_t = np.stack([r.get("shape", nan_t) for r in results])
@@ -331,7 +335,8 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "bulk_speed_ratio_t": (("run", "time"), bulk_t, {"units": "1", "long_name": f"mean u / mean lubrication u on the run's own similarity profile, {BAND[0]} < |x| / x_N < {BAND[1]}"}),
          "bulk_speed_ratio": ("run", bulk, {"units": "1", "long_name": "its mean over the window (the mobility realised; 1 for the law)"}),
          "front_ratio_implied": ("run", bulk ** 0.2, {"units": "1", "long_name": "x_N / x_ref that mobility implies: bulk_speed_ratio^(1/5)"}),
-         "front_ratio_late": ("run", late_ratio, {"units": "1", "long_name": "measured mean x_N / x_ref over the last third of the window"}),
+         "prefactor_ratio": ("run", eta_fit / ETA_N, {"units": "1", "long_name": "fitted eta_N / 1.411 (x_N^5 linear in t + t0): the front ratio a mobility change gives"}),
+         "front_ratio_late": ("run", late_ratio, {"units": "1", "long_name": "measured mean x_N / x_ref over the last third of the window (from t = 0: keeps the start's time origin)"}),
          "profile_ratio": ("run", shape, {"units": "1", "long_name": "(highest particle + r0/2) / similarity h in the band, window mean (1: the similarity shape)"}),
          "nu": ((), NU, {"units": "m2 s-1", "long_name": "kinematic viscosity"}),
          "area": ((), A, {"units": "m2", "long_name": "cross-section of the one-sided current (H x L)"}),
@@ -399,6 +404,7 @@ def summary(ds):
             f"{float(ds.aspect_ratio.max()):.2f}, particles across >= {float(ds.particles_across.sel(run=res[-1])):.1f}"
             + (f"; bulk speed / lubrication theory on its own profile "
                + ", ".join(f"{float(ds.bulk_speed_ratio.sel(run=r)):.3f}" for r in res)
-               + f" (front ratio implied {float(ds.front_ratio_implied.sel(run=res[-1])):.3f}, measured "
-               f"{float(ds.front_ratio_late.sel(run=res[-1])):.3f} at the finest)"
+               + " (front ratio implied " + ", ".join(f"{float(ds.front_ratio_implied.sel(run=r)):.3f}" for r in res)
+               + "; fitted prefactor eta_fit / 1.411 "
+               + ", ".join(f"{float(ds.eta_fit.sel(run=r)) / ETA_N:.3f}" for r in res) + ")"
                if "bulk_speed_ratio" in ds and np.isfinite(ds.bulk_speed_ratio.values).all() else ""))

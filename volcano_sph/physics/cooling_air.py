@@ -206,7 +206,6 @@ class AirCooling:
         self.T_air, self.h_c, self.eps = params.T_air, params.h_conv, params.emissivity
         self.thr = params.surface_density
         self.cone = 1 if params.surface == "cone" else 0
-        self.h = scene.h
         self.Vb = scene.solver.particle_spacing ** 3  # m^3: a boundary particle's sampling cell
         self.c = scene.material.heat_capacity
         self.rho0 = scene.material.rest_density
