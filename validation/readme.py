@@ -429,6 +429,25 @@ def performance_block(reports="reports", results=None) -> str:
                       + " / ".join(f"{float(b.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB (now "
                       + " / ".join(f"{float(d.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB).")
         out += ["", s]
+        alt = sorted(results.glob("bench_scale_alt_*.nc"))  # alternating runs of two revisions at one count
+        if alt:
+            ds_ = sorted((_open(f) for f in alt), key=lambda d_: d_.attrs.get("started_utc", ""))
+            revs = list(dict.fromkeys(d_.attrs.get("git_rev", "?") for d_ in ds_))
+            stages = [k for k in ("cooling", "collision") if k in ds_[0].stage.values]
+
+            def _one(r):
+                mine = [d_ for d_ in ds_ if d_.attrs.get("git_rev", "?") == r]
+                what = mine[0].attrs.get("what", "")
+                return (f"{r}{' (' + what + ')' if what else ''}: " + " / ".join(f"{1e3 * float(d_.step_s.values[0]):.0f}"
+                                                                         for d_ in mine) + " ms per step"
+                        + "".join(f", {k} " + " / ".join(f"{1e3 * float(d_.stage_s.sel(stage=k).values[0]):.0f}"
+                                                         for d_ in mine) + " ms" for k in stages))
+            out += ["", f"Alternating runs at {_k(int(ds_[0].n.values[0]))} lava, one revision after the other ("
+                    + ", ".join(d_.attrs.get("git_rev", "?") for d_ in ds_) + f"; each the median of "
+                    f"{int(ds_[0].attrs['steps'])} steps after {int(ds_[0].attrs['warmup'])} warm-up steps; measured "
+                    f"{ds_[0].attrs['started_utc']} to {ds_[-1].attrs['finished_utc']}): " + "; ".join(_one(r) for r in revs)
+                    + ". The whole step moves between sittings by more than the two revisions differ; the cooling "
+                    "and collision stages do not."]
     out += _weak_block(results)
     pf = results / "paper_frames.nc"
     if pf.exists():
