@@ -217,6 +217,44 @@ def _peer_block(results):
     return out
 
 
+def _alt_paragraph(runs):
+    """The paragraph of bench_scale's alternating runs: two revisions measured in turn (old, new, old, new ...)
+    at one lava count, each file one run. Every ratio is computed: within each pair (the two revisions'
+    runs next to each other) and between the pairs (one revision against its own run of the next pair:
+    the machine's drift), for the whole step and for the stages the change touched."""
+    runs = sorted(runs, key=lambda d_: d_.attrs.get("started_utc", ""))
+    revs = list(dict.fromkeys(d_.attrs.get("git_rev", "?") for d_ in runs))
+    if len(revs) != 2 or any(d_.n.size != 1 for d_ in runs):
+        return "The alternating runs (benchmarks/results/bench_scale_alt_*.nc) are not two revisions at one count each."
+    old, new = revs
+    stages = [k for k in ("cooling", "collision") if all(k in d_.stage.values for d_ in runs)]
+    pairs = [(runs[i], runs[i + 1]) for i in range(0, len(runs) - 1, 2)
+             if runs[i].attrs.get("git_rev") == old and runs[i + 1].attrs.get("git_rev") == new]
+
+    def val(d_, k):
+        return float(d_.step_s.values[0]) if k == "step" else float(d_.stage_s.sel(stage=k).values[0])
+
+    def pct(x):
+        return f"{100 * (x - 1):+.0f} %"
+
+    names = ["step"] + stages
+    s = (f"Alternating runs at {_k(int(runs[0].n.values[0]))} lava, {old} and {new} in turn ("
+         + ", ".join(d_.attrs.get("git_rev", "?") for d_ in runs) + f"; each the median of "
+         f"{int(runs[0].attrs['steps'])} steps after {int(runs[0].attrs['warmup'])} warm-up steps; measured "
+         f"{runs[0].attrs.get('started_utc', '?')} to {runs[-1].attrs.get('finished_utc', '?')}): the step took "
+         + " / ".join(f"{1e3 * val(d_, 'step'):.0f}" for d_ in runs) + " ms"
+         + "".join(f", {k} " + " / ".join(f"{1e3 * val(d_, k):.0f}" for d_ in runs) + " ms" for k in stages)
+         + ". Within each pair " + new + " against " + old + ": "
+         + "; ".join(f"{k} " + " / ".join(pct(val(b_, k) / val(a_, k)) for a_, b_ in pairs) for k in names))
+    if len(pairs) >= 2:
+        s += ("; between the pairs (each revision against its own next run, the machine's drift): "
+              + "; ".join(f"{k} " + " / ".join(pct(val(pairs[i + 1][j], k) / val(pairs[i][j], k))
+                                                 for i in range(len(pairs) - 1) for j in (0, 1)) for k in names))
+    s += (f". {old} ran first in each pair, so a machine that speeds up in run order favours {new}; a difference "
+          "is the revision's only where it is larger than the drift.")
+    return s
+
+
 def _weak_block(results):
     """The paragraph of benchmarks/bench_weak.py's result (10k to 1M at one spacing, whole runs)."""
     f = results / "bench_weak.nc"
@@ -427,27 +465,20 @@ def performance_block(reports="reports", results=None) -> str:
                       f"with " + " / ".join(_k(int(k)) if k else "0" for k in common) + " lava: "
                       + " / ".join(f"{1e3 * float(b.step_s.sel(n=k)):.0f}" for k in common) + " ms per step, peak "
                       + " / ".join(f"{float(b.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB (now "
-                      + " / ".join(f"{float(d.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB).")
+                      + " / ".join(f"{float(d.rss_peak_bytes.sel(n=k)) / 1e9:.2f}" for k in common) + " GB)")
+                if label == "last":  # a sweep of the revision before, run just before: how much of it is the machine
+                    top_n = max(common)
+                    touched = [k for k in ("cooling", "collision") if k in d.stage.values and k in b.stage.values]
+                    rest = [k for k in d.stage.values if k not in touched and k in b.stage.values]
+                    r_rest = float(d.stage_s.sel(n=top_n, stage=rest).sum() / b.stage_s.sel(n=top_n, stage=rest).sum())
+                    s += (f"; at {_k(int(top_n))} lava the stages the change does not touch took {r_rest:.2f}x their time "
+                          f"in that sweep, the machine's drift between the two sittings, so the whole-step difference is "
+                          "not the revision's alone (alternating runs below)")
+                s += "."
         out += ["", s]
         alt = sorted(results.glob("bench_scale_alt_*.nc"))  # alternating runs of two revisions at one count
         if alt:
-            ds_ = sorted((_open(f) for f in alt), key=lambda d_: d_.attrs.get("started_utc", ""))
-            revs = list(dict.fromkeys(d_.attrs.get("git_rev", "?") for d_ in ds_))
-            stages = [k for k in ("cooling", "collision") if k in ds_[0].stage.values]
-
-            def _one(r):
-                mine = [d_ for d_ in ds_ if d_.attrs.get("git_rev", "?") == r]
-                what = mine[0].attrs.get("what", "")
-                return (f"{r}{' (' + what + ')' if what else ''}: " + " / ".join(f"{1e3 * float(d_.step_s.values[0]):.0f}"
-                                                                         for d_ in mine) + " ms per step"
-                        + "".join(f", {k} " + " / ".join(f"{1e3 * float(d_.stage_s.sel(stage=k).values[0]):.0f}"
-                                                         for d_ in mine) + " ms" for k in stages))
-            out += ["", f"Alternating runs at {_k(int(ds_[0].n.values[0]))} lava, one revision after the other ("
-                    + ", ".join(d_.attrs.get("git_rev", "?") for d_ in ds_) + f"; each the median of "
-                    f"{int(ds_[0].attrs['steps'])} steps after {int(ds_[0].attrs['warmup'])} warm-up steps; measured "
-                    f"{ds_[0].attrs['started_utc']} to {ds_[-1].attrs['finished_utc']}): " + "; ".join(_one(r) for r in revs)
-                    + ". The whole step moves between sittings by more than the two revisions differ; the cooling "
-                    "and collision stages do not."]
+            out += ["", _alt_paragraph([_open(f) for f in alt])]
     out += _weak_block(results)
     pf = results / "paper_frames.nc"
     if pf.exists():
