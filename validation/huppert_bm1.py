@@ -65,8 +65,14 @@ prefactor eta_fit / 1.411 (the law with its own time origin t0, which is what a 
 the plain late ratio x_N / x_ref keeps the start's t0 and is reported too). Controls measured once
 while building it (H/8 unless said, front / law at 12 s against the run's 0.980; the scripts are not
 in the repository): PCISPH eta = 1e-3 0.980 (compression is not the lag); H/14 at dt = 4 ms 0.972
-(8 ms: 0.975; dt is not); explicit viscosity with the split coupling at 3.5 ms 0.986, about a third
-of the 2-point lag at that time: the implicit solve with incremental coupling carries part of it. The net horizontal pressure force on one half (sum of m a_p,x) was 0.7-0.9
+(8 ms: 0.975; dt is not); explicit viscosity with the split coupling at 3.5 ms 0.986 (0.6 points
+less lag at 12 s, in one run that changes the integration, the coupling and dt together, and the
+split coupling's own dt error is of that size, so it does not say which). A ratio at one time keeps
+the start's t0 too. In the report the implied ratio matches the fitted prefactor within 0.3 points
+at H/8 and H/11 but not at H/14 (0.969 against 0.952): there the bulk mobility accounts for about two
+thirds of the prefactor's deficit, and the two move apart with resolution (the implied ratio rises,
+the prefactor falls), so the finest run's larger NRMSE is not explained by it.
+The net horizontal pressure force on one half (sum of m a_p,x) was 0.7-0.9
 of rho g h_c^2 / 2 at H/8 and 0.95-1.0 at H/14 (the top ~r0/2 carries no pressure: the summation
 density is deficient there and negative pressure is clamped), but the lag does not shrink with r0,
 so that is not all of it either. The Morris operator's zz moment (sum V_j (-F) z_ij^2 r^2 / (r^2 +
@@ -334,8 +340,8 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "reduced_reynolds": ("run", reduced_re, {"units": "1", "long_name": "largest aspect x Re over the window (thin-film inertia)"}),
          "bulk_speed_ratio_t": (("run", "time"), bulk_t, {"units": "1", "long_name": f"mean u / mean lubrication u on the run's own similarity profile, {BAND[0]} < |x| / x_N < {BAND[1]}"}),
          "bulk_speed_ratio": ("run", bulk, {"units": "1", "long_name": "its mean over the window (the mobility realised; 1 for the law)"}),
-         "front_ratio_implied": ("run", bulk ** 0.2, {"units": "1", "long_name": "x_N / x_ref that mobility implies: bulk_speed_ratio^(1/5)"}),
-         "prefactor_ratio": ("run", eta_fit / ETA_N, {"units": "1", "long_name": "fitted eta_N / 1.411 (x_N^5 linear in t + t0): the front ratio a mobility change gives"}),
+         "front_ratio_implied": ("run", bulk ** 0.2, {"units": "1", "long_name": "ratio of the law's prefactor that mobility implies: bulk_speed_ratio^(1/5)"}),
+         "prefactor_ratio": ("run", eta_fit / ETA_N, {"units": "1", "long_name": "fitted eta_N / 1.411 (x_N^5 linear in t + t0): the measured prefactor ratio, to compare with front_ratio_implied"}),
          "front_ratio_late": ("run", late_ratio, {"units": "1", "long_name": "measured mean x_N / x_ref over the last third of the window (from t = 0: keeps the start's time origin)"}),
          "profile_ratio": ("run", shape, {"units": "1", "long_name": "(highest particle + r0/2) / similarity h in the band, window mean (1: the similarity shape)"}),
          "nu": ((), NU, {"units": "m2 s-1", "long_name": "kinematic viscosity"}),
