@@ -495,12 +495,14 @@ def _power_through(tp, yp, tq):
     return np.exp(ly[i] + (ly[i + 1] - ly[i]) / (lt[i + 1] - lt[i]) * (lq - lt[i]))
 
 
-def _bm_c_runs(quick, x_scale=None, y_scale=None, late=None, early=None, vol=1.0, re=0.1, clamped=None, h_max=1.5):
+def _bm_c_runs(quick, x_scale=None, y_scale=None, late=None, early=None, vol=1.0, re=0.1, clamped=None, h_max=1.5,
+               x_noise=None):
     """Synthetic runs of validation/lister_bm_c.py (one per level, each to its own t_end) that follow
     Lister's outlines (a piecewise power law through them) and, before the first, the axisymmetric law
     across the slope. x_scale / y_scale: per level factors (y's from t / T = 0.8); late: an extra
     (t / t_3)^late on x_N from the third outline (the long run); early: a factor on y_max before 0.7 T
-    (the finest); clamped: per level counts; h_max: the thickest column in H."""
+    (the finest); clamped: per level counts; h_max: the thickest column in H; x_noise: per level amplitude
+    of a sample-to-sample alternation of x_N, x (1 + a (-1)^k)."""
     from validation import lister_bm_c as c
     lv = c.levels(quick)
     d = c.data_scaled()
@@ -513,6 +515,8 @@ def _bm_c_runs(quick, x_scale=None, y_scale=None, late=None, early=None, vol=1.0
         ta = np.array([0.05, 0.6])
         y = _power_through(np.r_[ta, d[:, 0]], np.r_[c.axisymmetric_half_width(ta * c.T_S) / c.L_S, d[:, 3]], tt) * c.L_S
         x = x * (x_scale[i] if x_scale else 1.0)
+        if x_noise:
+            x = x * (1.0 + x_noise[i] * (-1.0) ** np.arange(t.size))
         y = np.where(tt >= 0.8, y * (y_scale[i] if y_scale else 1.0), y)
         if late is not None and i == c.LONG:
             x = np.where(tt > d[2, 0], x * (tt / d[2, 0]) ** late, x)
@@ -528,43 +532,60 @@ def _bm_c_runs(quick, x_scale=None, y_scale=None, late=None, early=None, vol=1.0
     return out
 
 
-@pytest.mark.parametrize("what", ["exact", "dt_reported", "control", "finest_x", "finest_y", "long_x", "long_y", "late",
-                                  "early", "dt", "volume", "clamped", "clamped_control", "inertia", "thin_film_inertia",
-                                  "too_few_across"])
+@pytest.mark.parametrize("what", ["exact", "dt_reported", "dt_noise", "dt_quarter", "control", "finest_x", "finest_y",
+                                  "long_x", "long_y", "late", "early", "dt", "dt_low", "volume", "clamped",
+                                  "clamped_control", "clamped_quarter", "inertia", "thin_film_inertia", "too_few_across"])
 def test_bm_c_criterion_fails_on_each_part(what):
     """validation/lister_bm_c.py fed runs that follow Lister's outlines passes; each part alone fails it:
     the finest run's x_N 12 % or its y_max 10 % off (NRMSE over three outlines > 10 %), the long run's x_N
     15 % or y_max 20 % off (over four), a late x_N exponent 0.07 above the data's (its NRMSE still < 10 %),
-    the early half-width 15 % narrow, the coarsest's dt / 2 run 1.5 % off (l / 4's, reported only, 1.5 % off
-    passes, with its change in the report), a volume 3 % short (over 1 % once 3 vent
+    the early half-width 15 % narrow, the coarsest's dt / 2 run 1.5 % ahead or behind on average (l / 4's,
+    reported only, 1.5 % off passes, with its change in the report; the coarsest's alternating +-2 % from
+    sample to sample, RMS 2 % and mean ~0, passes: the mean change is judged; its dt / 4 run 1.5 % off is
+    reported, not judged), a volume 3 % short (over 1 % once 3 vent
     layers are less than 1 % of Q t), a particle held at the box (in a dt / 2 run, or in the control: every run must hold the regime), Re 0.5, Re 0.25 (below 0.3, but aspect x Re
     above 0.05 in the early window), a thickest column of 1 H (5 particles at l / 5)."""
     from validation import lister_bm_c as c
     n = len(c.levels(False))
     fin = len(c._res(False)) - 1
+    half = len(c._res(False))  # the judged dt / 2 run
     one = [1.0] * n
+    assert [lv["name"] for lv in c.levels(False)][-2:] == ["r0=l/3 dt/4", f"r0=l/3 dt*{c.CONTROL:g}"]
     kw = {"finest_x": dict(x_scale=[1.12 if i == fin else 1.0 for i in range(n)]),
           "finest_y": dict(y_scale=[1.10 if i == fin else 1.0 for i in range(n)]),
           "long_x": dict(x_scale=[1.15 if i == c.LONG else 1.0 for i in range(n)]),
           "long_y": dict(y_scale=[1.20 if i == c.LONG else 1.0 for i in range(n)]),
-          "late": dict(late=0.07), "early": dict(early=0.85), "dt": dict(x_scale=[1.015 if i == len(c._res(False)) else 1.0 for i in range(n)]),
+          "late": dict(late=0.07), "early": dict(early=0.85), "dt": dict(x_scale=[1.015 if i == half else 1.0 for i in range(n)]),
+          "dt_low": dict(x_scale=[0.985 if i == half else 1.0 for i in range(n)]),
+          "dt_noise": dict(x_noise=[0.02 if i == half else 0.0 for i in range(n)]),
+          "dt_quarter": dict(x_scale=[1.015 if i == n - 2 else 1.0 for i in range(n)]),
+          "clamped_quarter": dict(clamped=[1 if i == n - 2 else 0 for i in range(n)]),
           "dt_reported": dict(x_scale=[1.015 if i == len(c._res(False)) + 1 else 1.0 for i in range(n)]),
           "control": dict(x_scale=one[:-1] + [1.015]),
           "volume": dict(vol=0.97), "clamped": dict(clamped=[1 if i == len(c._res(False)) else 0 for i in range(n)]),
           "clamped_control": dict(clamped=[0] * (n - 1) + [1]), "inertia": dict(re=0.5),
           "thin_film_inertia": dict(re=0.25), "too_few_across": dict(h_max=1.0)}.get(what, {})
     ds = c.assemble(_bm_c_runs(False, **kw))
-    assert int(ds.attrs["passed"]) == (1 if what in ("exact", "dt_reported", "control") else 0), (
+    assert int(ds.attrs["passed"]) == (1 if what in ("exact", "dt_reported", "dt_noise", "dt_quarter", "control") else 0), (
         what, ds.nrmse_x_front.values, ds.nrmse_y_half.values, ds.late_exponent.values, ds.early_half_width_ratio.values)
     if what == "exact":
         assert np.all(ds.nrmse_x_front.values < 1e-9) and np.all(ds.nrmse_y_half.values < 1e-9)
         assert abs(float(ds.early_half_width_ratio.isel(run=fin)) - 1) < 0.01
-    if what.startswith("dt"):
+    if what in ("dt", "dt_low", "dt_reported"):
         assert list(ds.dt_pair.values) == ["r0=l/3", "r0=l/4"]
-        k = 0 if what == "dt" else 1
+        k = 1 if what == "dt_reported" else 0
+        sign = -1.0 if what == "dt_low" else 1.0
         assert abs(float(ds.dt_halving_change.isel(dt_pair=k)) - 0.015) < 1e-9
-        assert abs(float(ds.dt_halving_bias.isel(dt_pair=k)) - 0.015) < 1e-9
+        assert abs(float(ds.dt_halving_bias.isel(dt_pair=k)) - sign * 0.015) < 1e-9
         assert float(ds.dt_halving_change.isel(dt_pair=1 - k)) < 1e-12
+        assert np.nanmax(np.abs(ds.dt_halving_relative.isel(dt_pair=k).values - sign * 0.015)) < 1e-9
+    if what == "dt_noise":  # RMS 2 %, mean within 0.1 %: passes
+        assert abs(float(ds.dt_halving_change.isel(dt_pair=0)) - 0.02) < 1e-3
+        assert abs(float(ds.dt_halving_bias.isel(dt_pair=0))) < 1e-3
+    # dt / 4 is compared with the dt / 2 run: 1.5 % off there when the dt / 4 run is, or when dt / 2 is
+    q = {"dt_quarter": 0.015, "dt": 1 / 1.015 - 1, "dt_low": 1 / 0.985 - 1}.get(what, 0.0)
+    if what != "dt_noise":
+        assert abs(float(ds.dt_quarter_bias) - q) < 1e-9 and abs(float(ds.dt_quarter_change) - abs(q)) < 1e-9
     assert list(ds.run.values[-1:]) == [f"r0=l/3 dt*{c.CONTROL:g}"]
     ctrl = 0.015 if what == "control" else 0.0  # the control's change is reported, not judged (its regime is)
     assert abs(float(ds.dt_control_change) - ctrl) < 1e-9 and abs(float(ds.dt_control_bias) - ctrl) < 1e-9

@@ -86,31 +86,45 @@ Particles across: the current is about H = l thick at its centre and thinner tow
 thickness inside the outline is ~0.6 l (``particles_across``: 1.8 / 2.4 / 3.2 at l / 3, 4, 5), fewer than the 6
 LAVA_BENCHMARKS.md asks; l / 10 would give 6 at ~(10 / 4)^4 = 40x the cost of the l / 4 run (hours on
 2 cores; the case's share of the 40 min budget is ~13 min): the resolutions show the trend instead.
-dt / 2: l / 3 again at dt / 2 to 3.3 T (judged, the coarsest as in BM1 and BM-A), and l / 4 at dt / 2
-to 1.6 T (reported, not judged: the resolution's share). Measured at l / 3: x_N at dt / 2 is behind by
-1.7 % on average from 0.4 T (RMS 2.1 %, the fitted power laws 1.7 % apart), above the 1 % asked, so
-the case misses on this part. The delivered volumes agree within a vent layer, so the vent's rate is
-not the cause. At l / 4 over 0.4-1.6 T (measured: RMS 2.35 %, mean +0.01 %, power laws fitted over
-that short window 1.2 % apart; l / 3 over the same window: RMS 2.5 %, mean -1.8 %) the mean offset
-is gone; most of what is left is the sample-to-sample noise of the outline (the particle columns
-quantise it by up to 0.6 r0, 2-4 % of x_N before 1.6 T), which the raw RMS of the criterion does not
-filter. So the systematic dt dependence shrinks from l / 3 (1.8 particles across the mean thickness)
-to l / 4, but whether l / 4 holds 1 % is not established here. Reported per pair (``dt_pair``: l / 3, l / 4): ``dt_halving_change`` (RMS of the relative
-change from 0.4 T), ``dt_halving_bias`` (its mean), ``dt_halving_change_fit`` (power laws fitted from
-0.4 T). A control (full mode): l / 3 once more at 0.99 dt to 3.3 T (``dt_control_change``,
-``dt_control_bias``, ``dt_control_change_fit``, the same samples). A 1 % smaller step cannot change the
-time-stepping error by more than ~1 % of itself, so what it moves x_N by is the current's sensitivity
-to any perturbation (the particles' rearrangement, the vent's splashes, the outline's quantisation by
-the 2 r0 columns: a run crossing a column boundary at a sample moves x_N by several % there), not
-dt. Measured: RMS 1.8 %, mean -1.0 % (dt / 2: 2.1 %, -1.7 %). One control is one draw of that
-sensitivity, not its distribution, but it says that at l / 3 the 1 % asked lies below what this
-measure resolves. The dt / 2 part stays judged as asked, and fails. Like every run, the control must
-hold the regime (no particle clamped, Re, aspect x Re) and the volume.
+dt / 2 (issue 16 item 5). Full mode runs l / 3 again at dt / 2 to 3.3 T (judged: the coarsest, as in
+BM1 and BM-A), l / 4 at dt / 2 to 1.6 T (reported: the resolution's share of the budget), l / 3 at dt / 4
+to 3.3 T (reported: has x_N converged at dt / 2?) and l / 3 at 0.99 dt (the control, below); every one
+keeps the base step as shifting's time_scale. Reported per pair (``dt_pair``: l / 3, l / 4):
+``dt_halving_bias`` (the mean over the samples from 0.4 T of the relative change of x_N), its RMS
+``dt_halving_change``, ``dt_halving_change_fit`` (the power laws fitted from 0.4 T), the change per sample
+``dt_halving_relative``; the same for dt / 4 against dt / 2 (``dt_quarter_*``) and for the control
+(``dt_control_*``); the figure's last panel draws them.
+What is judged is the mean change, within 1 % (DT_TOL). Its RMS is not: the outline's sample-to-sample
+noise (the 2 r0 columns quantise x_N by up to 0.6 r0, 2-4 % of x_N before 1.6 T, and a particle current
+responds to any perturbation by rearranging) sets the RMS's floor at 1-2 % at l / 3 between runs that
+agree on average, so an RMS criterion could not pass at any dt. Measured in a diagnosis of this case
+(l / 3 to 3.3 T, shifting on, git revision ceb7f38): dt / 4 against dt / 2 RMS 2.1 %, mean +0.30 %;
+dt / 2 at 0.99 and 0.98 of its own step against dt / 2: RMS 1.8 / 2.1 %, mean -0.38 / -0.00 %; the base
+step at 0.99 / 0.98 / 0.97 dt against dt: mean -0.76 / -1.06 / +0.28 %. A single pair's mean thus resolves
+about +-0.5 %, enough to judge 1 %.
+What the diagnosis found: the base step at l / 3 lies outside the range in which x_N has converged and dt
+/ 2 inside it. dt / 2 moves x_N by -1.9 % on average (largest, -2 to -2.7 %, at 0.7-1.5 T while the dome
+over the vent collapses downslope, ~-1 % from 2.5 T), dt / 4 moves it by a further +0.3 %; against dt /
+4 the four runs at 0.97-1.0 dt are +1.3 % ahead on average, the three at 0.49-0.5 dt -0.4 %. At l / 4 (to
+3.3 T, the diagnosis) dt / 2 moves it by -0.9 % on average. So the case fails the dt / 2 part at l / 3,
+not by noise. What it is not (each against the dt / 4 run, mean from 0.4 T, the base step +1.7 %): PCISPH's
+tolerance (eta = 3e-3 gives a bit-identical run: its minimum of three corrections already meets it; 3e-4:
++1.1 %), more corrections (at least 8: +2.1 %), the vent's wait of 5 blocked steps before it lifts a
+submerged column (3 or 10 steps: +1.2 / +0.9 %, no clear change at +-0.5 %), particle shifting (without it dt / 2 still moves x_N by
+-1.7 %; it did before shifting was added, 28a7768). The viscous coupling changes it, but does not
+remove it: with ``pressure_coupling = "split"`` the base step is +0.5 % ahead of the incremental dt / 4,
+and its own dt / 2 moves x_N by -0.9 % on average, at the edge of the 1 %. The mean downslope speed of the particles beyond 1.5 l from the vent over 0.4-1.6 T falls with dt
+in both forms and has not settled at dt / 8 (incremental: 1.63 / 1.51 / 1.47 / 1.42 cm/s at dt, dt / 2,
+dt / 4, dt / 8; split: 1.55 / 1.53 / 1.45 at dt, dt / 2, dt / 4), while the RMS vertical speed there grows
+(incremental 0.62 / 0.70 / 0.83 / 1.45 cm/s): some particle-scale motion grows as dt falls, which x_N at
+dt / 2 and dt / 4 does not show. Its source is not established (BM1's and BM-A's steps have the same nu dt
+/ r0^2 = 0.24-0.37, and both hold 1 %). Like every run, the dt / 4 run and the control must hold the
+regime (no particle clamped, Re, aspect x Re) and the volume.
 Criterion (full): NRMSE of x_N and of y_max < 10 % (Dietterich's good fit) at the finest resolution
 (three outlines) and in the long run (four), the long run's late exponent within 0.05 of the data's,
 the finest's early half-width within 10 % of the axisymmetric law and >= 6 particles across its
 thickest column from 0.4 T (BM-A's central thickness; the mean thickness has ~3, reported); x_N at
-dt / 2 within 1 % (RMS from 0.4 T); every run: volume within 1 % (or 3 vent layers) of Q t at every
+dt / 2 within 1 % (the mean relative change from 0.4 T, at l / 3); every run: volume within 1 % (or 3 vent layers) of Q t at every
 sample from 0.4 T, no particle clamped to the domain, Re < 0.3 and aspect x Re < 0.05 (BM-A's
 thin-film inertia bound; BM-A's aspect bound 0.15 is not asked, the dome exceeds it until ~1.3 T
 at this slope: see above). Quick: at the two outlines x_N within 9 % and y_max within 5 % of the data (RMS relative;
@@ -261,6 +275,10 @@ DT_PAIRS = ((0, SHORT_END), (LONG, 1.6))
 #: (a particle current's outline is sensitive to any perturbation; a 1 % change of dt is far too small to
 #: change the time-stepping error itself, so what it moves x_N by is that sensitivity, not the step)
 CONTROL = 0.99
+#: dt / 2 may move x_N by less than this on average from 0.4 T (issue 16 item 5's 1 %): the mean relative
+#: change, not its RMS, whose floor from the outline's sample-to-sample noise is 1-2 % at l / 3 between two
+#: converged runs (dt / 2 against dt / 4; module docstring)
+DT_TOL = 0.01
 
 
 def _t_end(quick):
@@ -285,6 +303,8 @@ def levels(quick):
         c = lv[i]
         lv.append({"name": c["name"] + " dt/2", "r0": c["r0"], "dt": 0.5 * c["dt"], "t_end": end * T_S, "tau": c["dt"]})
     c = lv[DT_PAIRS[0][0]]
+    lv.append({"name": c["name"] + " dt/4", "r0": c["r0"], "dt": 0.25 * c["dt"], "t_end": DT_PAIRS[0][1] * T_S,
+               "tau": c["dt"]})  # the judged pair once more halved: is dt / 2 converged?
     lv.append({"name": c["name"] + f" dt*{CONTROL:g}", "r0": c["r0"], "dt": CONTROL * c["dt"],
                "t_end": DT_PAIRS[0][1] * T_S, "tau": c["dt"]})
     return lv
@@ -444,24 +464,26 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     splash = np.array([np.nanmax(st["speed_max"][i, win]) / vent_speed(lv["r0"]) for i, lv in enumerate(lvs)])
     finest = len(_res(quick)) - 1
     pairs = [] if quick else [(i, len(_res(quick)) + k) for k, (i, _) in enumerate(DT_PAIRS)]
+
+    def change(i, j):
+        """x_N of run j against run i over the samples both reach from 0.4 T: (RMS of the relative change,
+        its mean, RMS change of the power law fitted to each) and the relative change per sample (nan
+        where either is missing)."""
+        both = np.isfinite(st["x_front"][j]) & np.isfinite(st["x_front"][i]) & win
+        rel = (st["x_front"][j] - st["x_front"][i]) / st["x_front"][i]
+        fit = [np.exp(np.polyval(np.polyfit(np.log(t[both]), np.log(f[both]), 1), np.log(t[both])))
+               for f in (st["x_front"][i], st["x_front"][j])]
+        return (float(np.sqrt(np.mean(rel[both] ** 2))), float(np.mean(rel[both])),
+                float(np.sqrt(np.mean(((fit[1] - fit[0]) / fit[0]) ** 2))), np.where(both, rel, np.nan))
     dt_change, dt_bias, dt_change_fit = (np.full(len(pairs), np.nan) for _ in range(3))
+    dt_rel = np.full((len(pairs), t.size), np.nan)
     for k, (i, j) in enumerate(pairs):
-        both = np.isfinite(st["x_front"][j]) & np.isfinite(st["x_front"][i]) & win
-        rel_dt = (st["x_front"][j, both] - st["x_front"][i, both]) / st["x_front"][i, both]
-        dt_change[k] = np.sqrt(np.mean(rel_dt ** 2))
-        dt_bias[k] = np.mean(rel_dt)
-        fit = [np.exp(np.polyval(np.polyfit(np.log(t[both]), np.log(f[both]), 1), np.log(t[both])))
-               for f in (st["x_front"][i], st["x_front"][j])]
-        dt_change_fit[k] = np.sqrt(np.mean(((fit[1] - fit[0]) / fit[0]) ** 2))
-    ctrl_change = ctrl_bias = ctrl_fit = float("nan")
-    if not quick:  # the control: the judged pair's first run against itself at CONTROL dt, same samples
-        i, j = DT_PAIRS[0][0], len(lvs) - 1
-        both = np.isfinite(st["x_front"][j]) & np.isfinite(st["x_front"][i]) & win
-        rel_c = (st["x_front"][j, both] - st["x_front"][i, both]) / st["x_front"][i, both]
-        ctrl_change, ctrl_bias = float(np.sqrt(np.mean(rel_c ** 2))), float(np.mean(rel_c))
-        fit = [np.exp(np.polyval(np.polyfit(np.log(t[both]), np.log(f[both]), 1), np.log(t[both])))
-               for f in (st["x_front"][i], st["x_front"][j])]
-        ctrl_fit = float(np.sqrt(np.mean(((fit[1] - fit[0]) / fit[0]) ** 2)))
+        dt_change[k], dt_bias[k], dt_change_fit[k], dt_rel[k] = change(i, j)
+    ctrl_change = ctrl_bias = ctrl_fit = q_change = q_bias = q_fit = float("nan")
+    ctrl_rel = q_rel = np.full(t.size, np.nan)
+    if not quick:  # the judged pair's dt / 2 run against its dt / 4 run, and the control against the base run
+        q_change, q_bias, q_fit, q_rel = change(pairs[0][1], len(lvs) - 2)
+        ctrl_change, ctrl_bias, ctrl_fit, ctrl_rel = change(DT_PAIRS[0][0], len(lvs) - 1)
     regime = bool(np.all(clamped == 0) and np.all(re < RE_MAX) and np.all(reduced_re < 0.05))
     vol_ok = bool(np.all(vol_margin <= 1.0))
     if quick:
@@ -469,7 +491,7 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     else:
         ok = bool(nx[finest] < NRMSE_GOOD and ny[finest] < NRMSE_GOOD and nx[LONG] < NRMSE_GOOD
                   and ny[LONG] < NRMSE_GOOD and abs(late_expo[LONG] - data_expo) <= 0.05
-                  and abs(early_ratio[finest] - 1.0) < 0.1 and across_thick[finest] >= 6 and dt_change[0] < 0.01
+                  and abs(early_ratio[finest] - 1.0) < 0.1 and across_thick[finest] >= 6 and abs(dt_bias[0]) < DT_TOL
                   and vol_ok and regime)
     u = {"units": "m"}
     ds = xr.Dataset(
@@ -514,7 +536,13 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "particles_across_thickest": ("run", across_thick, {"units": "1", "long_name": "fewest particles across the thickest column from 0.4 T"}),
          "model_x_back_outer": (("run", "outline"), us_outer, {"units": "1", "long_name": "outermost particle upslope / L at the outline times"}),
          "data_late_exponent_y": ((), data_expo_y, {"units": "1", "long_name": "Lister's y_max exponent between the third and fourth outlines"}),
-         "dt_halving_bias": ("dt_pair", dt_bias, {"units": "1", "long_name": "mean of (x_N(dt/2) - x_N(dt)) / x_N(dt) over the same samples"}),
+         "dt_halving_bias": ("dt_pair", dt_bias, {"units": "1", "long_name": "mean of (x_N(dt/2) - x_N(dt)) / x_N(dt) over the same samples from 0.4 T (the first pair's judged: |.| < 1 %)"}),
+         "dt_halving_relative": (("dt_pair", "time"), dt_rel, {"units": "1", "long_name": "(x_N(dt/2) - x_N(dt)) / x_N(dt) per sample from 0.4 T"}),
+         "dt_quarter_change": ((), q_change, {"units": "1", "long_name": "RMS of (x_N(dt/4) - x_N(dt/2)) / x_N(dt/2) at the judged pair's resolution from 0.4 T: the RMS measure's floor between two converged runs (nan in quick mode)"}),
+         "dt_quarter_bias": ((), q_bias, {"units": "1", "long_name": "mean of (x_N(dt/4) - x_N(dt/2)) / x_N(dt/2), same samples"}),
+         "dt_quarter_change_fit": ((), q_fit, {"units": "1", "long_name": "RMS change of the power law fitted to x_N from 0.4 T at dt / 4 against dt / 2"}),
+         "dt_quarter_relative": ("time", q_rel, {"units": "1", "long_name": "(x_N(dt/4) - x_N(dt/2)) / x_N(dt/2) per sample from 0.4 T"}),
+         "dt_control_relative": ("time", ctrl_rel, {"units": "1", "long_name": f"(x_N({CONTROL:g} dt) - x_N(dt)) / x_N(dt) per sample from 0.4 T"}),
          "dt_halving_change_fit": ("dt_pair", dt_change_fit, {"units": "1", "long_name": "RMS change of the power law fitted to x_N from 0.4 T at dt / 2"}),
          "aspect_ratio": ("run", aspect, {"units": "1", "long_name": "largest mean thickness inside the outline / y_max from 0.4 T"}),
          "particles_across": ("run", across, {"units": "1", "long_name": "fewest particles across the mean thickness inside the outline, from 0.4 T"}),
@@ -522,7 +550,7 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "dt_control_change": ((), ctrl_change, {"units": "1", "long_name": f"RMS of (x_N({CONTROL:g} dt) - x_N(dt)) / x_N(dt) at the judged pair's resolution, same samples: the floor of the dt / 2 measure (nan in quick mode)"}),
          "dt_control_bias": ((), ctrl_bias, {"units": "1", "long_name": f"mean of (x_N({CONTROL:g} dt) - x_N(dt)) / x_N(dt), same samples"}),
          "dt_control_change_fit": ((), ctrl_fit, {"units": "1", "long_name": f"RMS change of the power law fitted to x_N from 0.4 T at {CONTROL:g} dt"}),
-         "dt_halving_change": ("dt_pair", dt_change, {"units": "1", "long_name": "RMS of (x_N(dt/2) - x_N(dt)) / x_N(dt) from 0.4 T to the dt/2 run's end (the first pair judged)"}),
+         "dt_halving_change": ("dt_pair", dt_change, {"units": "1", "long_name": "RMS of (x_N(dt/2) - x_N(dt)) / x_N(dt) from 0.4 T to the dt/2 run's end (reported; its mean, dt_halving_bias, is judged)"}),
          "r0": ("run", [lv["r0"] for lv in lvs], {"units": "m"}),
          "dt_max": ("run", [lv["dt"] for lv in lvs], {"units": "s"}),
          "dt_mean": ("run", [r["dt_mean"] for r in results], {"units": "s"}),
@@ -554,7 +582,8 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
                              "et al. 2017 good fit) at the finest resolution (three outlines) and the long run "
                              "(four), the long run's late x_N exponent within 0.05 of the data's, early half-width "
                              "at the finest within 10 % of the axisymmetric law and >= 6 particles across its thickest "
-                             "column; x_N changes < 1 % at dt / 2 (the coarsest; l / 4 at dt / 2 reported)")
+                             "column; x_N changes < 1 % at dt / 2 on average from 0.4 T (the mean relative change, at the coarsest; "
+                             "l / 4 at dt / 2, the coarsest at dt / 4 and at 0.99 dt reported)")
                             + "; volume within 1 % (or 3 vent layers) of Q t; every run: no particle clamped, Re < 0.3, "
                             "aspect x Re < 0.05",
                "setup": f"scaled BM-C: theta {math.degrees(THETA):g} degrees (experiment 2.5, compared in Lister's "
@@ -571,7 +600,7 @@ def plot(ds, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from validation.figures import log_ticks, title
-    fig, ax = plt.subplots(1, 4, figsize=(16, 3.8))
+    fig, ax = plt.subplots(1, 5, figsize=(20, 3.8))
     L, T = float(ds.L), float(ds["T"])
     t = ds.time.values / T
     ax[0].loglog(ds.data_t.values, ds.data_x_front.values, "ks", ms=6, label="Lister 1992: x_N")
@@ -607,6 +636,18 @@ def plot(ds, path):
                    color=f"C{i}")
     ax[3].axhline(0, color="k", lw=0.5)
     ax[3].set_xlabel("t / T (outlines)"); ax[3].set_ylabel("ours / Lister - 1 (o x_N, ^ y_max)"); ax[3].legend(fontsize=7)
+    if "dt_halving_relative" in ds and ds.sizes.get("dt_pair", 0):  # the dt study, sample by sample
+        series = [(f"{p}: dt/2 vs dt", ds.dt_halving_relative.isel(dt_pair=k).values, float(ds.dt_halving_bias.isel(dt_pair=k)))
+                  for k, p in enumerate(ds.dt_pair.values)]
+        series += [(f"{ds.dt_pair.values[0]}: dt/4 vs dt/2", ds.dt_quarter_relative.values, float(ds.dt_quarter_bias)),
+                   (f"{ds.dt_pair.values[0]}: {CONTROL:g} dt vs dt", ds.dt_control_relative.values, float(ds.dt_control_bias))]
+        for i, (lab, rel, mean) in enumerate(series):
+            ax[4].plot(t, 100 * rel, "-", lw=1, color=f"C{i}", label=f"{lab} (mean {100 * mean:+.2f} %)")
+            ax[4].axhline(100 * mean, color=f"C{i}", ls="--", lw=0.8)
+        ax[4].axhspan(-100 * DT_TOL, 100 * DT_TOL, color="0.9", zorder=0, label=f"mean within {100 * DT_TOL:.0f} % asked")
+        ax[4].set_xlabel("t / T"); ax[4].set_ylabel("x_N change [%]"); ax[4].legend(fontsize=6)
+    else:
+        ax[4].set_axis_off()
     for a in ax[:3]:
         log_ticks(a)
     title(fig, CASE, ds)
@@ -629,12 +670,15 @@ def summary(ds):
             f"of the data at h = 0.3 H, the outermost particle "
             f"{100 * float(np.sqrt(np.nanmean((ds.model_x_back_outer.sel(run=f).values / ds.data_x_back.values - 1) ** 2))):.0f} %; "
             + ("" if ds.sizes.get("dt_pair", 0) == 0 else
-               "dt/2 changes x_N by " + ", ".join(
-                   f"{100 * float(ds.dt_halving_change.isel(dt_pair=k)):.2f} % (RMS; mean "
-                   f"{100 * float(ds.dt_halving_bias.isel(dt_pair=k)):+.2f} %, fitted law "
+               "dt/2 changes x_N on average by " + ", ".join(
+                   f"{100 * float(ds.dt_halving_bias.isel(dt_pair=k)):+.2f} % (RMS "
+                   f"{100 * float(ds.dt_halving_change.isel(dt_pair=k)):.2f} %, fitted law "
                    f"{100 * float(ds.dt_halving_change_fit.isel(dt_pair=k)):.2f} %) at {str(p)[3:]}"
-                   + (" (judged, 1 % asked)" if k == 0 else " (reported)")
+                   + (f" (judged, within {100 * DT_TOL:.0f} % asked)" if k == 0 else " (reported)")
                    for k, p in enumerate(ds.dt_pair.values))
+               + ("" if not np.isfinite(float(ds.get("dt_quarter_bias", np.nan))) else
+                  f"; dt/4 against dt/2 at {str(ds.dt_pair.values[0])[3:]}: {100 * float(ds.dt_quarter_bias):+.2f} % "
+                  f"on average (RMS {100 * float(ds.dt_quarter_change):.2f} %: the RMS's floor between converged runs)")
                + ("" if not np.isfinite(float(ds.get("dt_control_change", np.nan))) else
                   f"; a {100 * (1 - CONTROL):.0f} % smaller dt alone changes it by {100 * float(ds.dt_control_change):.2f} % "
                   f"(RMS; mean {100 * float(ds.dt_control_bias):+.2f} %, fitted law "

@@ -64,7 +64,8 @@ WHAT = {
     "lister_bm_c": "BM-C (Dietterich 2017): point source on an inclined no-slip plane vs Lister 1992's six "
                    "outlines of silicone oil on 2.5 degrees, in Lister's similarity variables (scaled: slope 10 "
                    "degrees, Q / (l nu) = 1, to 7.2 T); downslope front and half-width NRMSE at 3 resolutions, "
-                   "late exponent, early half-width vs the axisymmetric law, dt halved (particle shifting as BM1)",
+                   "late exponent, early half-width vs the axisymmetric law, dt halved (judged on the mean change) and quartered "
+                   "(particle shifting as BM1)",
     "nusselt_film": "film down a 5 degree no-slip plane (periodic) vs Nusselt 1916: the lubrication "
                     "benchmarks' shear operator, wall and free surface; time-mean flux (judged) at 3 resolutions "
                     "and nu = 1e1-1e4 m^2/s at the 8 ms step, dt/2 on the start-up from rest (judged); the "
