@@ -160,6 +160,7 @@ def coverage_scenes():
             tiny_dam(**{"solver.kernel": "wendland_c2"}), tiny_hot_dam(), tiny_lava(), tiny_lava(**phase),
             tiny_lava(**implicit), tiny_hot_dam(**{"effects.cooling": {"h_conv": 20.0}}),
             tiny_dam(**contact), tiny_lava(**phase, **contact), tiny_vent(),
+            tiny_vent(**phase, **{"effects.conduction": {}}),  # with phase the inflow piston is off: drive_i alone sets the zone's velocity
             tiny_lava(**phase, **{"fluid[0].velocity": [0.3, 0.0, -0.2]}),  # moving lava freezes: x* != x
             tiny_hot_dam(**smoke, **contact),
             tiny_hot_dam(**{"effects.smoke": {**smoke["effects.smoke"], "lifetime": 0.001}}),  # smoke dies in step 2

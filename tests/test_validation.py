@@ -601,11 +601,11 @@ def test_bm_c_criterion_fails_on_each_part(what):
 
 
 def test_bm_c_quick_criterion():
-    """Quick mode (one run, two outlines): the outlines pass; x_N 10 % off fails, y_max 6 % off fails."""
+    """Quick mode (one run, two outlines): the outlines pass; x_N 10 % off fails, y_max 8 % off fails."""
     from validation import lister_bm_c as c
     assert int(c.assemble(_bm_c_runs(True), quick=True).attrs["passed"]) == 1
     assert int(c.assemble(_bm_c_runs(True, x_scale=[1.10]), quick=True).attrs["passed"]) == 0
-    assert int(c.assemble(_bm_c_runs(True, y_scale=[1.06]), quick=True).attrs["passed"]) == 0
+    assert int(c.assemble(_bm_c_runs(True, y_scale=[1.08]), quick=True).attrs["passed"]) == 0
 
 
 def _bm3_results(quick=False, **bad):

@@ -92,6 +92,10 @@ tau, ~20 s): the heat alone, i.e. the budget closed to < 1 %, the bounds, the ou
 of the input; the radius and the areas are reported, not judged (20 tau is inside huppert_bm_a's
 start-up, and its own quick mode checks the same flow). Every run: no particle clamped to the domain.
 
+The vent's inflow zone moves at jet speed inside the pressure solve (volcano_sph/emitter.py,
+InflowPiston) since the revision after 9668795; numbers quoted here from before it (they are all from
+before it unless marked) came from a vent whose zone the step's viscosity and pressure slowed by an
+amount set by dt; the report and its README row hold the current ones.
 Particle shifting (``[effects.shifting]`` with its defaults, physics/shifting_lind2012.py) is on, with
 the one setting BM1 chose (validation/huppert_bm1.py) for every lava benchmark. Numbers quoted in
 this docstring were measured without it (revision 28a7768 and before) unless marked; the report and

@@ -87,6 +87,10 @@ inertia) and no particle clamped to the domain's box. Quick (CI: one run, l/4, 5
 (a short window), volume, the same regime. The README row sets NRMSE next to Dietterich's 10 %
 threshold and the best code's 3.69 % (OpenFOAM, isoviscous spreading mean).
 
+The vent's inflow zone moves at jet speed inside the pressure solve (volcano_sph/emitter.py,
+InflowPiston) since the revision after 9668795; numbers quoted here from before it (they are all from
+before it unless marked) came from a vent whose zone the step's viscosity and pressure slowed by an
+amount set by dt; the report and its README row hold the current ones.
 Particle shifting (``[effects.shifting]`` with its defaults, physics/shifting_lind2012.py) is on, with
 the one setting BM1 chose (validation/huppert_bm1.py) for every lava benchmark. Numbers quoted in
 this docstring were measured without it (revision 28a7768 and before) unless marked; the report and

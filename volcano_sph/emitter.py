@@ -11,7 +11,20 @@ start + k period + duration [s].
 
 Inflow zone and blocked vent: while a vent erupts, every lava particle within r0 ahead of the
 vent plane (inside the disc) moves at the jet velocity, so the vent pushes the lava in front of it
-(a vent under a pool of earlier lava keeps erupting). A layer is injected only when no lava
+(a vent under a pool of earlier lava keeps erupting). The zone is a prescribed motion, a piston
+(``InflowPiston``): its particles start the step at the jet velocity (drive_i), and inside the pressure
+solve every prediction puts them at x + dt w moving at w (piston_i, PCISPH's after_predict; again after
+the effects that correct the prediction, shifting and collision), so the pressure makes room ahead of
+the jet within the step. Before, the zone only started the step at jet speed and the step's viscosity
+and pressure then slowed it by an amount that depends on dt: under BM-C's viscous dome (l / 3, dt =
+0.08 sqrt(r0 / g), to 3.3 T) the vent was blocked in 1164 / 1033 / 246 steps at dt / (dt / 2) / (dt / 4)
+(29 / 13 / 1.5 % of them), so most layers came in through the column lift below at dt and few at dt / 4,
+and halving dt moved the current's front by -1.9 % on average (validation/lister_bm_c.py). With the
+piston: 216 / 244 / 265 blocked steps (~45-50 lifts at each dt), and dt / 2 moved the front by -0.5 %
+(measured with this module at 9668795 + the piston). The piston is on while the vent's last layer found room (a vent that waits
+is not pushed into what blocks it) and off in a scene with ``[effects.phase]``: there a piston would
+drive lava into a solid seal that does not give way (the zone then only starts the step at jet speed,
+as before; not measured with the piston). A layer is injected only when no lava
 particle lies closer than 0.75 r0 to the new layer's plane inside the disc (the previous layer has
 moved on);
 otherwise the vent waits, so a vent sealed by solid lava (frozen particles ignore the push) never
@@ -69,6 +82,24 @@ def drive_i(i, x, v, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2):
         v[i, 2] = w2
 
 
+def piston_i(i, x, x_pred, v_pred, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2, dt):
+    """Inflow zone inside the pressure solve: a particle of drive_i's zone (by its position x at the
+    start of the step) is predicted at x + dt w moving at w [m/s], whatever the pressure does to it, so
+    the prediction's density (and the pressure that makes room ahead) sees the jet's motion."""
+    r0_ = x[i, 0] - c0
+    r1_ = x[i, 1] - c1
+    r2_ = x[i, 2] - c2
+    a = r0_ * d0 + r1_ * d1 + r2_ * d2
+    q = r0_ * r0_ + r1_ * r1_ + r2_ * r2_ - a * a
+    if a > a_lo and a < a_hi and q < R2:
+        x_pred[i, 0] = x[i, 0] + dt * w0
+        x_pred[i, 1] = x[i, 1] + dt * w1
+        x_pred[i, 2] = x[i, 2] + dt * w2
+        v_pred[i, 0] = w0
+        v_pred[i, 1] = w1
+        v_pred[i, 2] = w2
+
+
 def shift_column_i(i, x, c0, c1, c2, d0, d1, d2, R_in, R_out, a_min, step, phase, use_phase):
     """Submerged vent: lava particle i in the column over the vent (from a_min [m] to 21 steps along
     the jet from the new layer's plane) moves ``step`` [m] along the jet inside radius R_in [m],
@@ -93,6 +124,22 @@ def shift_column_i(i, x, c0, c1, c2, d0, d1, d2, R_in, R_out, a_min, step, phase
         x[i, 0] += w * step * d0
         x[i, 1] += w * step * d1
         x[i, 2] += w * step * d2
+
+
+class InflowPiston:
+    """The vents' inflow zones as a prescribed motion inside the pressure solve (module docstring): an
+    ``after_predict`` hook of the PCISPH loop, applied once more to the corrected prediction."""
+
+    def __init__(self, solver):
+        self.solver = solver
+
+    def after_predict(self, ctx):
+        sv = self.solver
+        for v in sv.vents:
+            if v.blocked_run == 0 and v.on(sv.t):
+                ctx.backend.piston(ctx.f["x"], ctx.s["x_pred"], ctx.s["v_pred"], np.asarray(v.e.position, float),
+                                   v.dir, v.radius + 0.5 * sv.r0, -0.5 * sv.r0, sv.r0, v.e.speed * v.dir,
+                                   ctx.dt_next)
 
 
 def disc_template(radius, r0, direction):
@@ -167,4 +214,4 @@ class Vent:
 
 
 #: the per-particle stages of this module (volcano_sph/stages.py generates their launchers)
-STAGES = (Stage(in_slab_i, over="x"), Stage(drive_i, over="x"), Stage(shift_column_i, over="x"))
+STAGES = (Stage(in_slab_i, over="x"), Stage(drive_i, over="x"), Stage(piston_i, over="x"), Stage(shift_column_i, over="x"))

@@ -25,7 +25,7 @@ from . import neighbors as _nbmod
 from .neighbors import Grid, new_table, table_fits
 from .context import StepContext
 from .physics.pressure_pcisph2009 import PCISPH, pcisph_delta
-from .emitter import OWED_MAX, Vent
+from .emitter import OWED_MAX, InflowPiston, Vent
 from .particles import ParticleArrays
 from .state import FLUID_CORE, FLUID_SCRATCH, ParticleState
 
@@ -193,7 +193,10 @@ class Solver:
             v.travel, v.was_on, v.n_emitted, v.n_blocked, v.blocked_run = float(tr), bool(on), int(ne), int(nbk), int(brun)
             v.debt = float(rec[5]) if len(rec) > 5 else 0.0  # checkpoints written before the debt: none
         self.ctx = StepContext(self)  # what effects and stages see of the solver
-        self.pcisph = PCISPH(scene, [e for e in self.effects if hasattr(e, "after_predict")])
+        hooks = [e for e in self.effects if hasattr(e, "after_predict")]
+        # the vents' inflow zones move at jet speed inside the pressure solve (emitter.py; not with phase)
+        self.piston = InflowPiston(self) if self.vents and "phase" not in self.f else None
+        self.pcisph = PCISPH(scene, hooks + ([self.piston] if self.piston else []))
         # effects that act on the accepted prediction (collision, friction: Algorithm 2 after PCISPH)
         # stages before the pressure solve, redone when a step is rejected; effects that only read the
         # fluid's start-of-step state and feed nothing back (smoke) run once, after the solve is accepted
@@ -576,6 +579,8 @@ class Solver:
         # heat, cooling, state transition, non-pressure forces, then PCISPH (redone at dt/2 if it fails)
         dt, e, e_mean, e_max, it, retries = self._solve(self._choose_dt(v_max, self.cap_hit_last), rec)
         self._run(self.post_effects, rec)  # smoke, then collision and friction on the prediction
+        if self.piston is not None:  # the inflow zones keep their prescribed motion
+            self.piston.after_predict(self.ctx)
         with self.timer("integrate", rec):
             n_cl = self._integrate()
         self._check_v_end(dt)

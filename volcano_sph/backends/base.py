@@ -148,6 +148,10 @@ class StageBackend:
         self.run("drive", x, v, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]), float(d[2]),
                  float(R * R), float(a_lo), float(a_hi), float(w[0]), float(w[1]), float(w[2]))
 
+    def piston(self, x, x_pred, v_pred, c, d, R, a_lo, a_hi, w, dt):
+        self.run("piston", x, x_pred, v_pred, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]),
+                 float(d[2]), float(R * R), float(a_lo), float(a_hi), float(w[0]), float(w[1]), float(w[2]), float(dt))
+
     def shift_column(self, x, c, d, R_in, R_out, a_min, step, phase, use_phase):
         self.run("shift_column", x, float(c[0]), float(c[1]), float(c[2]), float(d[0]), float(d[1]), float(d[2]),
                  float(R_in), float(R_out), float(a_min), float(step), phase, int(use_phase))

@@ -75,6 +75,7 @@ _fill_scalar_i = cuda.jit(device=True)(m_ops.fill_scalar_i)
 _copy_vec_i = cuda.jit(device=True)(m_ops.copy_vec_i)
 _in_slab_i = cuda.jit(device=True)(m_emitter.in_slab_i)
 _drive_i = cuda.jit(device=True)(m_emitter.drive_i)
+_piston_i = cuda.jit(device=True)(m_emitter.piston_i)
 _shift_column_i = cuda.jit(device=True)(m_emitter.shift_column_i)
 _field_vertex_i = cuda.jit(device=True)(m_surface.field_vertex_i)
 _pair_kernel_i = cuda.jit(device=True)(m_neighbors.pair_kernel_i)
@@ -368,6 +369,13 @@ def drive(x, v, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2):
 
 
 @cuda.jit
+def piston(x, x_pred, v_pred, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2, dt):
+    i_ = cuda.grid(1)
+    if i_ < x.shape[0]:
+        _piston_i(i_, x, x_pred, v_pred, c0, c1, c2, d0, d1, d2, R2, a_lo, a_hi, w0, w1, w2, dt)
+
+
+@cuda.jit
 def shift_column(x, c0, c1, c2, d0, d1, d2, R_in, R_out, a_min, step, phase, use_phase):
     i_ = cuda.grid(1)
     if i_ < x.shape[0]:
@@ -513,9 +521,10 @@ META = {
     'copy_vec': (1, None, ()),
     'in_slab': (0, None, ()),
     'drive': (0, None, ()),
+    'piston': (0, None, ()),
     'shift_column': (0, None, ()),
     'surface_field': (17, 'W', ()),
     'pair_kernel': (0, 'F', ()),
 }
 
-PLAIN = {'collide': collide, 'heat_rate': heat_rate, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'cool': cool, 'damping': damping, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'local_delta': local_delta, 'compression': compression, 'pressure_accel': pressure_accel, 'integrate': integrate, 'wall_pressure_update': wall_pressure_update, 'wall_reset': wall_reset, 'add_shift': add_shift, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_commit': smoke_commit, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'viscosity_var': viscosity_var, 'seeton_mu': seeton_mu, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'shift_column': shift_column}
+PLAIN = {'collide': collide, 'heat_rate': heat_rate, 'boundary_heat_rate': boundary_heat_rate, 'boundary_heat_rate_active': boundary_heat_rate_active, 'advance_Tb_active': advance_Tb_active, 'advance_T': advance_T, 'advance_Tb': advance_Tb, 'cool': cool, 'damping': damping, 'phase_update': phase_update, 'freeze': freeze, 'count_phase': count_phase, 'mask_solid': mask_solid, 'predict': predict, 'pressure_update': pressure_update, 'local_delta': local_delta, 'compression': compression, 'pressure_accel': pressure_accel, 'integrate': integrate, 'wall_pressure_update': wall_pressure_update, 'wall_reset': wall_reset, 'add_shift': add_shift, 'smoke_kill': smoke_kill, 'smoke_count': smoke_count, 'smoke_spawn': smoke_spawn, 'smoke_commit': smoke_commit, 'visc_apply': visc_apply, 'visc_diag': visc_diag, 'mdot_terms': mdot_terms, 'axpy': axpy, 'precond': precond, 'xpby': xpby, 'cg_rhs': cg_rhs, 'cg_accel': cg_accel, 'viscosity_var': viscosity_var, 'seeton_mu': seeton_mu, 'fill_vec': fill_vec, 'fill_scalar': fill_scalar, 'copy_vec': copy_vec, 'in_slab': in_slab, 'drive': drive, 'piston': piston, 'shift_column': shift_column}
