@@ -136,3 +136,63 @@ def test_a_vents_debt_ends_with_its_eruption():
     v.debt = 1.5 * s.r0
     assert v.layers_due(0.06, 0.002) is not None and v.debt == 1.5 * s.r0  # still erupting: still owed
     assert v.layers_due(0.15, 0.002) == [] and v.debt == 0.0  # the pause: the debt is gone
+
+
+def _zone_moves(s, steps=6):
+    """Per step: (zone particles, the largest |x_end - (x_start + dt w)| over them [m]) of a one-vent
+    solver, the zone (emitter.drive_i's: within R + r0 / 2 of the axis, -r0 / 2 < a < r0 along the jet)
+    taken from the positions the step starts its pressure solve from (after emission)."""
+    v = s.vents[0]
+    c, d = np.asarray(v.e.position, float), np.asarray(v.dir, float)
+    w = v.e.speed * d
+    out, grab = [], {}
+    pcisph_solve = s.pcisph.solve
+
+    def solve(ctx, dt, restart):  # the start-of-step positions and the vent's state for this step
+        grab["x"] = s.backend.to_host(ctx.f["x"]).copy()
+        grab["on"] = v.blocked_run == 0 and v.on(s.t)
+        return pcisph_solve(ctx, dt, restart)
+    s.pcisph.solve = solve
+    for _ in range(steps):
+        rec = s.step()
+        x0, x1 = grab["x"], s.backend.to_host(s.f["x"])  # persistent order is unchanged within a step
+        r = x0 - c
+        a = r @ d
+        q = (r * r).sum(axis=1) - a * a
+        zone = (a > -0.5 * s.r0) & (a < s.r0) & (q < (v.radius + 0.5 * s.r0) ** 2)
+        err = np.abs(x1[zone] - (x0[zone] + rec["dt"] * w)).max() if zone.any() and grab["on"] else np.nan
+        out.append((int(zone.sum()), float(err)))
+    return out
+
+
+def test_inflow_zone_moves_at_jet_speed_through_the_step():
+    """emitter.InflowPiston: every particle of an erupting vent's inflow zone ends the step at x + dt w
+    (jet velocity w), whatever the pressure, viscosity and collision do; without the piston the
+    same zone falls behind that (the step slows it), so the check can fail."""
+    s = Solver(sc.loads(TINY_DAM + VENT.format(R=0.06).replace("period = 0.25\ncount = 2\n", "")))
+    assert s.piston is not None
+    rows = _zone_moves(s)
+    done = [e for n, e in rows if n > 0 and np.isfinite(e)]
+    assert len(done) >= 4 and max(done) < 1e-12, rows
+    s2 = Solver(sc.loads(TINY_DAM + VENT.format(R=0.06).replace("period = 0.25\ncount = 2\n", "")))
+    s2.pcisph.after_predict.remove(s2.piston)
+    s2.piston = None
+    slowed = [e for n, e in _zone_moves(s2) if n > 0 and np.isfinite(e)]
+    assert max(slowed) > 1e-4 * s2.r0, slowed
+
+
+def test_inflow_piston_is_off_with_phase_and_while_the_vent_waits():
+    """No piston in a scene with [effects.phase] (a piston would drive lava into a solid seal), and none
+    for a vent that waits for room (blocked_run > 0): the prediction is left as PCISPH made it."""
+    ph = {"effects.phase": {"T_solidify": 1449.99, "T_melt": 1460.0}, "effects.conduction": {}}
+    assert Solver(_scene(**ph)).piston is None
+    s = Solver(_scene())
+    s.step()
+    v = s.vents[0]
+    xp = s.backend.to_host(s.s["x_pred"]).copy()
+    v.blocked_run = 1
+    s.piston.after_predict(s.ctx)
+    assert np.array_equal(s.backend.to_host(s.s["x_pred"]), xp)
+    v.blocked_run = 0
+    s.piston.after_predict(s.ctx)
+    assert not np.array_equal(s.backend.to_host(s.s["x_pred"]), xp)
