@@ -61,13 +61,25 @@ def test_no_report_without_a_case():
 
 
 @pytest.mark.reports
-def test_full_validation_fits_45_minutes():
+def test_full_validation_fits_its_budget():
     import xarray as xr
+    from validation.readme import BUDGET_MIN
     total = 0.0
     for name in CASES:
         with xr.open_dataset(REPORTS / f"{name}.nc") as d:
             total += float(d.attrs.get("wall_time_s", 0.0))
-    assert 0 < total <= 45 * 60, total
+    assert 0 < total <= BUDGET_MIN * 60, total
+
+
+@pytest.mark.reports
+def test_lava_benchmarks_fit_40_minutes():
+    """Issue 16: the full mode of the four lava-flow benchmarks together under 40 min on 2 cores."""
+    import xarray as xr
+    total = 0.0
+    for name in ("huppert_bm1", "huppert_bm_a", "lister_bm_c", "garel_bm3"):
+        with xr.open_dataset(REPORTS / f"{name}.nc") as d:
+            total += float(d.attrs["wall_time_s"])
+    assert 0 < total <= 40 * 60, total
 
 
 def test_readme_and_summary_agree_with_the_reports():

@@ -544,13 +544,14 @@ def test_bm_c_criterion_fails_on_each_part(what):
     sample to sample, RMS 2 % and mean ~0, passes: the mean change is judged; its dt / 4 run 1.5 % off is
     reported, not judged), a volume 3 % short (over 1 % once 3 vent
     layers are less than 1 % of Q t), a particle held at the box (in a dt / 2 run, or in the control: every run must hold the regime), Re 0.5, Re 0.25 (below 0.3, but aspect x Re
-    above 0.05 in the early window), a thickest column of 1 H (5 particles at l / 5)."""
+    above 0.05 in the early window), a thickest column of 0.95 H (5.7 particles at l / 6, the finest)."""
     from validation import lister_bm_c as c
     n = len(c.levels(False))
     fin = len(c._res(False)) - 1
     half = len(c._res(False))  # the judged dt / 2 run
     one = [1.0] * n
     assert [lv["name"] for lv in c.levels(False)][-2:] == ["r0=l/3 dt/4", f"r0=l/3 dt*{c.CONTROL:g}"]
+    assert c.levels(False)[fin]["name"] == "r0=l/6"  # the finest: >= 6 particles across its thickest column
     kw = {"finest_x": dict(x_scale=[1.12 if i == fin else 1.0 for i in range(n)]),
           "finest_y": dict(y_scale=[1.10 if i == fin else 1.0 for i in range(n)]),
           "long_x": dict(x_scale=[1.15 if i == c.LONG else 1.0 for i in range(n)]),
@@ -564,7 +565,7 @@ def test_bm_c_criterion_fails_on_each_part(what):
           "control": dict(x_scale=one[:-1] + [1.015]),
           "volume": dict(vol=0.97), "clamped": dict(clamped=[1 if i == len(c._res(False)) else 0 for i in range(n)]),
           "clamped_control": dict(clamped=[0] * (n - 1) + [1]), "inertia": dict(re=0.5),
-          "thin_film_inertia": dict(re=0.25), "too_few_across": dict(h_max=1.0)}.get(what, {})
+          "thin_film_inertia": dict(re=0.25), "too_few_across": dict(h_max=0.95)}.get(what, {})
     ds = c.assemble(_bm_c_runs(False, **kw))
     assert int(ds.attrs["passed"]) == (1 if what in ("exact", "dt_reported", "dt_noise", "dt_quarter", "control") else 0), (
         what, ds.nrmse_x_front.values, ds.nrmse_y_half.values, ds.late_exponent.values, ds.early_half_width_ratio.values)

@@ -41,13 +41,13 @@ with y = 0 (one nu at every T), implicit viscosity with incremental pressure cou
 sqrt(r0 / g). The plane is the floor z = 0 and gravity is tilted, (g sin(theta), 0, -g cos(theta)): the
 same problem in the plane's frame. The domain (-2.5 L .. 5.6 L downslope, +-2.8 L across, 12 l high)
 holds the current to the end (particles_clamped, 0 asked). Splashes: now and then the vent (lifting
-the column above it while submerged, volcano_sph/emitter.py) throws a pair of particles off the top
-of the dome at several times its jet speed (a step-by-step trace at l / 5 saw 0.66 m/s at 1.2 T,
-against a 0.18 m/s jet; ``speed_max_ratio``, the largest at the samples, is 1.4-3.5x); they
-fly up to 4 l high and land up to 1.5 L upslope, where they stick to the no-slip plane (with the
-domain first tried, -1.5 L upslope, one was held at its box). The outline ignores them (a single
-particle is below the threshold thickness); ``speed_max_ratio`` reports the fastest particle against
-the jet speed, and the criterion still asks that none reach the box.
+the column above it while it is blocked, volcano_sph/emitter.py) throws a particle off the top of the
+dome at several times its jet speed. ``speed_max_ratio`` (the fastest particle at the samples against
+the jet speed) is 1.4-2.6x in every run but l / 3 at dt / 4 (5.1x) with the inflow piston (revision
+4455180); before it, a step-by-step trace at l / 5 saw 0.66 m/s at 1.2 T against a 0.18 m/s jet, such
+particles flew up to 4 l high and landed up to 1.5 L upslope, where they stick to the no-slip plane
+(with the domain first tried, -1.5 L upslope, one was held at its box). The outline ignores them (a
+single particle is below the threshold thickness), and the criterion still asks that none reach the box.
 
 The outline. Lister drew the edge of the oil; a particle current has a ragged one-particle rim. The
 plan is binned in square columns of side 2 r0 (thickness = particles x r0^3 / column area) and the
@@ -60,17 +60,18 @@ the edge (0.5 % of x_N at the fourth outline, ~2 % at the first). Across the slo
 diffusion only and the threshold lies further inside it: in the axisymmetric profile at xi* = 0.965
 of r_N (3.5 %). The NRMSE compares the threshold outline with Lister's edge uncorrected, so y_max's
 carries that bias (the early ratio corrects it: it compares with xi* r_N). Upslope the current is
-thinnest and its edge most diffusive: the threshold's upslope extent is 16-25 % short of the data;
-the outermost particle is closer (l / 4: 2 % and 8 % short at the first two outlines), but it also
-marks splashes (l / 5: 24 % beyond the data at the second; ``model_x_back_outer``). The outermost-particle values are reported beside every threshold value.
+thinnest and its edge most diffusive: the threshold's upslope extent is 3-11 % (RMS, l / 3-5) short of
+the data, the outermost particle within 0-13 % of it (``model_x_back_outer``; it also marks splashes;
+both with the inflow piston, 4455180; before it, 16-25 % and up to 24 %). The outermost-particle values
+are reported beside every threshold value.
 
-Early downslope front. At the first outline x_N is ahead of the data by 4-12 % (l / 5: 3.7 %; not
-monotone in r0), -1 to +3 % by the third. The start is a dome over the vent (aspect ~1, not a
+Early downslope front. At the first outline x_N is ahead of the data by 6.4 / 7.5 / 1.9 % at l / 3, 4, 5
+(4455180; not monotone in r0; the l / 6 trial run: 4.9 %), -3 to +0.1 % by the third. The start is a dome over the vent (aspect ~1, not a
 thin current), whose collapse BM-A excludes with its 50 tau window; here it collapses downslope. With
 the range normalisation an early error weighs little in the NRMSE: compare relative_rms_x_front.
 tests/test_validation.py checks the outline on a lattice filled to a known shape.
 
-Measured per resolution r0 = l / 3, l / 4, l / 5 (quick: l / 3 to 1.6 T), every 0.1 T and at each
+Measured per resolution r0 = l / 3, l / 4, l / 5, l / 6 (quick: l / 3 to 1.6 T), every 0.1 T and at each
 outline's t / T: x_N, y_max and the upslope extent (threshold and outermost particle), their NRMSE
 against the outlines each run reaches (RMSE / (max - min of the data), LAVA_BENCHMARKS.md's
 normalisation; also over the three every resolution reaches, ``*_common``, the dt / 2 runs over those
@@ -82,10 +83,15 @@ Re, the aspect ratio (mean thickness of the columns inside the outline / y_max),
 that mean thickness (fewest from 0.4 T), steps and wall time; dt convergence: below.
 The upslope extent is given for two outlines only, whose range (0.11 L) makes an NRMSE meaningless:
 its RMS relative error is reported, not judged.
-Particles across: the current is about H = l thick at its centre and thinner towards its rim: the mean
-thickness inside the outline is ~0.6 l (``particles_across``: 1.8 / 2.4 / 3.2 at l / 3, 4, 5), fewer than the 6
-LAVA_BENCHMARKS.md asks; l / 10 would give 6 at ~(10 / 4)^4 = 40x the cost of the l / 4 run (hours on
-2 cores; the case's share of the 40 min budget is ~13 min): the resolutions show the trend instead.
+Particles across: LAVA_BENCHMARKS.md asks the current to span >= 6 particles across its thickness. The
+current is 1.0-1.6 l thick at its thickest column (over the vent and along the axis) and thinner towards
+its rim: the mean thickness inside the outline is ~0.6 l (``particles_across``: 1.8 / 2.3 / 2.9 at l / 3, 4,
+5 with the inflow piston, revision 4455180). The thickest column is what the criterion judges (BM-A
+judges its central thickness the same way): at l / 5 it had 5.0 particles at its thinnest sample from
+0.4 T (5.25-7.5 after it; 4455180), so l / 6 was added as the finest resolution, to 3.3 T (a trial run
+at 4455180: 7.0 at its thinnest sample, 340 s). The mean thickness would need ~l / 10 for 6 particles,
+~(10 / 4)^4 = 40x the cost of the l / 4 run (hours on 2 cores; the case's share of the 40 min budget is
+~18 min): it is reported, not judged.
 dt / 2 (issue 16 item 5). Full mode runs l / 3 again at dt / 2 to 3.3 T (judged: the coarsest, as in
 BM1 and BM-A), l / 4 at dt / 2 to 1.6 T (reported: the resolution's share of the budget), l / 3 at dt / 4
 to 3.3 T (reported: has x_N converged at dt / 2?) and l / 3 at 0.99 dt (the control, below); every one
@@ -264,7 +270,7 @@ size = [{2 * Y_HALF}, {X_HI - X_LO}]
 
 
 def _res(quick):
-    return [ELL / 3] if quick else [ELL / 3, ELL / 4, ELL / 5]
+    return [ELL / 3] if quick else [ELL / 3, ELL / 4, ELL / 5, ELL / 6]
 
 
 #: the resolution (in _res) that runs to T_END in full mode; the others stop at SHORT_END

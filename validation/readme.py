@@ -19,6 +19,10 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: wall-time budget [min] of the whole full-mode validation on 2 cores (tests/test_reports_fresh.py). 45 until
+#: lister_bm_c gained its l / 6 run (~6 min) for LAVA_BENCHMARKS.md's >= 6 particles across the current; the
+#: four lava benchmarks keep issue 16's own 40 min
+BUDGET_MIN = 50
 BLOCK = re.compile(r"(<!-- begin:(?P<name>[a-z_]+) -->\n)(?P<body>.*?)(<!-- end:(?P=name) -->)", re.S)
 
 #: the "what" column: each case's set-up (no results; those come from the reports)
@@ -130,7 +134,7 @@ def validation_block(reports="reports") -> str:
     n = len(_cases()) - len(missing)
     thr = f" on {'/'.join(map(str, sorted(threads)))} numba thread(s)" if threads else ""
     tail = [f"Wall time of the {timed} timed report(s) of {n}: {fmt_time(total)}{thr} (budget for the whole full-mode "
-            f"validation: 45 min on 2 cores)." + ("" if timed == n else " Reports without a wall time predate its "
+            f"validation: {BUDGET_MIN} min on 2 cores)." + ("" if timed == n else " Reports without a wall time predate its "
                                                                        "recording: rerun them.")]
     if missing:
         tail.append(f"No report yet: {', '.join(missing)}.")
