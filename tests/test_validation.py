@@ -311,10 +311,12 @@ def test_huppert_assemble_scores_known_fronts():
     assert int(ds.attrs["passed"]) == 0
 
 
-@pytest.mark.parametrize("what", ["exact", "finest_off", "dt_off", "thick", "fast"])
+@pytest.mark.parametrize("what", ["exact", "finest_off", "dt_off", "thick", "fast", "exponent", "too_few_across"])
 def test_huppert_criterion_fails_on_each_part(what):
     """The exact law passes; each part of the criterion alone fails it: the finest 3 % off (NRMSE ~13 %),
-    the dt / 2 run 2 % off, a current too thick for lubrication, a flow too fast (inertia)."""
+    the dt / 2 run 2 % off, a current too thick for lubrication, a flow too fast (inertia), the finest's
+    exponent 0.225 (x (t / t_end)^0.025: NRMSE ~1 %, within the 10 %), 5.5 particles across the finest's
+    central thickness."""
     from validation import huppert_bm1 as c
     lv = c.levels(quick=False)
     scale = [1.0] * len(lv)
@@ -327,8 +329,17 @@ def test_huppert_criterion_fails_on_each_part(what):
         res[0]["height"] = np.full(t.size, 1.2)
     if what == "fast":
         res[0]["speed"] = np.full(t.size, 10.0)
+    fin = len(c._res(False)) - 1
+    if what == "exponent":
+        res[fin]["front"] = ref * np.where(t > 0, t / t[-1], 1.0) ** 0.025
+    if what == "too_few_across":
+        res[fin]["height"] = np.full(t.size, 5.5 * lv[fin]["r0"])
     ds = c.assemble(res, quick=False)
     assert int(ds.attrs["passed"]) == (1 if what == "exact" else 0), what
+    if what == "exponent":
+        assert float(ds.nrmse.isel(run=fin)) < c.NRMSE_GOOD
+    if what == "exact":
+        assert float(ds.particles_across.isel(run=fin)) >= 6
 
 
 def test_bm_a_similarity_solution_against_the_table():
@@ -532,15 +543,16 @@ def _bm_c_runs(quick, x_scale=None, y_scale=None, late=None, early=None, vol=1.0
     return out
 
 
-@pytest.mark.parametrize("what", ["exact", "dt_reported", "dt_noise", "dt_quarter", "control", "finest_x", "finest_y",
+@pytest.mark.parametrize("what", ["exact", "dt_long", "dt_split", "dt_noise", "dt_quarter", "control", "finest_x", "finest_y",
                                   "long_x", "long_y", "late", "early", "dt", "dt_low", "volume", "clamped",
                                   "clamped_control", "clamped_quarter", "inertia", "thin_film_inertia", "too_few_across"])
 def test_bm_c_criterion_fails_on_each_part(what):
     """validation/lister_bm_c.py fed runs that follow Lister's outlines passes; each part alone fails it:
     the finest run's x_N 12 % or its y_max 10 % off (NRMSE over three outlines > 10 %), the long run's x_N
     15 % or y_max 20 % off (over four), a late x_N exponent 0.07 above the data's (its NRMSE still < 10 %),
-    the early half-width 15 % narrow, the coarsest's dt / 2 run 1.5 % ahead or behind on average (l / 4's,
-    reported only, 1.5 % off passes, with its change in the report; the coarsest's alternating +-2 % from
+    the early half-width 15 % narrow, the coarsest's dt / 2 run 1.5 % ahead or behind on average, l / 4's
+    1.5 % ahead (both pairs are judged; a change of +1.5 % before 1.6 T and -1.5 % after it averages to ~0
+    and passes, with the two halves in the report: dt_split); the coarsest's alternating +-2 % from
     sample to sample, RMS 2 % and mean ~0, passes: the mean change is judged; its dt / 4 run 1.5 % off is
     reported, not judged), a volume 3 % short (over 1 % once 3 vent
     layers are less than 1 % of Q t), a particle held at the box (in a dt / 2 run, or in the control: every run must hold the regime), Re 0.5, Re 0.25 (below 0.3, but aspect x Re
@@ -561,20 +573,28 @@ def test_bm_c_criterion_fails_on_each_part(what):
           "dt_noise": dict(x_noise=[0.02 if i == half else 0.0 for i in range(n)]),
           "dt_quarter": dict(x_scale=[1.015 if i == n - 2 else 1.0 for i in range(n)]),
           "clamped_quarter": dict(clamped=[1 if i == n - 2 else 0 for i in range(n)]),
-          "dt_reported": dict(x_scale=[1.015 if i == len(c._res(False)) + 1 else 1.0 for i in range(n)]),
+          "dt_long": dict(x_scale=[1.015 if i == len(c._res(False)) + 1 else 1.0 for i in range(n)]),
           "control": dict(x_scale=one[:-1] + [1.015]),
           "volume": dict(vol=0.97), "clamped": dict(clamped=[1 if i == len(c._res(False)) else 0 for i in range(n)]),
           "clamped_control": dict(clamped=[0] * (n - 1) + [1]), "inertia": dict(re=0.5),
           "thin_film_inertia": dict(re=0.25), "too_few_across": dict(h_max=0.95)}.get(what, {})
-    ds = c.assemble(_bm_c_runs(False, **kw))
-    assert int(ds.attrs["passed"]) == (1 if what in ("exact", "dt_reported", "dt_noise", "dt_quarter", "control") else 0), (
+    runs = _bm_c_runs(False, **kw)
+    if what == "dt_split":
+        tt = c.sample_times(False)[:len(runs[half]["x_front"])] / c.T_S
+        runs[half]["x_front"] = runs[half]["x_front"] * np.where(tt <= c.DT_SPLIT + 1e-9, 1.015, 0.985)
+    ds = c.assemble(runs)
+    assert int(ds.attrs["passed"]) == (1 if what in ("exact", "dt_split", "dt_noise", "dt_quarter", "control") else 0), (
         what, ds.nrmse_x_front.values, ds.nrmse_y_half.values, ds.late_exponent.values, ds.early_half_width_ratio.values)
     if what == "exact":
         assert np.all(ds.nrmse_x_front.values < 1e-9) and np.all(ds.nrmse_y_half.values < 1e-9)
         assert abs(float(ds.early_half_width_ratio.isel(run=fin)) - 1) < 0.01
-    if what in ("dt", "dt_low", "dt_reported"):
+    if what == "dt_split":
+        assert abs(float(ds.dt_halving_bias_early.isel(dt_pair=0)) - 0.015) < 1e-9
+        assert abs(float(ds.dt_halving_bias_late.isel(dt_pair=0)) + 0.015) < 1e-9
+        assert abs(float(ds.dt_halving_bias.isel(dt_pair=0))) < 0.01
+    if what in ("dt", "dt_low", "dt_long"):
         assert list(ds.dt_pair.values) == ["r0=l/3", "r0=l/4"]
-        k = 1 if what == "dt_reported" else 0
+        k = 1 if what == "dt_long" else 0
         sign = -1.0 if what == "dt_low" else 1.0
         assert abs(float(ds.dt_halving_change.isel(dt_pair=k)) - 0.015) < 1e-9
         assert abs(float(ds.dt_halving_bias.isel(dt_pair=k)) - sign * 0.015) < 1e-9
@@ -585,7 +605,7 @@ def test_bm_c_criterion_fails_on_each_part(what):
         assert abs(float(ds.dt_halving_bias.isel(dt_pair=0))) < 1e-3
     # dt / 4 is compared with the dt / 2 run: 1.5 % off there when the dt / 4 run is, or when dt / 2 is
     q = {"dt_quarter": 0.015, "dt": 1 / 1.015 - 1, "dt_low": 1 / 0.985 - 1}.get(what, 0.0)
-    if what != "dt_noise":
+    if what not in ("dt_noise", "dt_split"):
         assert abs(float(ds.dt_quarter_bias) - q) < 1e-9 and abs(float(ds.dt_quarter_change) - abs(q)) < 1e-9
     assert list(ds.run.values[-1:]) == [f"r0=l/3 dt*{c.CONTROL:g}"]
     ctrl = 0.015 if what == "control" else 0.0  # the control's change is reported, not judged (its regime is)
@@ -625,7 +645,7 @@ def _bm3_results(quick=False, **bad):
         theta = np.where(rc[None, :] < rn, 1.0 - 0.6 * rc[None, :] / rn, np.nan)
         e_in = 1e3 * t
         r = dict(front=ref.copy(), outer_front=1.05 * ref / c.bma.xi_star(), volume=c.bma.Q * t,
-                 re_mid=np.full(t.size, 0.05), h_mid=np.full(t.size, 0.01), e_in=e_in, e_rad=0.05 * e_in,
+                 re_mid=np.full(t.size, 0.05), h_mid=np.full(t.size, 4.5 * r0), h_centre=np.full(t.size, 7.0 * r0), e_in=e_in, e_rad=0.05 * e_in,
                  e_conv=0.02 * e_in, e_ground=0.08 * e_in, e_sub=np.zeros(t.size), e_stored=0.85 * e_in,
                  n_surface=np.full(t.size, 1100.0), n_ground=np.full(t.size, 1000.0), n_columns=np.full(t.size, 1000.0),
                  theta_mean=np.full(t.size, 0.7), T_surf_min=np.full(t.size, c.T_ENV + 1.0),
@@ -639,9 +659,11 @@ def _bm3_results(quick=False, **bad):
 
 @pytest.mark.parametrize("part", [None, "budget", "budget_small", "leak", "lost", "clamped", "bounds", "rises",
                                   "no_loss", "cooled_area", "cooled_area_high", "contact_area", "contact_area_high",
-                                  "start_up_areas", "radius", "exponent"])
+                                  "start_up_areas", "radius", "exponent", "thick", "inertia", "too_few_across"])
 def test_bm3_criterion_fails_on_each_part(part):
-    """validation/garel_bm3.py fed runs that meet every part passes; each part alone broken fails it."""
+    """validation/garel_bm3.py fed runs that meet every part passes; each part alone broken fails it
+    (the regime as huppert_bm_a's: aspect 0.16, aspect x Re 0.06, 5.5 particles across the central
+    thickness at the finest)."""
     from validation import garel_bm3 as c
     t = c.sample_times(False)
     ref = c.bma.xi_star() * c.bma.huppert_radius(t)
@@ -659,14 +681,18 @@ def test_bm3_criterion_fails_on_each_part(part):
                                   n_ground=np.where(t < c.bma.T_WINDOW, 500.0, 1000.0)),  # outside the window: ignored
            "bounds": dict(T_surf_max=np.full(t.size, c.T_VENT + 0.5)),
            "no_loss": dict(e_rad=0.002 * e_in, e_conv=0.001 * e_in, e_ground=0.004 * e_in, e_stored=0.993 * e_in),
-           "radius": dict(front=1.12 * ref), "exponent": dict(front=ref * (t / t[-1]) ** 0.05)}
+           "radius": dict(front=1.12 * ref), "exponent": dict(front=ref * (t / t[-1]) ** 0.05),
+           "thick": dict(volume=0.16 * np.pi * ref ** 3), "inertia": dict(re_mid=np.full(t.size, 0.06 * np.pi * ref[-1] ** 3 / (c.bma.Q * t[-1])))}
+    if part == "too_few_across":
+        res = _bm3_results()
+        res[-1]["h_centre"] = np.full(t.size, 5.5 * c.levels(False)[-1]["r0"])
     if part == "rises":
         res = _bm3_results()
         for r in res:
             rc = 0.5 * (r["edges"][1:] + r["edges"][:-1])
             rn = c.bma.huppert_radius(t)[:, None]
             r["theta"] = np.where(rc[None, :] < rn, 0.4 + 0.6 * rc[None, :] / rn, np.nan)
-    else:
+    elif part != "too_few_across":
         res = _bm3_results(**bad[part])
     ds = c.assemble(res, quick=False)
     assert ds.attrs["passed"] == int(part in (None, "start_up_areas")), (part, float(ds.budget_closure_max.max()))
@@ -674,6 +700,10 @@ def test_bm3_criterion_fails_on_each_part(part):
         assert float(ds.budget_closure_of_losses_max.max()) < 1e-9
     if part is None:
         assert float(ds.budget_closure_max.max()) < 1e-12 and np.all(ds.surface_theta_slope.values < 0)
+        assert np.all(ds.aspect_ratio.values < 0.15) and np.all(ds.reduced_reynolds.values < 0.05)
+        assert abs(float(ds.particles_across_centre.isel(run=-1)) - 7.0) < 1e-9
+        assert abs(float(ds.particles_across_mid.isel(run=-1)) - 4.5) < 1e-9
+        assert c.summary(ds)
 
 
 # ----------------------------------------------------------------------------- nusselt_film

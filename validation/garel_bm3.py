@@ -91,6 +91,10 @@ and its exponent 0.5 +- 0.03 (the window t >= 50 tau of huppert_bm_a); surface t
 tau, ~20 s): the heat alone, i.e. the budget closed to < 1 %, the bounds, the outward fall, losses > 1 %
 of the input; the radius and the areas are reported, not judged (20 tau is inside huppert_bm_a's
 start-up, and its own quick mode checks the same flow). Every run: no particle clamped to the domain.
+Full mode also judges the flow regime as huppert_bm_a does (the same flow): aspect (V / (pi r_N^3)) < 0.15
+and aspect x Re < 0.05 over the window in every run, >= 6 particles across the central thickness at the
+finest; Re, the aspect ratio and the particles across the central and mid-radius thickness are reported
+per run (issue 16 item 5).
 
 The vent's inflow zone moves at jet speed inside the pressure solve (volcano_sph/emitter.py,
 InflowPiston) since the revision after 9668795; numbers quoted here from before it (they are all from
@@ -176,7 +180,7 @@ def run_level(level, quick=False, backend="cpu"):
     b = s.backend
     times = sample_times(quick)
     edges = np.arange(0.0, bma.HALF + r0, r0)
-    keys = ("front", "outer_front", "volume", "re_mid", "h_mid", "e_in", "e_stored", "e_sub", "e_rad", "e_conv",
+    keys = ("front", "outer_front", "volume", "re_mid", "h_mid", "h_centre", "e_in", "e_stored", "e_sub", "e_rad", "e_conv",
             "e_ground", "theta_mean", "T_surf_min", "T_surf_max", "n_emitted", "n_clamped", "n_surface",
             "n_ground", "n_columns")
     out = {k: np.full(times.size, np.nan) for k in keys}
@@ -245,7 +249,8 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     win = t >= (QUICK_WINDOW if quick else bma.T_WINDOW) - 1e-12
     ref = bma.xi_star() * bma.huppert_radius(t)
     runs = [lv["name"] for lv in lvs]
-    st = {k: np.stack([r[k] for r in results]) for k in ("front", "outer_front", "volume", "re_mid", "e_in",
+    st = {k: np.stack([r[k] for r in results]) for k in ("front", "outer_front", "volume", "re_mid", "h_mid",
+                                                          "h_centre", "e_in",
                                                           "e_stored", "e_sub", "e_rad", "e_conv", "e_ground",
                                                           "theta_mean", "T_surf_min", "T_surf_max", "n_emitted",
                                                           "n_clamped", "n_surface", "n_ground", "n_columns")}
@@ -288,11 +293,19 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
     floor_cold = bool(np.all(st["e_sub"] == 0.0))  # the floor's particles conduct nothing (boundary k = 0)
     budget_ok = (bool(np.all(closure_losses_max < CLOSURE_TOL) and np.all(closure_max < BUDGET_TOL)) and no_clamp
                  and floor_cold)
+    # the flow regime, as huppert_bm_a judges it (the same flow): thin (aspect), creeping (aspect x Re) and
+    # resolved (particles across the central thickness at the finest)
+    aspect_t = st["volume"] / (np.pi * st["front"] ** 3)
+    aspect = np.nanmax(aspect_t[:, win], axis=1)
+    reduced_re = np.nanmax((aspect_t * st["re_mid"])[:, win], axis=1)
+    across_c = np.array([np.nanmin(hc[win]) / lv["r0"] for hc, lv in zip(st["h_centre"], lvs)])
+    across_m = np.array([np.nanmin(hm[win]) / lv["r0"] for hm, lv in zip(st["h_mid"], lvs)])
     if quick:
-        radius_ok = True  # reported, not judged (module docstring)
+        radius_ok = regime = True  # reported, not judged (module docstring)
     else:
         radius_ok = bool(nrmse[finest] < bma.NRMSE_GOOD and abs(expo[finest] - 0.5) <= 0.03)
-    ok = budget_ok and areas_ok and radius_ok and bounds and falls and cools
+        regime = bool(np.all(aspect < bma.ASPECT_MAX) and np.all(reduced_re < 0.05) and across_c[finest] >= 6)
+    ok = budget_ok and areas_ok and radius_ok and bounds and falls and cools and regime
     nb = max(r["theta"].shape[1] for r in results)
     theta = np.full((len(results), t.size, nb), np.nan)
     redges = np.full((len(results), nb + 1), np.nan)
@@ -334,7 +347,10 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "surface_theta_change_to_finest": ("run", diff_to_finest, {"units": "1", "long_name": "RMS difference of the end surface theta from the finest run's"}),
          "surface_theta_change_coarse": ((), diff_coarse, {"units": "1", "long_name": "RMS difference of the end surface theta between the two coarsest runs"}),
          "reynolds": ("run", np.nanmax(st["re_mid"][:, win], axis=1), {"units": "1", "long_name": "largest Re over the window (huppert_bm_a's)"}),
-         "aspect_ratio": ("run", np.nanmax((st["volume"] / (np.pi * st["front"] ** 3))[:, win], axis=1), {"units": "1", "long_name": "largest V / (pi r^3) over the window"}),
+         "aspect_ratio": ("run", aspect, {"units": "1", "long_name": "largest V / (pi r^3) over the window"}),
+         "reduced_reynolds": ("run", reduced_re, {"units": "1", "long_name": "largest aspect x Re over the window (thin-film inertia)"}),
+         "particles_across_centre": ("run", across_c, {"units": "1", "long_name": "fewest particles across the central thickness in the window"}),
+         "particles_across_mid": ("run", across_m, {"units": "1", "long_name": "fewest particles across the thickness at 0.5 r_N in the window"}),
          "particles_emitted": ("run", st["n_emitted"][:, -1], {"units": "1", "long_name": "particles the vent emitted"}),
          "particles_clamped": ("run", st["n_clamped"][:, -1], {"units": "1", "long_name": "particle-steps clamped to the domain"}),
          "r0": ("run", [lv["r0"] for lv in lvs], {"units": "m"}),
@@ -423,6 +439,10 @@ def summary(ds):
             f"{100 * float(ds.contact_area_deviation.max()):.1f} % of the footprint (over the window); radius vs the isothermal law: NRMSE "
             f"{cells} vs Dietterich's 10 % good fit / 3.69 % best, exponent {float(ds.exponent.sel(run=f)):.3f}; "
             f"surface theta falls outward (slope {float(ds.surface_theta_slope.sel(run=f)):+.2f})"
+            + ("" if "particles_across_centre" not in ds else
+               f"; Re <= {float(ds.reynolds.max()):.3f}, aspect <= {float(ds.aspect_ratio.max()):.2f}, aspect x Re <= "
+               f"{float(ds.reduced_reynolds.max()):.3f}, particles across the central / mid-radius thickness >= "
+               f"{float(ds.particles_across_centre.sel(run=f)):.1f} / {float(ds.particles_across_mid.sel(run=f)):.1f} (6 asked)")
             + ("" if ds.run.size < 2 else
                f", its end profile at the coarsest resolution differs by "
                f"{100 * float(ds.surface_theta_change_to_finest.values[0]):.1f} % of the contrast from the finest")

@@ -19,10 +19,9 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-#: wall-time budget [min] of the whole full-mode validation on 2 cores (tests/test_reports_fresh.py). 45 until
-#: lister_bm_c gained its l / 6 run (~6 min) for LAVA_BENCHMARKS.md's >= 6 particles across the current; the
-#: four lava benchmarks keep issue 16's own 40 min
-BUDGET_MIN = 50
+#: wall-time budget [min] of the whole full-mode validation on 2 cores (tests/test_reports_fresh.py); the four
+#: lava benchmarks have issue 16's own 40 min within it
+BUDGET_MIN = 45
 BLOCK = re.compile(r"(<!-- begin:(?P<name>[a-z_]+) -->\n)(?P<body>.*?)(<!-- end:(?P=name) -->)", re.S)
 
 #: the "what" column: each case's set-up (no results; those come from the reports)
@@ -65,9 +64,10 @@ WHAT = {
                  "through the substrate's resistance k_s / d; global energy budget (in = stored + radiated + convected + "
                  "conducted), cooled and contact area vs the footprint, radius vs the isothermal law, surface "
                  "temperature field; 3 resolutions",
-    "lister_bm_c": "BM-C (Dietterich 2017): point source on an inclined no-slip plane vs Lister 1992's six "
-                   "outlines of silicone oil on 2.5 degrees, in Lister's similarity variables (scaled: slope 10 "
-                   "degrees, Q / (l nu) = 1, to 7.2 T); downslope front and half-width NRMSE at 3 resolutions, "
+    "lister_bm_c": "BM-C (Dietterich 2017): point source on an inclined no-slip plane vs the first four of "
+                   "Lister 1992's six outlines of silicone oil on 2.5 degrees (the last two, at 12.7 and 19.1 T, "
+                   "are out of the cost budget), in Lister's similarity variables (scaled: slope 10 "
+                   "degrees, Q / (l nu) = 1, to 7.2 T); downslope front and half-width NRMSE at 4 resolutions, "
                    "late exponent, early half-width vs the axisymmetric law, dt halved (judged on the mean change) and quartered "
                    "(particle shifting as BM1)",
     "nusselt_film": "film down a 5 degree no-slip plane (periodic) vs Nusselt 1916: the lubrication "
