@@ -315,7 +315,7 @@ def test_huppert_assemble_scores_known_fronts():
 def test_huppert_criterion_fails_on_each_part(what):
     """The exact law passes; each part of the criterion alone fails it: the finest 3 % off (NRMSE ~13 %),
     the dt / 2 run 2 % off, a current too thick for lubrication, a flow too fast (inertia), the finest's
-    exponent 0.225 (x (t / t_end)^0.025: NRMSE ~1 %, within the 10 %), 5.5 particles across the finest's
+    exponent 0.225 (x (t / t_end)^0.025: NRMSE ~6 %, within the 10 %), 5.5 particles across the finest's
     central thickness."""
     from validation import huppert_bm1 as c
     lv = c.levels(quick=False)
@@ -564,6 +564,9 @@ def test_bm_c_criterion_fails_on_each_part(what):
     one = [1.0] * n
     assert [lv["name"] for lv in c.levels(False)][-2:] == ["r0=l/3 dt/4", f"r0=l/3 dt*{c.CONTROL:g}"]
     assert c.levels(False)[fin]["name"] == "r0=l/6"  # the finest: >= 6 particles across its thickest column
+    halves = [lv for lv in c.levels(False) if lv["name"].endswith(" dt/2")]  # both judged over 0.4-3.3 T
+    assert [lv["name"] for lv in halves] == ["r0=l/3 dt/2", "r0=l/4 dt/2"]
+    assert all(abs(lv["t_end"] - c.SHORT_END * c.T_S) < 1e-12 for lv in halves)
     kw = {"finest_x": dict(x_scale=[1.12 if i == fin else 1.0 for i in range(n)]),
           "finest_y": dict(y_scale=[1.10 if i == fin else 1.0 for i in range(n)]),
           "long_x": dict(x_scale=[1.15 if i == c.LONG else 1.0 for i in range(n)]),

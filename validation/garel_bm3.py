@@ -376,7 +376,9 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
                              "sample, the floor particles' heat exactly 0, no particle clamped; " + ("" if quick else "over the window cooled area 0.9-1.25 and "
                              "contact area 0.9-1.1 of the footprint; ") + "surface T within [T_env, T_vent]; surface theta falls outward; losses > 1 % of "
                              "the input; " + ("quick: the radius is reported only" if quick else
-                                              "finest: front NRMSE < 10 %, exponent 0.5 +- 0.03 (t >= 50 tau)")),
+                                              "finest: front NRMSE < 10 %, exponent 0.5 +- 0.03 (t >= 50 tau); every run over the "
+                                              "window: aspect < 0.15, aspect x Re < 0.05; finest: >= 6 particles across "
+                                              "the central thickness")),
                "setup": f"huppert_bm_a's scaled flow to {_t_end(quick) / bma.TAU:.0f} tau with Garel's thermal groups: Pe "
                         f"{PECLET:.1f}, T x {T_SCALE:.3f} ({T_ENV:.1f} / {T_VENT:.1f} K), k {K_FLUID:.3g} W/m/K, h_c "
                         f"{H_CONV:.3g} W/m^2/K, eps {EMISSIVITY}, ground conductance k_s / d {G_SUB:.4g} W/m^2/K",
@@ -439,11 +441,11 @@ def summary(ds):
             f"{100 * float(ds.contact_area_deviation.max()):.1f} % of the footprint (over the window); radius vs the isothermal law: NRMSE "
             f"{cells} vs Dietterich's 10 % good fit / 3.69 % best, exponent {float(ds.exponent.sel(run=f)):.3f}; "
             f"surface theta falls outward (slope {float(ds.surface_theta_slope.sel(run=f)):+.2f})"
-            + ("" if "particles_across_centre" not in ds else
-               f"; Re <= {float(ds.reynolds.max()):.3f}, aspect <= {float(ds.aspect_ratio.max()):.2f}, aspect x Re <= "
-               f"{float(ds.reduced_reynolds.max()):.3f}, particles across the central / mid-radius thickness >= "
-               f"{float(ds.particles_across_centre.sel(run=f)):.1f} / {float(ds.particles_across_mid.sel(run=f)):.1f} (6 asked)")
             + ("" if ds.run.size < 2 else
                f", its end profile at the coarsest resolution differs by "
                f"{100 * float(ds.surface_theta_change_to_finest.values[0]):.1f} % of the contrast from the finest")
-            + " (no measured field to compare)")
+            + " (no measured field to compare)"
+            + ("" if "particles_across_centre" not in ds else
+               f"; Re <= {float(ds.reynolds.max()):.3f}, aspect <= {float(ds.aspect_ratio.max()):.2f}, aspect x Re <= "
+               f"{float(ds.reduced_reynolds.max()):.3f}, particles across the central / mid-radius thickness >= "
+               f"{float(ds.particles_across_centre.sel(run=f)):.1f} / {float(ds.particles_across_mid.sel(run=f)):.1f} (6 asked)"))

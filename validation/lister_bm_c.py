@@ -29,7 +29,10 @@ l / 4 over 8e5 steps (the pressure solve's step, BM-A's), years of 2-core time; 
   corrections, O(aspect^2), are thus ~3.5 % at the first outline, ~2 % at the second and < 1 % from
   the third: the systematic error that the scaling adds to the comparison, largest at early times;
 - the duration: one run (l / 4) to t / T = 7.2 (the first four outlines), the others to 3.3 (the first
-  three; quick: 1.6, the first two), not 19: the late exponent is fitted over t / T in [3.2, 7.1] (the
+  three; quick: 1.6, the first two), not 19 (a run's cost grows as t^2, particles x steps: the long run
+  to the fifth outline, 12.7 T, would take ~(12.7 / 7.2)^2 = 3.1x its 231 s, +8 min, to the sixth +23
+  min, each with a domain reaching further downslope; the four benchmarks took 30.7 of issue 16's 40
+  min at 6a2d5dc, on a machine that varies +-30 %): the late exponent is fitted over t / T in [3.2, 7.1] (the
   third to the fourth outline), where the data give 0.748 (7/9 = 0.778 is the limit t >> T, which the
   experiment itself reaches only near its end: 0.76 over [7.1, 19]);
 - the flux, as BM-A: Lister's fluid (rho 970 kg/m^3, nu 1.13e-3 m^2/s), Q = g l^4 / (3 nu) with Q /
@@ -89,20 +92,27 @@ its rim: the mean thickness inside the outline is ~0.6 l (``particles_across``: 
 5 with the inflow piston, revision 4455180). The thickest column is what the criterion judges (BM-A
 judges its central thickness the same way): at l / 5 it had 5.0 particles at its thinnest sample from
 0.4 T (5.25-7.5 after it; 4455180), so l / 6 was added as the finest resolution, to 3.3 T (a trial run
-at 4455180: 7.0 at its thinnest sample, 340 s). The mean thickness would need ~l / 10 for 6 particles,
+at 4455180: 7.0 at its thinnest sample). The mean thickness would need ~l / 10 for 6 particles,
 ~(10 / 4)^4 = 40x the cost of the l / 4 run (hours on 2 cores; the case's share of the 40 min budget is
-~14-18 min): it is reported, not judged.
+~13-16 min): it is reported, not judged.
 dt / 2 (issue 16 item 5). Full mode runs l / 3 and l / 4 again at dt / 2 to 3.3 T (both judged: the
-coarsest, as in BM1 and BM-A, and the long run's resolution; until revision e956d1a l / 4 ran to 1.6 T
-only and was reported: +1.48 % there, +0.73 % to 3.3 T in a trial run, +0.12 % over 1.6-3.3 T), l / 3 at
+coarsest, as in BM1 and BM-A, and the long run's resolution; before revision 6a2d5dc l / 4 ran to 1.6 T
+only and was reported), l / 3 at
 dt / 4 to 3.3 T (reported: has x_N converged at dt / 2?) and l / 3 at 0.99 dt (the control, below); every one
 keeps the base step as shifting's time_scale. Reported per pair (``dt_pair``: l / 3, l / 4):
 ``dt_halving_bias`` (the mean over the samples from 0.4 T of the relative change of x_N), its RMS
 ``dt_halving_change``, ``dt_halving_change_fit`` (the power laws fitted from 0.4 T), the mean over
 0.4-1.6 T and over 1.6-3.3 T (``dt_halving_bias_early`` / ``_late``: a mean over the whole window would
-hide an early change that a late one cancels; reported), the change per sample
+hide an early change that a late one cancels; reported, not judged: a half-window mean resolves only
+about +-1 %: at 6a2d5dc the control moved them by -0.57 / +0.40 %, dt / 4 against dt / 2 at l / 3 by
++0.12 / +1.35 %), the change per sample
 ``dt_halving_relative``; the same for dt / 4 against dt / 2 (``dt_quarter_*``) and for the control
 (``dt_control_*``); the figure's last panel draws them.
+What the split shows (6a2d5dc): at l / 4, dt / 2 moves x_N by +1.48 % on average over 0.4-1.6 T (up to
++5.5 % at 0.6 T, 13 of 15 samples >= 0), while the dome over the vent collapses downslope, and by
++0.11 % after; at l / 3 by -0.56 / -0.39 %. The early window at l / 4 is above the 1 % and above the
+half-window noise; the whole-window mean that is judged (+0.73 %) dilutes it. This is a miss of the
+start-up, stated here and in the README row, not a pass.
 What is judged is the mean change, within 1 % (DT_TOL). Its RMS is not: the outline's sample-to-sample
 noise (the 2 r0 columns quantise x_N by up to 0.6 r0, 2-4 % of x_N before 1.6 T, and a particle current
 responds to any perturbation by rearranging) sets the RMS's floor at 1-2 % at l / 3 between runs that
@@ -310,7 +320,7 @@ def levels(quick):
         return lv
     for i, x in enumerate(lv):
         x["t_end"] = (T_END if i == LONG else SHORT_END) * T_S
-    for i, end in DT_PAIRS:  # the coarsest (judged) and the long run (reported) again at dt / 2
+    for i, end in DT_PAIRS:  # the coarsest and the long run's resolution again at dt / 2 (both judged)
         c = lv[i]
         lv.append({"name": c["name"] + " dt/2", "r0": c["r0"], "dt": 0.5 * c["dt"], "t_end": end * T_S, "tau": c["dt"]})
     c = lv[DT_PAIRS[0][0]]
@@ -556,7 +566,7 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "dt_halving_bias_early": ("dt_pair", dt_bias_early, {"units": "1", "long_name": f"dt_halving_bias over the samples from 0.4 to {DT_SPLIT:g} T"}),
          "dt_halving_bias_late": ("dt_pair", dt_bias_late, {"units": "1", "long_name": f"dt_halving_bias over the samples after {DT_SPLIT:g} T"}),
          "dt_halving_relative": (("dt_pair", "time"), dt_rel, {"units": "1", "long_name": "(x_N(dt/2) - x_N(dt)) / x_N(dt) per sample from 0.4 T"}),
-         "dt_quarter_change": ((), q_change, {"units": "1", "long_name": "RMS of (x_N(dt/4) - x_N(dt/2)) / x_N(dt/2) at the judged pair's resolution from 0.4 T: the RMS measure's floor between two converged runs (nan in quick mode)"}),
+         "dt_quarter_change": ((), q_change, {"units": "1", "long_name": "RMS of (x_N(dt/4) - x_N(dt/2)) / x_N(dt/2) at l / 3 from 0.4 T: what the RMS measure gives between two runs of the same resolution that differ only in dt (nan in quick mode)"}),
          "dt_quarter_bias": ((), q_bias, {"units": "1", "long_name": "mean of (x_N(dt/4) - x_N(dt/2)) / x_N(dt/2), same samples"}),
          "dt_quarter_change_fit": ((), q_fit, {"units": "1", "long_name": "RMS change of the power law fitted to x_N from 0.4 T at dt / 4 against dt / 2"}),
          "dt_quarter_relative": ("time", q_rel, {"units": "1", "long_name": "(x_N(dt/4) - x_N(dt/2)) / x_N(dt/2) per sample from 0.4 T"}),
@@ -565,7 +575,7 @@ def assemble(results, quick=False, backend="cpu") -> xr.Dataset:
          "aspect_ratio": ("run", aspect, {"units": "1", "long_name": "largest mean thickness inside the outline / y_max from 0.4 T"}),
          "particles_across": ("run", across, {"units": "1", "long_name": "fewest particles across the mean thickness inside the outline, from 0.4 T"}),
          "thickness_mean": (("run", "time"), st["h_mean"], {**u, "long_name": "mean thickness of the columns inside the outline"}),
-         "dt_control_change": ((), ctrl_change, {"units": "1", "long_name": f"RMS of (x_N({CONTROL:g} dt) - x_N(dt)) / x_N(dt) at the judged pair's resolution, same samples: the floor of the dt / 2 measure (nan in quick mode)"}),
+         "dt_control_change": ((), ctrl_change, {"units": "1", "long_name": f"RMS of (x_N({CONTROL:g} dt) - x_N(dt)) / x_N(dt) at l / 3, same samples: the floor of the dt / 2 measure (nan in quick mode)"}),
          "dt_control_bias": ((), ctrl_bias, {"units": "1", "long_name": f"mean of (x_N({CONTROL:g} dt) - x_N(dt)) / x_N(dt), same samples"}),
          "dt_control_change_fit": ((), ctrl_fit, {"units": "1", "long_name": f"RMS change of the power law fitted to x_N from 0.4 T at {CONTROL:g} dt"}),
          "dt_halving_change": ("dt_pair", dt_change, {"units": "1", "long_name": "RMS of (x_N(dt/2) - x_N(dt)) / x_N(dt) from 0.4 T to the dt/2 run's end (reported; its mean, dt_halving_bias, is judged)"}),
@@ -692,14 +702,17 @@ def summary(ds):
                    f"{100 * float(ds.dt_halving_bias.isel(dt_pair=k)):+.2f} % (RMS "
                    f"{100 * float(ds.dt_halving_change.isel(dt_pair=k)):.2f} %, fitted law "
                    f"{100 * float(ds.dt_halving_change_fit.isel(dt_pair=k)):.2f} %) at {str(p)[3:]}"
-                   + (f"; {100 * float(ds.dt_halving_bias_early.isel(dt_pair=k)):+.2f} / "
-                      f"{100 * float(ds.dt_halving_bias_late.isel(dt_pair=k)):+.2f} % over 0.4-{DT_SPLIT:g} / "
-                      f"{DT_SPLIT:g}-{SHORT_END:g} T" if "dt_halving_bias_early" in ds else "")
-                   + f" (judged, within {100 * DT_TOL:.0f} % asked)"
+                   + f" (judged, within {100 * DT_TOL:.0f} % asked"
+                   + (f"; over 0.4-{DT_SPLIT:g} / {DT_SPLIT:g}-{SHORT_END:g} T alone "
+                      f"{100 * float(ds.dt_halving_bias_early.isel(dt_pair=k)):+.2f} / "
+                      f"{100 * float(ds.dt_halving_bias_late.isel(dt_pair=k)):+.2f} %, reported"
+                      + (", the start-up's above 1 %: a miss" if abs(float(ds.dt_halving_bias_early.isel(dt_pair=k))) > DT_TOL else "")
+                      if "dt_halving_bias_early" in ds else "")
+                   + ")"
                    for k, p in enumerate(ds.dt_pair.values))
                + ("" if not np.isfinite(float(ds.get("dt_quarter_bias", np.nan))) else
                   f"; dt/4 against dt/2 at {str(ds.dt_pair.values[0])[3:]}: {100 * float(ds.dt_quarter_bias):+.2f} % "
-                  f"on average (RMS {100 * float(ds.dt_quarter_change):.2f} %: the RMS's floor between converged runs)")
+                  f"on average (RMS {100 * float(ds.dt_quarter_change):.2f} %)")
                + ("" if not np.isfinite(float(ds.get("dt_control_change", np.nan))) else
                   f"; a {100 * (1 - CONTROL):.0f} % smaller dt alone changes it by {100 * float(ds.dt_control_change):.2f} % "
                   f"(RMS; mean {100 * float(ds.dt_control_bias):+.2f} %, fitted law "

@@ -66,7 +66,7 @@ WHAT = {
                  "temperature field; 3 resolutions",
     "lister_bm_c": "BM-C (Dietterich 2017): point source on an inclined no-slip plane vs the first four of "
                    "Lister 1992's six outlines of silicone oil on 2.5 degrees (the last two, at 12.7 and 19.1 T, "
-                   "are out of the cost budget), in Lister's similarity variables (scaled: slope 10 "
+                   "would add ~8 and ~23 min to the long run: beyond issue 16's 40 min for the four), in Lister's similarity variables (scaled: slope 10 "
                    "degrees, Q / (l nu) = 1, to 7.2 T); downslope front and half-width NRMSE at 4 resolutions, "
                    "late exponent, early half-width vs the axisymmetric law, dt halved (judged on the mean change) and quartered "
                    "(particle shifting as BM1)",
